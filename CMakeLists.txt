@@ -1,0 +1,52 @@
+cmake_minimum_required(VERSION 3.25)
+project(semvis VERSION 0.1.0 LANGUAGES CXX)
+
+option(SEMVIS_BUILD_TESTS "Build the unit tests" ON)
+option(SEMVIS_BUILD_BENCHMARKS "Build the Google Benchmark targets" ON)
+option(SEMVIS_BUILD_FUZZERS "Build libFuzzer targets (needs clang)" OFF)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+find_program(SEMVIS_CCACHE ccache)
+if(SEMVIS_CCACHE)
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${SEMVIS_CCACHE})
+endif()
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(TIFF REQUIRED)
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d)
+find_package(Ceres 2.0 QUIET)
+if(SEMVIS_BUILD_TESTS)
+  find_package(GTest REQUIRED)
+  enable_testing()
+endif()
+if(SEMVIS_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED)
+endif()
+
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(SemvisHelpers)
+
+add_subdirectory(src/semvis)
+if(SEMVIS_BUILD_FUZZERS)
+  add_subdirectory(fuzz)
+endif()
+
+# Install and export so that users can find_package(semvis CONFIG).
+include(CMakePackageConfigHelpers)
+install(DIRECTORY src/semvis DESTINATION include FILES_MATCHING PATTERN "*.h")
+install(EXPORT semvisTargets NAMESPACE semvis:: DESTINATION lib/cmake/semvis)
+configure_package_config_file(cmake/semvisConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/semvisConfig.cmake INSTALL_DESTINATION lib/cmake/semvis)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/semvisConfigVersion.cmake
+  COMPATIBILITY SameMajorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/semvisConfig.cmake
+  ${CMAKE_CURRENT_BINARY_DIR}/semvisConfigVersion.cmake DESTINATION lib/cmake/semvis)

@@ -1,0 +1,9 @@
+// Subcommands of the `semvis` executable. Each RunX parses its own arguments (argv[0] is
+// the subcommand name) and calls the library; it returns the process exit code.
+#pragma once
+
+namespace semvis::apps {
+
+int RunCamera(int argc, char** argv);
+
+}  // namespace semvis::apps

@@ -1,0 +1,69 @@
+// `semvis`: one table from subcommand to RunX (as COLMAP's exe/colmap.cc). Errors reach
+// the user as one line; exit 2 for bad input or usage, 1 for failures at run time.
+#include <cstdio>
+#include <cstring>
+#include <exception>
+#include <string>
+
+#include "semvis/apps/cli.h"
+#include "semvis/apps/commands.h"
+#include "semvis/core/check.h"
+
+namespace {
+
+struct Command {
+  const char* name;
+  int (*run)(int, char**);
+  const char* help;
+};
+
+constexpr Command kCommands[] = {
+    {"camera", semvis::apps::RunCamera, "SEM camera for a magnification and working distance"},
+};
+
+// Library errors read "semvis/<module>/<file>.cc:<line>: <message>"; users get the message.
+const char* WithoutLocation(const char* what) {
+  if (std::strncmp(what, "semvis/", 7) != 0) return what;
+  const char* colon = std::strstr(what, ".cc:");
+  if (!colon) colon = std::strstr(what, ".h:");
+  if (!colon) return what;
+  const char* rest = std::strstr(colon, ": ");
+  return rest ? rest + 2 : what;
+}
+
+void PrintUsage(std::FILE* out) {
+  std::fprintf(out, "usage: semvis COMMAND [options]   (semvis COMMAND --help)\n\ncommands:\n");
+  for (const Command& c : kCommands) std::fprintf(out, "  %-12s %s\n", c.name, c.help);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  using namespace semvis::apps;
+  if (argc < 2) {
+    PrintUsage(stderr);
+    return kExitUsage;
+  }
+  if (!std::strcmp(argv[1], "--help") || !std::strcmp(argv[1], "-h") || !std::strcmp(argv[1], "help")) {
+    PrintUsage(stdout);
+    return kExitOk;
+  }
+  for (const Command& c : kCommands) {
+    if (std::strcmp(argv[1], c.name) != 0) continue;
+    const std::string name = std::string("semvis ") + c.name;
+    try {
+      return c.run(argc - 1, argv + 1);
+    } catch (const semvis::InvalidArgument& e) {
+      std::fprintf(stderr, "%s: %s\n", name.c_str(), WithoutLocation(e.what()));
+      return kExitUsage;
+    } catch (const semvis::IoError& e) {
+      std::fprintf(stderr, "%s: %s\n", name.c_str(), WithoutLocation(e.what()));
+      return kExitUsage;
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "%s: %s\n", name.c_str(), WithoutLocation(e.what()));
+      return kExitFailure;
+    }
+  }
+  std::fprintf(stderr, "semvis: unknown command '%s' (see 'semvis --help')\n", argv[1]);
+  return kExitUsage;
+}

@@ -1,0 +1,28 @@
+#include "semvis/core/check.h"
+
+#include <cstring>
+
+namespace semvis::internal {
+namespace {
+
+std::string Where(const char* file, int line, const std::string& message) {
+  // Keep the path from "semvis/" on, so messages do not leak build-machine paths.
+  const char* tail = std::strstr(file, "semvis/");
+  return std::string(tail ? tail : file) + ":" + std::to_string(line) + ": " + message;
+}
+
+}  // namespace
+
+void ThrowInvalidArgument(const char* file, int line, const std::string& message) {
+  throw InvalidArgument(Where(file, line, message));
+}
+
+void ThrowIoError(const char* file, int line, const std::string& message) {
+  throw IoError(Where(file, line, message));
+}
+
+void ThrowRuntimeError(const char* file, int line, const std::string& message) {
+  throw RuntimeError(Where(file, line, message));
+}
+
+}  // namespace semvis::internal
