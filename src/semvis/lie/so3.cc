@@ -1,5 +1,6 @@
 #include "semvis/lie/so3.h"
 
+#include <Eigen/LU>
 #include <Eigen/SVD>
 #include <cmath>
 
