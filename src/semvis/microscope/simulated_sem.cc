@@ -1,0 +1,411 @@
+#include "semvis/microscope/simulated_sem.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <utility>
+
+#include "semvis/core/check.h"
+#include "semvis/render/raster.h"
+
+namespace semvis {
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+bool Finite(double x) { return std::isfinite(x); }
+
+// Camera of a request grid: camera pixel c = a + b u with b = step / nominal_step and
+// a = (field_origin - nominal_origin) / nominal_step, so u = (c - a) / b.
+Camera GridCamera(const Camera& camera, double ax, double ay, double b, int width, int height) {
+  return std::visit(
+      [&](auto c) -> Camera {
+        using T = std::decay_t<decltype(c)>;
+        if constexpr (std::is_same_v<T, PerspectiveCamera>) {
+          c.fu /= b;
+          c.fv /= b;
+        } else {
+          c.k /= b;
+        }
+        c.s /= b;
+        c.u0 = (c.u0 - ax) / b;
+        c.v0 = (c.v0 - ay) / b;
+        c.width = width;
+        c.height = height;
+        return c;
+      },
+      camera);
+}
+
+std::array<Eigen::Vector3d, 8> BoxCorners(const BoundingBox& box) {
+  std::array<Eigen::Vector3d, 8> c;
+  for (int i = 0; i < 8; ++i) {
+    c[i] = Eigen::Vector3d(i & 1 ? box.max.x() : box.min.x(), i & 2 ? box.max.y() : box.min.y(),
+                           i & 4 ? box.max.z() : box.min.z());
+  }
+  return c;
+}
+
+}  // namespace
+
+struct SimulatedSem::Workspace {
+  RenderBuffers buffers;
+  ImageF32 yield;
+  ImageF32 distance;
+  ImageU8 seeds;
+  Image<std::int32_t> surface_id;   // body index, -1 substrate, -2 nothing
+  Image<Eigen::Vector3f> normal;    // camera frame, facing the beam source
+  Image<float> depth;               // of the visible surface, camera z
+  std::vector<float> line;
+  std::vector<Eigen::Vector2d> snapshot;
+
+  void Resize(int width, int height) {
+    if (yield.width() == width && yield.height() == height) return;
+    yield.Resize(width, height);
+    distance.Resize(width, height);
+    seeds.Resize(width, height);
+    surface_id.Resize(width, height);
+    normal.Resize(width, height);
+    depth.Resize(width, height);
+  }
+};
+
+bool SimulatedSemOptions::Check() const {
+  return capabilities.Check() && contrast.Check() && noise.Check() && Finite(beam_energy_ev) &&
+         beam_energy_ev > 0 && Finite(start_s) && Finite(band_motion_px) && band_motion_px > 0 &&
+         nominal_step >= 1 && nominal_origin_x >= 0 && nominal_origin_y >= 0;
+}
+
+SimulatedSem::SimulatedSem(Scene scene, SimulatedSemOptions options)
+    : scene_(std::move(scene)), options_(std::move(options)), now_s_(options_.start_s) {
+  SEMVIS_CHECK(options_.Check(), "simulated SEM options are invalid (capabilities, contrast, "
+                                 "noise, beam energy > 0, band motion > 0, nominal step >= 1)");
+  scene_.Check();
+  SEMVIS_CHECK(Finite(scene_.pixel_size_m) && scene_.pixel_size_m > 0,
+               "scene pixel size must be positive");
+  for (const SceneBody& body : scene_.bodies) {
+    std::vector<Eigen::Vector3f> normals(body.mesh->triangles.size());
+    for (std::size_t t = 0; t < normals.size(); ++t) {
+      normals[t] = TriangleNormal(*body.mesh, static_cast<int>(t)).cast<float>();
+    }
+    model_normals_.push_back(std::move(normals));
+    const auto corners = BoxCorners(ComputeBoundingBox(*body.mesh));
+    model_corners_.emplace_back(corners.begin(), corners.end());
+  }
+  workspace_ = new Workspace();
+}
+
+SimulatedSem::~SimulatedSem() { delete workspace_; }
+
+void SimulatedSem::Wait(double seconds) {
+  SEMVIS_CHECK(Finite(seconds) && seconds >= 0, "wait time must be >= 0, got " << seconds);
+  now_s_ += seconds;
+}
+
+void SimulatedSem::AdvanceTo(double t_s) {
+  SEMVIS_CHECK(Finite(t_s), "clock time must be finite");
+  now_s_ = std::max(now_s_, t_s);
+}
+
+ScanRequest SimulatedSem::FullFrameRequest(double dwell_s) const {
+  ScanRequest request = ScanRequest::FullFrame(Width(scene_.camera), Height(scene_.camera),
+                                               QuantizeDwell(dwell_s), options_.nominal_step);
+  request.field_origin_x = options_.nominal_origin_x;
+  request.field_origin_y = options_.nominal_origin_y;
+  return request;
+}
+
+Camera SimulatedSem::RequestCamera(const ScanRequest& request) const {
+  const double b = static_cast<double>(request.step) / options_.nominal_step;
+  const double ax = static_cast<double>(request.field_origin_x - options_.nominal_origin_x) /
+                    options_.nominal_step;
+  const double ay = static_cast<double>(request.field_origin_y - options_.nominal_origin_y) /
+                    options_.nominal_step;
+  return GridCamera(scene_.camera, ax, ay, b, request.image_width, request.image_height);
+}
+
+std::vector<BodyPose> SimulatedSem::GroundTruth(double t_s) const {
+  std::vector<BodyPose> poses;
+  for (int i = 0; i < static_cast<int>(scene_.bodies.size()); ++i) {
+    poses.push_back({scene_.bodies[i].name, scene_.CameraFromModel(i, t_s)});
+  }
+  return poses;
+}
+
+ScanResult SimulatedSem::Scan(const ScanRequest& request) {
+  CheckRequest(request);
+  const ScanCapabilities& caps = capabilities();
+  const Camera camera = RequestCamera(request);
+  const int width = request.image_width, height = request.image_height;
+  const double zoom = static_cast<double>(request.step) / options_.nominal_step;
+  const double pixel_size_m = scene_.pixel_size_m * zoom;
+  const ContrastOptions& contrast = options_.contrast;
+  const NoiseOptions& noise = options_.noise;
+  const Substrate& substrate = scene_.substrate;
+  const int num_bodies = static_cast<int>(scene_.bodies.size());
+
+  ScanResult result;
+  result.image.Resize(width, height, 0);
+  result.mask.Resize(width, height, 0);
+  result.start_s = now_s_;
+  result.lines = ScheduleLines(request, caps, now_s_);
+  result.duration_s = EstimateDuration(request);
+
+  Workspace& ws = *workspace_;
+  ws.Resize(width, height);
+  stats_ = SimulatedScanStats{};
+
+  const double blur_sigma_px =
+      std::sqrt(contrast.blur_sigma_px * contrast.blur_sigma_px +
+                std::pow(contrast.blur_sigma_m / pixel_size_m, 2));
+  const int blur_radius = blur_sigma_px > 0.05 ? static_cast<int>(std::ceil(3.0 * blur_sigma_px)) : 0;
+  const double jitter_px = scene_.drift.line_jitter_px;
+  const int jitter_margin = jitter_px > 0 ? static_cast<int>(std::ceil(4.0 * jitter_px)) + 1 : 0;
+  const int edge_margin =
+      contrast.edge_gain > 0 ? static_cast<int>(std::ceil(contrast.edge_max_distance_px)) + 1 : 1;
+  const int margin = edge_margin + blur_radius + jitter_margin;
+  const float cos_sharp = static_cast<float>(std::cos(contrast.sharp_edge_angle_rad));
+  const float depth_jump_m = static_cast<float>(8.0 * pixel_size_m);
+
+  bool moving = !scene_.drift.IsZero();
+  for (const SceneBody& b : scene_.bodies) moving = moving || !b.trajectory.IsStatic();
+
+  // Image positions of every body's box corners and of the world origin at time t.
+  auto snapshot = [&](double t, std::vector<Eigen::Vector2d>* out) {
+    out->clear();
+    const SE3 camera_from_world = scene_.CameraFromWorld(t);
+    out->push_back(Project(camera, camera_from_world.translation()));
+    for (int i = 0; i < num_bodies; ++i) {
+      const SE3 camera_from_model = camera_from_world * scene_.bodies[i].trajectory.Pose(t);
+      for (const Eigen::Vector3d& c : model_corners_[i]) out->push_back(Project(camera, camera_from_model * c));
+    }
+  };
+  std::vector<Eigen::Vector2d> current;
+  auto moved_beyond = [&](double t) {
+    snapshot(t, &current);
+    for (std::size_t k = 0; k < current.size(); ++k) {
+      if (!current[k].allFinite() || !ws.snapshot[k].allFinite()) continue;
+      if ((current[k] - ws.snapshot[k]).norm() > options_.band_motion_px) return true;
+    }
+    return false;
+  };
+
+  const std::uint64_t scan_index = scan_index_;
+  std::vector<RenderBody> render_bodies(num_bodies);
+  const auto& lines = result.lines;
+  std::size_t i = 0;
+  while (i < lines.size()) {
+    const ScanLine& first = lines[i];
+    auto line_end = [&](const ScanLine& l) { return l.start_s + (l.u_end - l.u_begin) * l.dwell_s; };
+    std::size_t j = i + 1;
+    if (moving) snapshot(first.start_s, &ws.snapshot);
+    if (!moving || !moved_beyond(line_end(first))) {
+      while (j < lines.size() && lines[j].region == first.region && lines[j].v == lines[j - 1].v + 1 &&
+             (!moving || !moved_beyond(line_end(lines[j])))) {
+        ++j;
+      }
+    }
+    const ScanLine& last = lines[j - 1];
+    const double t_band = 0.5 * (first.start_s + line_end(last));
+
+    // Band rectangle with margin, clamped to the image.
+    const int r0 = std::max(0, first.v - margin), r1 = std::min(height, last.v + 1 + margin);
+    const int c0 = std::max(0, first.u_begin - margin), c1 = std::min(width, first.u_end + margin);
+    ++stats_.bands;
+    stats_.rasterized_pixels += static_cast<long>(r1 - r0) * (c1 - c0);
+
+    const SE3 camera_from_world = scene_.CameraFromWorld(t_band);
+    const SE3 world_from_camera = camera_from_world.Inverse();
+    std::vector<Eigen::Matrix3f> rotations(num_bodies);
+    for (int b = 0; b < num_bodies; ++b) {
+      render_bodies[b].mesh = scene_.bodies[b].mesh.get();
+      render_bodies[b].camera_from_model = camera_from_world * scene_.bodies[b].trajectory.Pose(t_band);
+      render_bodies[b].id = b;
+      rotations[b] = render_bodies[b].camera_from_model.rotation().cast<float>();
+    }
+    RasterOptions raster;
+    raster.row_begin = r0;
+    raster.row_end = r1;
+    raster.col_begin = c0;
+    raster.col_end = c1;
+    Rasterize(camera, render_bodies, raster, &ws.buffers);
+
+    const Eigen::Vector3d substrate_normal = camera_from_world.rotation().col(2);
+    const Eigen::Vector3d substrate_point = camera_from_world * Eigen::Vector3d(0, 0, substrate.offset_m);
+
+    // Surface at every pixel of the rectangle: yield without edge effects, id, normal, depth.
+    for (int v = r0; v < r1; ++v) {
+      for (int u = c0; u < c1; ++u) {
+        const Ray ray = PixelRay(camera, Eigen::Vector2d(u, v));
+        double substrate_depth = kInf;
+        Eigen::Vector3d p_substrate;
+        if (substrate.enabled) {
+          const double denom = substrate_normal.dot(ray.direction);
+          if (std::abs(denom) > 1e-12) {
+            const double s = substrate_normal.dot(substrate_point - ray.origin) / denom;
+            if (s > 0) {
+              p_substrate = ray.origin + s * ray.direction;
+              substrate_depth = p_substrate.z();
+            }
+          }
+        }
+        const int id = ws.buffers.body_id(u, v);
+        const double body_depth = id >= 0 ? ws.buffers.depth(u, v) : kInf;
+        float& yield = ws.yield(u, v);
+        if (id >= 0 && id < num_bodies && body_depth < substrate_depth) {
+          Eigen::Vector3f n = rotations[id] * model_normals_[id][ws.buffers.triangle_id(u, v)];
+          const Eigen::Vector3f d = ray.direction.cast<float>();
+          float c = n.dot(d);
+          if (c > 0) n = -n, c = -c;
+          yield = static_cast<float>(TiltYield(scene_.bodies[id].yield, -c, contrast) *
+                                     DetectorShading(n.cast<double>(), contrast));
+          ws.surface_id(u, v) = id;
+          ws.normal(u, v) = n;
+          ws.depth(u, v) = static_cast<float>(body_depth);
+        } else if (Finite(substrate_depth)) {
+          const Eigen::Vector3d p_world = world_from_camera * p_substrate;
+          yield = static_cast<float>(TiltYield(substrate.yield * substrate.Texture(p_world.x(), p_world.y()),
+                                               substrate_normal.dot(ray.direction), contrast));
+          ws.surface_id(u, v) = -1;
+          ws.normal(u, v) = -substrate_normal.cast<float>();
+          ws.depth(u, v) = static_cast<float>(substrate_depth);
+        } else {
+          yield = static_cast<float>(contrast.background_yield);
+          ws.surface_id(u, v) = -2;
+          ws.normal(u, v).setZero();
+          ws.depth(u, v) = std::numeric_limits<float>::infinity();
+        }
+      }
+    }
+
+    // Edge brightening: distance to outlines (surface id changes) and, optionally, creases.
+    if (contrast.edge_gain > 0) {
+      for (int v = r0; v < r1; ++v) std::fill(ws.seeds.row(v) + c0, ws.seeds.row(v) + c1, 0);
+      auto mark = [&](int ua, int va, int ub, int vb) {
+        const int a = ws.surface_id(ua, va), b = ws.surface_id(ub, vb);
+        bool edge = a != b;
+        if (!edge && a >= 0) {
+          edge = std::abs(ws.depth(ua, va) - ws.depth(ub, vb)) > depth_jump_m ||
+                 (contrast.sharp_edges && ws.normal(ua, va).dot(ws.normal(ub, vb)) < cos_sharp);
+        }
+        if (edge) ws.seeds(ua, va) = ws.seeds(ub, vb) = 1;
+      };
+      for (int v = r0; v < r1; ++v) {
+        for (int u = c0; u < c1; ++u) {
+          if (u + 1 < c1) mark(u, v, u + 1, v);
+          if (v + 1 < r1) mark(u, v, u, v + 1);
+        }
+      }
+      ChamferDistance(ws.seeds, c0, r0, c1, r1, static_cast<float>(contrast.edge_max_distance_px),
+                      &ws.distance);
+      for (int v = r0; v < r1; ++v) {
+        for (int u = c0; u < c1; ++u) {
+          if (ws.surface_id(u, v) >= 0) {
+            ws.yield(u, v) *= static_cast<float>(EdgeFactor(ws.distance(u, v), contrast));
+          }
+        }
+      }
+    }
+    GaussianBlur(blur_sigma_px, c0, r0, c1, r1, &ws.yield);
+
+    // Sample every pixel of the band's lines at its own dwell.
+    for (std::size_t k = i; k < j; ++k) {
+      const ScanLine& line = lines[k];
+      const double n_pe = PrimaryElectrons(noise.beam_current_a, line.dwell_s);
+      const double t_line = 0.5 * (line.start_s + line_end(line));
+      const double gain = scene_.charging.Gain(t_line), offset = scene_.charging.Offset(t_line);
+      const float* yield_row = ws.yield.row(line.v);
+      double shift = 0;
+      if (jitter_px > 0) {
+        PixelRng jitter_rng(PixelRng::Key(options_.seed ^ 0xA5A5A5A5ull, scan_index, -1, line.v));
+        shift = std::clamp(jitter_px * jitter_rng.Normal(), -4.0 * jitter_px, 4.0 * jitter_px);
+      }
+      std::uint16_t* out = result.image.row(line.v);
+      std::uint8_t* mask = result.mask.row(line.v);
+      for (int u = line.u_begin; u < line.u_end; ++u) {
+        double y;
+        if (shift != 0) {
+          const double x = std::clamp(u - shift, static_cast<double>(c0), static_cast<double>(c1 - 1));
+          const int x0 = std::min(static_cast<int>(std::floor(x)), c1 - 2 < c0 ? c0 : c1 - 2);
+          const double f = x - x0;
+          y = x0 + 1 < c1 ? (1 - f) * yield_row[x0] + f * yield_row[x0 + 1] : yield_row[x0];
+        } else {
+          y = yield_row[u];
+        }
+        PixelRng rng(PixelRng::Key(options_.seed, scan_index, u, line.v));
+        out[u] = SampleGrey(y, n_pe, gain, offset, noise, &rng);
+        mask[u] = 1;
+      }
+      stats_.scanned_pixels += line.u_end - line.u_begin;
+    }
+    i = j;
+  }
+
+  SemMetadata& m = result.metadata;
+  m.magnification = scene_.magnification / zoom;
+  m.working_distance_m = scene_.working_distance_m;
+  m.pixel_size_m = pixel_size_m;
+  m.hfw_m = pixel_size_m * width;
+  m.stage_tilt_rad = 0;
+  m.dwell_s = QuantizeDwell(request.regions.front().dwell_s);
+  m.beam_energy_ev = options_.beam_energy_ev;
+  m.beam_current_a = noise.beam_current_a;
+  m.detector = "SE (simulated)";
+  m.vendor = "semvis";
+  m.instrument = "semvis simulated SEM (Zeiss DSM 962 model)";
+  m.width = width;
+  m.height = height;
+  m.raw["projection"] = IsParallel(camera) ? "parallel" : "perspective";
+  m.raw["scan_index"] = std::to_string(scan_index);
+  m.raw["bit_depth"] = std::to_string(noise.bit_depth);
+
+  now_s_ += result.duration_s;
+  ++scan_index_;
+  return result;
+}
+
+ImageRgb8 ContactSheet(const std::vector<ImageU16>& frames, int columns) {
+  SEMVIS_CHECK(!frames.empty(), "contact sheet: no frames");
+  SEMVIS_CHECK(columns >= 1, "contact sheet: columns must be >= 1, got " << columns);
+  std::vector<long> histogram(65536, 0);
+  long total = 0;
+  int cell_w = 0, cell_h = 0;
+  for (const ImageU16& f : frames) {
+    cell_w = std::max(cell_w, f.width());
+    cell_h = std::max(cell_h, f.height());
+    for (std::size_t k = 0; k < f.size(); ++k) ++histogram[f.data()[k]];
+    total += static_cast<long>(f.size());
+  }
+  SEMVIS_CHECK(total > 0, "contact sheet: frames are empty");
+  auto percentile = [&](double p) {
+    const long target = static_cast<long>(p * (total - 1));
+    long acc = 0;
+    for (int g = 0; g < 65536; ++g) {
+      acc += histogram[g];
+      if (acc > target) return g;
+    }
+    return 65535;
+  };
+  const double lo = percentile(0.005), hi = std::max(lo + 1.0, static_cast<double>(percentile(0.995)));
+  constexpr int kGutter = 4;
+  const int cols = std::min<int>(columns, static_cast<int>(frames.size()));
+  const int rows = static_cast<int>((frames.size() + cols - 1) / cols);
+  ImageRgb8 sheet(kGutter + cols * (cell_w + kGutter), kGutter + rows * (cell_h + kGutter),
+                  Rgb8{24, 24, 24});
+  for (std::size_t n = 0; n < frames.size(); ++n) {
+    const int ox = kGutter + static_cast<int>(n % cols) * (cell_w + kGutter);
+    const int oy = kGutter + static_cast<int>(n / cols) * (cell_h + kGutter);
+    const ImageU16& f = frames[n];
+    for (int v = 0; v < f.height(); ++v) {
+      for (int u = 0; u < f.width(); ++u) {
+        const double g = std::clamp((f(u, v) - lo) / (hi - lo), 0.0, 1.0);
+        const auto c = static_cast<std::uint8_t>(std::lround(255.0 * g));
+        sheet(ox + u, oy + v) = Rgb8{c, c, c};
+      }
+    }
+  }
+  return sheet;
+}
+
+}  // namespace semvis

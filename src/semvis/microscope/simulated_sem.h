@@ -1,0 +1,106 @@
+// The simulated SEM: a ScanController that renders a Scene with SEM contrast and noise
+// (contrast.h), each pixel at its own scan time (thesis Fig. 4.14: motion during a frame
+// shears the image), behind the same interface as a real instrument (scan.h).
+//
+// Grid. The scene camera images the nominal grid: request pixel (u, v) at field address
+// a = field_origin + step (u, v) is the camera pixel (a - nominal_origin) / nominal_step, so
+// ScanRequest::FullFrame(width, height, dwell) with the defaults is the camera image, a
+// larger step zooms out, an offset pans. Magnification and pixel size in the metadata follow.
+//
+// Time. A clock now_s() starts at options.start_s; Scan(request) starts at now_s(), lines are
+// timed by ScheduleLines (timing.h), and the clock advances by EstimateDuration(request).
+//
+// Scan-time sampling. Consecutive lines of a region are grouped into bands within which every
+// body (and the drift) moves less than band_motion_px in the image (the 8 corners of each
+// body's bounding box are projected at the lines' start and end times); each band is
+// rasterized once at its middle time, over its rows and columns plus a margin for the edge
+// distance and the blur, so a static scene costs one rasterization per region and the cost
+// is proportional to the scanned pixels. Noise is drawn per pixel from (seed, scan index,
+// u, v) (contrast.h). Ground truth (GroundTruth) is the drifted camera_from_model of each
+// body, so it is the pose that the image shows.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "semvis/microscope/contrast.h"
+#include "semvis/microscope/scan.h"
+#include "semvis/microscope/scene.h"
+#include "semvis/microscope/timing.h"
+
+namespace semvis {
+
+struct SimulatedSemOptions {
+  ScanCapabilities capabilities = DefaultCapabilities();
+  ContrastOptions contrast;
+  NoiseOptions noise;
+  double beam_energy_ev = 20e3;
+  std::uint64_t seed = 1;
+  double start_s = 0;
+  double band_motion_px = 0.1;
+  int nominal_step = 1;         // field addresses per camera pixel
+  int nominal_origin_x = 0;     // field address of camera pixel (0, 0)
+  int nominal_origin_y = 0;
+  bool Check() const;
+};
+
+struct BodyPose {
+  std::string name;
+  SE3 camera_from_model;
+};
+
+// What the last Scan did (for tests and benchmarks).
+struct SimulatedScanStats {
+  int bands = 0;
+  long rasterized_pixels = 0;  // band rectangles including margins
+  long scanned_pixels = 0;
+};
+
+class SimulatedSem : public ScanController {
+ public:
+  // Throws InvalidArgument when the scene or the options are invalid.
+  SimulatedSem(Scene scene, SimulatedSemOptions options = {});
+  ~SimulatedSem() override;
+  SimulatedSem(const SimulatedSem&) = delete;
+  SimulatedSem& operator=(const SimulatedSem&) = delete;
+
+  const ScanCapabilities& capabilities() const override { return options_.capabilities; }
+  ScanResult Scan(const ScanRequest& request) override;
+
+  double now_s() const { return now_s_; }
+  void Wait(double seconds);
+  void AdvanceTo(double t_s);  // no-op when t_s <= now_s()
+  std::uint64_t scan_index() const { return scan_index_; }  // scans done so far
+
+  // The full camera image at the given dwell (quantized).
+  ScanRequest FullFrameRequest(double dwell_s) const;
+  // The camera that images a request's grid.
+  Camera RequestCamera(const ScanRequest& request) const;
+  // camera_from_model of every body at time t (drift included).
+  std::vector<BodyPose> GroundTruth(double t_s) const;
+  // Camera-frame drift offset at time t (metres, x and y).
+  Eigen::Vector2d DriftM(double t_s) const { return scene_.drift.OffsetM(t_s); }
+
+  const Scene& scene() const { return scene_; }
+  const SimulatedSemOptions& options() const { return options_; }
+  const SimulatedScanStats& last_stats() const { return stats_; }
+
+ private:
+  struct Workspace;
+
+  Scene scene_;
+  SimulatedSemOptions options_;
+  double now_s_ = 0;
+  std::uint64_t scan_index_ = 0;
+  SimulatedScanStats stats_;
+  std::vector<std::vector<Eigen::Vector3f>> model_normals_;     // per body, per triangle
+  std::vector<std::vector<Eigen::Vector3d>> model_corners_;     // bounding-box corners
+  Workspace* workspace_ = nullptr;  // render buffers reused between scans
+};
+
+// Tiles 16-bit frames (scaled to 8 bits by the joint 0.5 / 99.5 percentiles) into a grey RGB
+// contact sheet with `columns` columns and a 4-pixel dark gutter. Frames may differ in size.
+ImageRgb8 ContactSheet(const std::vector<ImageU16>& frames, int columns);
+
+}  // namespace semvis
