@@ -16,8 +16,9 @@ void Coefficients(double theta, double* a, double* b) {
     *a = 1.0 - t2 / 6.0;
     *b = theta / 2.0 - theta * t2 / 24.0;
   } else {
+    const double s = std::sin(0.5 * theta);  // 1 - cos = 2 sin^2(theta/2), no cancellation
     *a = std::sin(theta) / theta;
-    *b = (1.0 - std::cos(theta)) / theta;
+    *b = 2.0 * s * s / theta;
   }
 }
 

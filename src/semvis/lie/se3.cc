@@ -18,14 +18,17 @@ Eigen::Matrix3d LeftJacobianSO3(const Eigen::Vector3d& w) {
     b = 0.5 - theta2 / 24.0 + theta2 * theta2 / 720.0;
     c = 1.0 / 6.0 - theta2 / 120.0 + theta2 * theta2 / 5040.0;
   } else {
-    b = (1.0 - std::cos(theta)) / theta2;
+    const double s = std::sin(0.5 * theta);  // 1 - cos = 2 sin^2(theta/2), no cancellation
+    b = 2.0 * s * s / theta2;
     c = (theta - std::sin(theta)) / (theta2 * theta);
   }
   const Eigen::Matrix3d W = SO3::Hat(w);
   return Eigen::Matrix3d::Identity() + b * W + c * W * W;
 }
 
-// V(w)^-1 = I - W/2 + d W^2; stable up to theta = pi (sin -> 0 is paired with 1 - cos).
+// V(w)^-1 = I - W/2 + d W^2, d = (1 - (theta/2) cot(theta/2)) / theta^2. The half-angle
+// form matters: with theta sin / (2 (1 - cos)) the rounding of 1 - cos is amplified by
+// 1/theta^4 and Exp(Log(H)) lost 1e-10 in translation at theta ~ 1e-3.
 Eigen::Matrix3d LeftJacobianSO3Inverse(const Eigen::Vector3d& w) {
   const double theta2 = w.squaredNorm();
   const double theta = std::sqrt(theta2);
@@ -33,7 +36,8 @@ Eigen::Matrix3d LeftJacobianSO3Inverse(const Eigen::Vector3d& w) {
   if (theta < kSmallAngle) {
     d = 1.0 / 12.0 + theta2 / 720.0;
   } else {
-    d = (1.0 - theta * std::sin(theta) / (2.0 * (1.0 - std::cos(theta)))) / theta2;
+    const double half = 0.5 * theta;
+    d = (1.0 - half * std::cos(half) / std::sin(half)) / theta2;
   }
   const Eigen::Matrix3d W = SO3::Hat(w);
   return Eigen::Matrix3d::Identity() - 0.5 * W + d * W * W;

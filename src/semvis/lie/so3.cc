@@ -49,8 +49,10 @@ SO3 SO3::Exp(const Tangent& w) {
     a = 1.0 - theta2 / 6.0 + theta2 * theta2 / 120.0;
     b = 0.5 - theta2 / 24.0 + theta2 * theta2 / 720.0;
   } else {
+    // 1 - cos = 2 sin^2(theta/2) keeps full relative precision at small angles.
+    const double s = std::sin(0.5 * theta);
     a = std::sin(theta) / theta;
-    b = (1.0 - std::cos(theta)) / theta2;
+    b = 2.0 * s * s / theta2;
   }
   const Eigen::Matrix3d W = Hat(w);
   return SO3(Eigen::Matrix3d::Identity() + a * W + b * W * W, 0);
@@ -89,7 +91,8 @@ Eigen::Matrix3d SO3::RightJacobian(const Tangent& w) {
     b = 0.5 - theta2 / 24.0;
     c = 1.0 / 6.0 - theta2 / 120.0;
   } else {
-    b = (1.0 - std::cos(theta)) / theta2;
+    const double s = std::sin(0.5 * theta);
+    b = 2.0 * s * s / theta2;
     c = (theta - std::sin(theta)) / (theta2 * theta);
   }
   return Eigen::Matrix3d::Identity() - b * W + c * W * W;
@@ -103,7 +106,9 @@ Eigen::Matrix3d SO3::RightJacobianInverse(const Tangent& w) {
   if (theta < kSmallAngle) {
     d = 1.0 / 12.0 + theta2 / 720.0;
   } else {
-    d = 1.0 / theta2 - (1.0 + std::cos(theta)) / (2.0 * theta * std::sin(theta));
+    // (1 + cos) / sin = cot(theta/2): no 0/0 near pi, where sin and 1 + cos both vanish.
+    const double half = 0.5 * theta;
+    d = 1.0 / theta2 - std::cos(half) / (2.0 * theta * std::sin(half));
   }
   return Eigen::Matrix3d::Identity() + 0.5 * W + d * W * W;
 }
