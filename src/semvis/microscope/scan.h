@@ -73,6 +73,7 @@ struct ScanLine {
 
 struct ScanResult {
   ImageU16 image;               // whole virtual image; unscanned pixels 0
+  int bit_depth = 16;           // significant bits of `image` (8-bit replayed files: 8)
   ImageU8 mask;                 // 1 where scanned, else 0
   std::vector<ScanLine> lines;  // every line, in scan order
   double start_s = 0;           // request start (before the request overhead)
