@@ -1,0 +1,606 @@
+#include "semvis/render/raster.h"
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <type_traits>
+#include <variant>
+
+#include "semvis/core/check.h"
+
+namespace semvis {
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr int kSubpixelBits = 8;
+constexpr std::int64_t kSubpixel = std::int64_t{1} << kSubpixelBits;
+// Beyond these projected coordinates (pixels) the 64-bit edge functions could overflow
+// (factors < 2^30, products < 2^60), and beyond the second one even 128-bit ones could.
+constexpr double kInt64Range = static_cast<double>(1 << 21);
+constexpr double kInt128Range = 1125899906842624.0;  // 2^50
+
+using Int128 = __int128;
+
+// Both camera models as u = fu*x' + s*y' + u0, v = fv*y' + v0, with (x', y') = (x/z, y/z)
+// for perspective (eq. 3.8) and (x, y) for parallel (eq. 3.9, fu = fv = k).
+struct Intrinsics {
+  bool perspective = true;
+  double fu = 1, fv = 1, s = 0, u0 = 0, v0 = 0;
+  int width = 0, height = 0;
+  // Inverse map: x' = au*u + av*v + a0, y' = bv*v + b0.
+  double au = 0, av = 0, a0 = 0, bv = 0, b0 = 0;
+
+  Eigen::Vector2d Project(const Eigen::Vector3d& p) const {
+    if (perspective) {
+      const double inv_z = 1.0 / p.z();
+      const double x = p.x() * inv_z, y = p.y() * inv_z;
+      return {fu * x + s * y + u0, fv * y + v0};
+    }
+    return {fu * p.x() + s * p.y() + u0, fv * p.y() + v0};
+  }
+};
+
+Intrinsics GetIntrinsics(const Camera& camera) {
+  SEMVIS_CHECK(CheckCamera(camera), "Rasterize: invalid camera (focal length/k must be positive "
+                                    "and finite, image size positive)");
+  Intrinsics in;
+  std::visit(
+      [&](const auto& c) {
+        using T = std::decay_t<decltype(c)>;
+        if constexpr (std::is_same_v<T, PerspectiveCamera>) {
+          in.perspective = true;
+          in.fu = c.fu;
+          in.fv = c.fv;
+        } else {
+          in.perspective = false;
+          in.fu = c.k;
+          in.fv = c.k;
+        }
+        in.s = c.s;
+        in.u0 = c.u0;
+        in.v0 = c.v0;
+        in.width = c.width;
+        in.height = c.height;
+      },
+      camera);
+  in.bv = 1.0 / in.fv;
+  in.b0 = -in.v0 / in.fv;
+  in.au = 1.0 / in.fu;
+  in.av = -in.s / (in.fu * in.fv);
+  in.a0 = (-in.u0 + in.s * in.v0 / in.fv) / in.fu;
+  return in;
+}
+
+// The depth of a triangle's plane n . p = d at pixel (u, v), from the exact pixel ray:
+// perspective z = d / (n . (x', y', 1)) = num / (A u + B v + C); parallel
+// z = (d - nx x - ny y) / nz = A u + B v + C.
+struct DepthPlane {
+  double a = 0, b = 0, c = 0, num = 0;
+  double z_min = 0, z_max = 0;
+  bool perspective = true;
+};
+
+bool MakeDepthPlane(const Intrinsics& in, const Eigen::Vector3d& p0, const Eigen::Vector3d& p1,
+                    const Eigen::Vector3d& p2, DepthPlane* plane) {
+  const Eigen::Vector3d n = (p1 - p0).cross(p2 - p0);
+  const double d = n.dot(p0);
+  plane->perspective = in.perspective;
+  if (in.perspective) {
+    if (d == 0.0) return false;  // the plane contains the centre of projection: edge-on
+    plane->a = n.x() * in.au;
+    plane->b = n.x() * in.av + n.y() * in.bv;
+    plane->c = n.x() * in.a0 + n.y() * in.b0 + n.z();
+    plane->num = d;
+  } else {
+    if (n.z() == 0.0) return false;  // edge-on
+    const double inv_nz = 1.0 / n.z();
+    plane->a = -n.x() * in.au * inv_nz;
+    plane->b = -(n.x() * in.av + n.y() * in.bv) * inv_nz;
+    plane->c = (d - n.x() * in.a0 - n.y() * in.b0) * inv_nz;
+  }
+  return std::isfinite(plane->a) && std::isfinite(plane->b) && std::isfinite(plane->c);
+}
+
+std::int64_t FloorDiv(std::int64_t a, std::int64_t b) {
+  std::int64_t q = a / b;
+  if ((a % b != 0) && ((a < 0) != (b < 0))) --q;
+  return q;
+}
+std::int64_t CeilDiv(std::int64_t a, std::int64_t b) { return -FloorDiv(-a, b); }
+
+struct Scissor {
+  int row_begin = 0, row_end = 0, col_begin = 0, col_end = 0;
+};
+
+struct TriangleTarget {
+  int body_id = 0;
+  int triangle = 0;
+};
+
+// Scan-converts one triangle given in pixels (any orientation) into the buffers.
+template <typename EdgeT>
+void DrawTriangle(const Eigen::Vector2d& s0, const Eigen::Vector2d& s1, const Eigen::Vector2d& s2,
+                  const DepthPlane& plane, const Scissor& sc, const TriangleTarget& target,
+                  RenderBuffers* buffers, RasterStats* stats) {
+  const double scale = static_cast<double>(kSubpixel);
+  std::int64_t x[3] = {std::llround(s0.x() * scale), std::llround(s1.x() * scale),
+                       std::llround(s2.x() * scale)};
+  std::int64_t y[3] = {std::llround(s0.y() * scale), std::llround(s1.y() * scale),
+                       std::llround(s2.y() * scale)};
+  const EdgeT area = EdgeT(x[1] - x[0]) * EdgeT(y[2] - y[0]) - EdgeT(y[1] - y[0]) * EdgeT(x[2] - x[0]);
+  if (area == 0) return;
+  if (area < 0) {
+    std::swap(x[1], x[2]);
+    std::swap(y[1], y[2]);
+  }
+  const std::int64_t min_x = std::min({x[0], x[1], x[2]});
+  const std::int64_t max_x = std::max({x[0], x[1], x[2]});
+  const std::int64_t min_y = std::min({y[0], y[1], y[2]});
+  const std::int64_t max_y = std::max({y[0], y[1], y[2]});
+  const int px0 = static_cast<int>(std::max<std::int64_t>(sc.col_begin, CeilDiv(min_x, kSubpixel)));
+  const int px1 =
+      static_cast<int>(std::min<std::int64_t>(sc.col_end - 1, FloorDiv(max_x, kSubpixel)));
+  const int py0 = static_cast<int>(std::max<std::int64_t>(sc.row_begin, CeilDiv(min_y, kSubpixel)));
+  const int py1 =
+      static_cast<int>(std::min<std::int64_t>(sc.row_end - 1, FloorDiv(max_y, kSubpixel)));
+  if (px0 > px1 || py0 > py1) return;
+  ++stats->triangles_drawn;
+
+  // Edge i runs from vertex i to vertex i+1; E_i(P) = dx (Py - Ay) - dy (Px - Ax) > 0 inside.
+  // Top-left rule: a pixel centre exactly on an edge belongs to the triangle when the edge
+  // is a left edge (dy < 0 with v down) or a top edge (dy == 0, dx > 0); the opposite
+  // direction of a shared edge is then neither, so exactly one neighbour takes the pixel.
+  EdgeT row_e[3], step_x[3], step_y[3];
+  const std::int64_t start_x = static_cast<std::int64_t>(px0) * kSubpixel;
+  const std::int64_t start_y = static_cast<std::int64_t>(py0) * kSubpixel;
+  for (int i = 0; i < 3; ++i) {
+    const int j = (i + 1) % 3;
+    const std::int64_t dx = x[j] - x[i];
+    const std::int64_t dy = y[j] - y[i];
+    const bool top_left = dy < 0 || (dy == 0 && dx > 0);
+    row_e[i] = EdgeT(dx) * EdgeT(start_y - y[i]) - EdgeT(dy) * EdgeT(start_x - x[i]) +
+               (top_left ? 0 : -1);
+    step_x[i] = -EdgeT(dy) * kSubpixel;
+    step_y[i] = EdgeT(dx) * kSubpixel;
+  }
+
+  const std::int32_t body_id = target.body_id;
+  const std::int32_t triangle_id = target.triangle;
+  std::int64_t written = 0;
+  for (int py = py0; py <= py1; ++py) {
+    EdgeT e0 = row_e[0], e1 = row_e[1], e2 = row_e[2];
+    double* depth_row = buffers->depth.row(py);
+    std::int32_t* body_row = buffers->body_id.row(py);
+    std::int32_t* tri_row = buffers->triangle_id.row(py);
+    const double row_term = plane.b * py + plane.c;
+    for (int px = px0; px <= px1; ++px) {
+      if ((e0 | e1 | e2) >= 0) {
+        const double lin = plane.a * px + row_term;
+        double z = plane.perspective ? plane.num / lin : lin;
+        // Clamp guards the 1/512 px fringe that snapping can add; NaN fails the test below.
+        z = z < plane.z_min ? plane.z_min : (z > plane.z_max ? plane.z_max : z);
+        if (z < depth_row[px]) {
+          depth_row[px] = z;
+          body_row[px] = body_id;
+          tri_row[px] = triangle_id;
+          ++written;
+        }
+      }
+      e0 += step_x[0];
+      e1 += step_x[1];
+      e2 += step_x[2];
+    }
+    row_e[0] += step_y[0];
+    row_e[1] += step_y[1];
+    row_e[2] += step_y[2];
+  }
+  stats->pixels_written += written;
+}
+
+// Picks the integer width of the edge functions from the coordinate range.
+void DrawScreenTriangle(const Eigen::Vector2d& s0, const Eigen::Vector2d& s1,
+                        const Eigen::Vector2d& s2, const DepthPlane& plane, const Scissor& sc,
+                        const TriangleTarget& target, RenderBuffers* buffers, RasterStats* stats) {
+  const double extent = std::max({std::abs(s0.x()), std::abs(s0.y()), std::abs(s1.x()),
+                                  std::abs(s1.y()), std::abs(s2.x()), std::abs(s2.y())});
+  if (extent < kInt64Range) {
+    DrawTriangle<std::int64_t>(s0, s1, s2, plane, sc, target, buffers, stats);
+  } else if (extent < kInt128Range) {
+    DrawTriangle<Int128>(s0, s1, s2, plane, sc, target, buffers, stats);
+  } else {
+    ++stats->triangles_dropped;  // also catches NaN coordinates
+  }
+}
+
+bool OutsideScissor(const Eigen::Vector2d& s0, const Eigen::Vector2d& s1,
+                    const Eigen::Vector2d& s2, const Scissor& sc) {
+  // One pixel of margin covers the snapping; NaN compares false and is handled later.
+  const double max_u = std::max({s0.x(), s1.x(), s2.x()});
+  const double min_u = std::min({s0.x(), s1.x(), s2.x()});
+  const double max_v = std::max({s0.y(), s1.y(), s2.y()});
+  const double min_v = std::min({s0.y(), s1.y(), s2.y()});
+  return max_u < sc.col_begin - 1.0 || min_u > sc.col_end || max_v < sc.row_begin - 1.0 ||
+         min_v > sc.row_end;
+}
+
+}  // namespace
+
+void RenderBuffers::Resize(int width, int height) {
+  if (depth.width() == width && depth.height() == height && body_id.width() == width &&
+      body_id.height() == height && triangle_id.width() == width &&
+      triangle_id.height() == height) {
+    return;
+  }
+  depth.Resize(width, height, kInf);
+  body_id.Resize(width, height, -1);
+  triangle_id.Resize(width, height, -1);
+}
+
+void RenderBuffers::Clear(int row_begin, int row_end) {
+  SEMVIS_CHECK(0 <= row_begin && row_begin <= row_end && row_end <= height(),
+               "RenderBuffers::Clear: rows [" << row_begin << ", " << row_end
+                                              << ") outside an image of height " << height());
+  const std::size_t begin = static_cast<std::size_t>(row_begin) * width();
+  const std::size_t end = static_cast<std::size_t>(row_end) * width();
+  std::fill(depth.data() + begin, depth.data() + end, kInf);
+  std::fill(body_id.data() + begin, body_id.data() + end, -1);
+  std::fill(triangle_id.data() + begin, triangle_id.data() + end, -1);
+}
+
+bool RasterOptions::Check() const {
+  return row_begin >= 0 && row_end >= -1 && col_begin >= 0 && col_end >= -1 &&
+         std::isfinite(near_plane_m) && near_plane_m > 0.0;
+}
+
+RasterStats Rasterize(const Camera& camera, const std::vector<RenderBody>& bodies,
+                      const RasterOptions& options, RenderBuffers* buffers) {
+  SEMVIS_CHECK(buffers != nullptr, "Rasterize: buffers must not be null");
+  SEMVIS_CHECK(options.Check(), "Rasterize: invalid RasterOptions (rows "
+                                    << options.row_begin << ".." << options.row_end << ", cols "
+                                    << options.col_begin << ".." << options.col_end
+                                    << ", near_plane_m " << options.near_plane_m << ")");
+  const Intrinsics in = GetIntrinsics(camera);
+  Scissor sc;
+  sc.row_begin = options.row_begin;
+  sc.row_end = options.row_end < 0 ? in.height : options.row_end;
+  sc.col_begin = options.col_begin;
+  sc.col_end = options.col_end < 0 ? in.width : options.col_end;
+  SEMVIS_CHECK(sc.row_begin <= sc.row_end && sc.row_end <= in.height,
+               "Rasterize: rows [" << sc.row_begin << ", " << sc.row_end
+                                   << ") outside an image of height " << in.height);
+  SEMVIS_CHECK(sc.col_begin <= sc.col_end && sc.col_end <= in.width,
+               "Rasterize: columns [" << sc.col_begin << ", " << sc.col_end
+                                      << ") outside an image of width " << in.width);
+  buffers->Resize(in.width, in.height);
+  if (options.clear) {
+    if (sc.col_begin == 0 && sc.col_end == in.width) {
+      buffers->Clear(sc.row_begin, sc.row_end);
+    } else {
+      for (int v = sc.row_begin; v < sc.row_end; ++v) {
+        std::fill(buffers->depth.row(v) + sc.col_begin, buffers->depth.row(v) + sc.col_end, kInf);
+        std::fill(buffers->body_id.row(v) + sc.col_begin, buffers->body_id.row(v) + sc.col_end, -1);
+        std::fill(buffers->triangle_id.row(v) + sc.col_begin,
+                  buffers->triangle_id.row(v) + sc.col_end, -1);
+      }
+    }
+  }
+  RasterStats stats;
+  if (sc.row_begin == sc.row_end || sc.col_begin == sc.col_end) return stats;
+  const double near = options.near_plane_m;
+
+  std::vector<Eigen::Vector3d>& p_cam = buffers->scratch.p_in_camera;
+  std::vector<Eigen::Vector2d>& pix = buffers->scratch.pixel;
+  for (std::size_t b = 0; b < bodies.size(); ++b) {
+    const RenderBody& body = bodies[b];
+    SEMVIS_CHECK(body.mesh != nullptr, "Rasterize: bodies[" << b << "] has no mesh");
+    const TriangleMesh& mesh = *body.mesh;
+    const int num_vertices = static_cast<int>(mesh.vertices.size());
+    p_cam.resize(num_vertices);
+    pix.resize(num_vertices);
+    const Eigen::Matrix3d& r = body.camera_from_model.rotation();
+    const Eigen::Vector3d& t = body.camera_from_model.translation();
+    for (int i = 0; i < num_vertices; ++i) {
+      p_cam[i] = r * mesh.vertices[i] + t;
+      pix[i] = in.Project(p_cam[i]);  // garbage for z <= 0 (perspective), never used then
+    }
+    const int num_triangles = static_cast<int>(mesh.triangles.size());
+    stats.triangles += num_triangles;
+    for (int ti = 0; ti < num_triangles; ++ti) {
+      const Eigen::Vector3i& tri = mesh.triangles[ti];
+      const int i0 = tri[0], i1 = tri[1], i2 = tri[2];
+      SEMVIS_CHECK(static_cast<unsigned>(i0) < static_cast<unsigned>(num_vertices) &&
+                       static_cast<unsigned>(i1) < static_cast<unsigned>(num_vertices) &&
+                       static_cast<unsigned>(i2) < static_cast<unsigned>(num_vertices),
+                   "Rasterize: bodies[" << b << "] triangle " << ti << " indexes a vertex outside "
+                                        << num_vertices);
+      const Eigen::Vector3d& p0 = p_cam[i0];
+      const Eigen::Vector3d& p1 = p_cam[i1];
+      const Eigen::Vector3d& p2 = p_cam[i2];
+      const TriangleTarget target{body.id, ti};
+      const bool in0 = !in.perspective || p0.z() >= near;
+      const bool in1 = !in.perspective || p1.z() >= near;
+      const bool in2 = !in.perspective || p2.z() >= near;
+      if (in0 && in1 && in2) {
+        if (OutsideScissor(pix[i0], pix[i1], pix[i2], sc)) continue;
+        DepthPlane plane;
+        if (!MakeDepthPlane(in, p0, p1, p2, &plane)) continue;
+        plane.z_min = std::min({p0.z(), p1.z(), p2.z()});
+        plane.z_max = std::max({p0.z(), p1.z(), p2.z()});
+        DrawScreenTriangle(pix[i0], pix[i1], pix[i2], plane, sc, target, buffers, &stats);
+        continue;
+      }
+      if (!in0 && !in1 && !in2) continue;
+      // Sutherland-Hodgman against z >= near: a triangle becomes a triangle or a quad.
+      ++stats.triangles_clipped;
+      DepthPlane plane;
+      if (!MakeDepthPlane(in, p0, p1, p2, &plane)) continue;
+      const int idx[3] = {i0, i1, i2};
+      const bool inside[3] = {in0, in1, in2};
+      Eigen::Vector3d poly[4];
+      int n = 0;
+      for (int k = 0; k < 3; ++k) {
+        const int a = idx[k], c = idx[(k + 1) % 3];
+        const bool in_a = inside[k], in_c = inside[(k + 1) % 3];
+        if (in_a) poly[n++] = p_cam[a];
+        if (in_a != in_c) {
+          // Lower vertex index first, so both triangles on this edge get the same point.
+          const int lo = std::min(a, c), hi = std::max(a, c);
+          const Eigen::Vector3d& pl = p_cam[lo];
+          const Eigen::Vector3d& ph = p_cam[hi];
+          const double s = (near - pl.z()) / (ph.z() - pl.z());
+          Eigen::Vector3d q = pl + s * (ph - pl);
+          q.z() = near;
+          poly[n++] = q;
+        }
+      }
+      plane.z_min = near;
+      plane.z_max = std::max({p0.z(), p1.z(), p2.z()});
+      Eigen::Vector2d sp[4];
+      for (int k = 0; k < n; ++k) sp[k] = in.Project(poly[k]);
+      for (int k = 1; k + 1 < n; ++k) {
+        if (OutsideScissor(sp[0], sp[k], sp[k + 1], sc)) continue;
+        DrawScreenTriangle(sp[0], sp[k], sp[k + 1], plane, sc, target, buffers, &stats);
+      }
+    }
+  }
+  return stats;
+}
+
+namespace {
+
+int FindBody(const std::vector<RenderBody>& bodies, int id) {
+  for (std::size_t i = 0; i < bodies.size(); ++i) {
+    if (bodies[i].id == id) return static_cast<int>(i);
+  }
+  return -1;
+}
+
+// Triangle plane in the camera frame; false for a degenerate triangle or bad index.
+bool TrianglePlaneInCamera(const RenderBody& body, int triangle, Eigen::Vector3d* p0,
+                           Eigen::Vector3d* normal) {
+  if (body.mesh == nullptr || triangle < 0 ||
+      triangle >= static_cast<int>(body.mesh->triangles.size())) {
+    return false;
+  }
+  const TriangleMesh& mesh = *body.mesh;
+  const Eigen::Vector3i& tri = mesh.triangles[triangle];
+  const int nv = static_cast<int>(mesh.vertices.size());
+  for (int k = 0; k < 3; ++k) {
+    if (tri[k] < 0 || tri[k] >= nv) return false;
+  }
+  const Eigen::Vector3d& a = mesh.vertices[tri[0]];
+  const Eigen::Vector3d n_model = (mesh.vertices[tri[1]] - a).cross(mesh.vertices[tri[2]] - a);
+  const double len = n_model.norm();
+  if (!(len > 0.0)) return false;
+  *normal = body.camera_from_model.rotation() * (n_model / len);
+  *p0 = body.camera_from_model * a;
+  return true;
+}
+
+}  // namespace
+
+bool SurfaceAt(const Camera& camera, const std::vector<RenderBody>& bodies,
+               const RenderBuffers& buffers, int u, int v, SurfaceSample* sample) {
+  SEMVIS_CHECK(sample != nullptr, "SurfaceAt: sample must not be null");
+  SEMVIS_CHECK(buffers.body_id.Contains(u, v),
+               "SurfaceAt: pixel (" << u << ", " << v << ") outside the buffers");
+  const int id = buffers.body_id(u, v);
+  if (id < 0) return false;
+  const int index = FindBody(bodies, id);
+  if (index < 0) return false;
+  const int triangle = buffers.triangle_id(u, v);
+  Eigen::Vector3d p0, n;
+  if (!TrianglePlaneInCamera(bodies[index], triangle, &p0, &n)) return false;
+  const Ray ray = PixelRay(camera, Eigen::Vector2d(u, v));
+  const double denom = n.dot(ray.direction);
+  if (denom == 0.0) return false;
+  const double t = n.dot(p0 - ray.origin) / denom;
+  sample->p_in_camera = ray.origin + t * ray.direction;
+  sample->normal_in_camera = denom > 0.0 ? Eigen::Vector3d(-n) : n;
+  sample->body_index = index;
+  sample->body_id = id;
+  sample->triangle = triangle;
+  return true;
+}
+
+void RenderNormals(const Camera& camera, const std::vector<RenderBody>& bodies,
+                   const RenderBuffers& buffers, int row_begin, int row_end,
+                   Image<Eigen::Vector3f>* normals) {
+  SEMVIS_CHECK(normals != nullptr, "RenderNormals: normals must not be null");
+  SEMVIS_CHECK(0 <= row_begin && row_begin <= row_end && row_end <= buffers.height(),
+               "RenderNormals: rows [" << row_begin << ", " << row_end
+                                       << ") outside an image of height " << buffers.height());
+  const int width = buffers.width();
+  if (normals->width() != width || normals->height() != buffers.height()) {
+    normals->Resize(width, buffers.height(), Eigen::Vector3f::Zero());
+  }
+  const Intrinsics in = GetIntrinsics(camera);
+  // Consecutive pixels mostly share a triangle: cache its normal.
+  int last_id = -2, last_triangle = -2, last_index = -1;
+  Eigen::Vector3d last_normal = Eigen::Vector3d::Zero();
+  bool last_ok = false;
+  for (int v = row_begin; v < row_end; ++v) {
+    const std::int32_t* ids = buffers.body_id.row(v);
+    const std::int32_t* tris = buffers.triangle_id.row(v);
+    Eigen::Vector3f* out = normals->row(v);
+    for (int u = 0; u < width; ++u) {
+      if (ids[u] < 0) {
+        out[u].setZero();
+        continue;
+      }
+      if (ids[u] != last_id || tris[u] != last_triangle) {
+        if (ids[u] != last_id) last_index = FindBody(bodies, ids[u]);
+        last_id = ids[u];
+        last_triangle = tris[u];
+        Eigen::Vector3d p0;
+        last_ok = last_index >= 0 &&
+                  TrianglePlaneInCamera(bodies[last_index], last_triangle, &p0, &last_normal);
+      }
+      if (!last_ok) {
+        out[u].setZero();
+        continue;
+      }
+      // The viewing direction at this pixel: (x', y', 1) for perspective, +z for parallel.
+      double view_dot = last_normal.z();
+      if (in.perspective) {
+        const double yn = in.bv * v + in.b0;
+        const double xn = in.au * u + in.av * v + in.a0;
+        view_dot += last_normal.x() * xn + last_normal.y() * yn;
+      }
+      out[u] = (view_dot > 0.0 ? -last_normal : last_normal).cast<float>();
+    }
+  }
+}
+
+bool IsVisible(const Camera& camera, const RenderBuffers& buffers,
+               const Eigen::Vector3d& p_in_camera, double tolerance_m) {
+  SEMVIS_CHECK(tolerance_m >= 0.0, "IsVisible: tolerance_m must be >= 0, got " << tolerance_m);
+  const Eigen::Vector2d q = Project(camera, p_in_camera);
+  if (!std::isfinite(q.x()) || !std::isfinite(q.y())) return false;
+  const int width = buffers.width(), height = buffers.height();
+  if (!(q.x() >= -0.5 && q.x() < width - 0.5 && q.y() >= -0.5 && q.y() < height - 0.5)) {
+    return false;
+  }
+  const int u_lo = static_cast<int>(std::floor(q.x()));
+  const int v_lo = static_cast<int>(std::floor(q.y()));
+  const double z = p_in_camera.z();
+  // Depth gradient along one axis at (u, v), from neighbours on the same triangle (else the
+  // same body), central where both exist.
+  auto gradient = [&](int u, int v, int du, int dv) {
+    const int tri = buffers.triangle_id(u, v);
+    const int id = buffers.body_id(u, v);
+    const double d = buffers.depth(u, v);
+    double best[2] = {kInf, kInf};  // one-sided slopes: forward, backward
+    int level[2] = {0, 0};          // 2: same triangle, 1: same body
+    for (int side = 0; side < 2; ++side) {
+      const int sign = side == 0 ? 1 : -1;
+      const int un = u + sign * du, vn = v + sign * dv;
+      if (!buffers.body_id.Contains(un, vn) || buffers.body_id(un, vn) != id) continue;
+      level[side] = buffers.triangle_id(un, vn) == tri ? 2 : 1;
+      best[side] = sign * (buffers.depth(un, vn) - d);
+    }
+    const int top = std::max(level[0], level[1]);
+    if (top == 0) return 0.0;
+    if (level[0] == top && level[1] == top) return 0.5 * (best[0] + best[1]);
+    return level[0] == top ? best[0] : best[1];
+  };
+  for (int v = v_lo; v <= v_lo + 1; ++v) {
+    for (int u = u_lo; u <= u_lo + 1; ++u) {
+      if (!buffers.body_id.Contains(u, v)) continue;
+      if (buffers.body_id(u, v) < 0) return true;
+      const double predicted = buffers.depth(u, v) + gradient(u, v, 1, 0) * (q.x() - u) +
+                               gradient(u, v, 0, 1) * (q.y() - v);
+      if (z <= predicted + tolerance_m) return true;
+    }
+  }
+  return false;
+}
+
+bool OutlineOptions::Check() const {
+  return std::isfinite(max_distance_px) && max_distance_px > 0.0 && !std::isnan(depth_jump_m);
+}
+
+void OutlineDistance(const RenderBuffers& buffers, int row_begin, int row_end,
+                     const OutlineOptions& options, ImageF32* distance_px) {
+  SEMVIS_CHECK(distance_px != nullptr, "OutlineDistance: distance_px must not be null");
+  SEMVIS_CHECK(options.Check(), "OutlineDistance: invalid options (max_distance_px "
+                                    << options.max_distance_px << ")");
+  const int width = buffers.width(), height = buffers.height();
+  SEMVIS_CHECK(0 <= row_begin && row_begin <= row_end && row_end <= height,
+               "OutlineDistance: rows [" << row_begin << ", " << row_end
+                                         << ") outside an image of height " << height);
+  if (distance_px->width() != width || distance_px->height() != height) {
+    distance_px->Resize(width, height, static_cast<float>(options.max_distance_px));
+  }
+  if (row_begin == row_end || width == 0) return;
+  const double max_d = options.max_distance_px;
+  const int reach = static_cast<int>(std::ceil(max_d));
+  const int win_begin = std::max(0, row_begin - reach);
+  const int win_end = std::min(height, row_end + reach);
+  const int win_rows = win_end - win_begin;
+  const bool use_depth = options.depth_jump_m > 0.0;
+  auto differs = [&](int u, int v, int un, int vn) {
+    const int a = buffers.body_id(u, v), b = buffers.body_id(un, vn);
+    if (a != b) return true;
+    if (!use_depth || a < 0) return false;
+    return std::abs(buffers.depth(u, v) - buffers.depth(un, vn)) > options.depth_jump_m;
+  };
+  // Column pass: squared vertical distance to the nearest seed in the window, capped.
+  const double big = 4.0 * (max_d + 2.0) * (max_d + 2.0) + 4.0;
+  std::vector<double> g(static_cast<std::size_t>(win_rows) * width);
+  for (int u = 0; u < width; ++u) {
+    double dist = kInf;
+    for (int r = 0; r < win_rows; ++r) {
+      const int v = win_begin + r;
+      const bool seed = (u > 0 && differs(u, v, u - 1, v)) ||
+                        (u + 1 < width && differs(u, v, u + 1, v)) ||
+                        (v > 0 && differs(u, v, u, v - 1)) ||
+                        (v + 1 < height && differs(u, v, u, v + 1));
+      dist = seed ? 0.0 : dist + 1.0;
+      g[static_cast<std::size_t>(r) * width + u] = dist;
+    }
+    dist = kInf;
+    for (int r = win_rows - 1; r >= 0; --r) {
+      double& cell = g[static_cast<std::size_t>(r) * width + u];
+      dist = cell == 0.0 ? 0.0 : dist + 1.0;
+      cell = std::min(cell, dist);
+      cell = cell > max_d + 1.0 ? big : cell * cell;
+    }
+  }
+  // Row pass: lower envelope of parabolas (Felzenszwalb & Huttenlocher 2012).
+  std::vector<int> hull(width);
+  std::vector<double> bound(width + 1);
+  for (int v = row_begin; v < row_end; ++v) {
+    const double* f = g.data() + static_cast<std::size_t>(v - win_begin) * width;
+    float* out = distance_px->row(v);
+    int k = 0;
+    hull[0] = 0;
+    bound[0] = -kInf;
+    bound[1] = kInf;
+    for (int q = 1; q < width; ++q) {
+      // bound[0] = -inf stops the pop at k = 0 (f is finite, so s is finite).
+      double s;
+      while (true) {
+        const int p = hull[k];
+        s = ((f[q] + double(q) * q) - (f[p] + double(p) * p)) / (2.0 * (q - p));
+        if (s > bound[k]) break;
+        --k;
+      }
+      ++k;
+      hull[k] = q;
+      bound[k] = s;
+      bound[k + 1] = kInf;
+    }
+    k = 0;
+    for (int q = 0; q < width; ++q) {
+      while (bound[k + 1] < q) ++k;
+      const int p = hull[k];
+      const double d2 = double(q - p) * (q - p) + f[p];
+      out[q] = static_cast<float>(std::min(max_d, std::sqrt(d2)));
+    }
+  }
+}
+
+}  // namespace semvis
