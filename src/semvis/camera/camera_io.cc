@@ -67,9 +67,16 @@ Eigen::Vector3d Vector3(const json& object, const char* key, const std::string& 
 }
 
 json Parse(std::string_view text, std::string_view source) {
-  json value = json::parse(text, nullptr, /*allow_exceptions=*/false);
-  SEMVIS_CHECK(!value.is_discarded(), source << ": not valid JSON");
-  return value;
+  try {
+    return json::parse(text);
+  } catch (const json::exception& e) {  // parse_error, or out_of_range for 1e999
+    // Drop nlohmann's "[json.exception.parse_error.101] " tag, keep line and column.
+    const std::string what = e.what();
+    const auto tag_end = what.find("] ");
+    SEMVIS_CHECK(false, source << ": not valid JSON: "
+                               << (tag_end == std::string::npos ? what : what.substr(tag_end + 2)));
+  }
+  return json();  // not reached
 }
 
 }  // namespace
