@@ -483,39 +483,33 @@ bool IsVisible(const Camera& camera, const RenderBuffers& buffers,
   if (!(q.x() >= -0.5 && q.x() < width - 0.5 && q.y() >= -0.5 && q.y() < height - 0.5)) {
     return false;
   }
-  const int u_lo = static_cast<int>(std::floor(q.x()));
-  const int v_lo = static_cast<int>(std::floor(q.y()));
-  const double z = p_in_camera.z();
+  // Nearest pixel centre (q is inside the image, so it is too).
+  const int u = std::clamp(static_cast<int>(std::lround(q.x())), 0, width - 1);
+  const int v = std::clamp(static_cast<int>(std::lround(q.y())), 0, height - 1);
+  if (buffers.body_id(u, v) < 0) return true;
   // Depth gradient along one axis at (u, v), from neighbours on the same triangle (else the
-  // same body), central where both exist.
-  auto gradient = [&](int u, int v, int du, int dv) {
+  // same body), central where both sides qualify.
+  auto gradient = [&](int du, int dv) {
     const int tri = buffers.triangle_id(u, v);
     const int id = buffers.body_id(u, v);
     const double d = buffers.depth(u, v);
-    double best[2] = {kInf, kInf};  // one-sided slopes: forward, backward
-    int level[2] = {0, 0};          // 2: same triangle, 1: same body
+    double slope[2] = {0.0, 0.0};  // forward, backward
+    int level[2] = {0, 0};         // 2: same triangle, 1: same body, 0: neither
     for (int side = 0; side < 2; ++side) {
       const int sign = side == 0 ? 1 : -1;
       const int un = u + sign * du, vn = v + sign * dv;
       if (!buffers.body_id.Contains(un, vn) || buffers.body_id(un, vn) != id) continue;
       level[side] = buffers.triangle_id(un, vn) == tri ? 2 : 1;
-      best[side] = sign * (buffers.depth(un, vn) - d);
+      slope[side] = sign * (buffers.depth(un, vn) - d);
     }
     const int top = std::max(level[0], level[1]);
     if (top == 0) return 0.0;
-    if (level[0] == top && level[1] == top) return 0.5 * (best[0] + best[1]);
-    return level[0] == top ? best[0] : best[1];
+    if (level[0] == top && level[1] == top) return 0.5 * (slope[0] + slope[1]);
+    return level[0] == top ? slope[0] : slope[1];
   };
-  for (int v = v_lo; v <= v_lo + 1; ++v) {
-    for (int u = u_lo; u <= u_lo + 1; ++u) {
-      if (!buffers.body_id.Contains(u, v)) continue;
-      if (buffers.body_id(u, v) < 0) return true;
-      const double predicted = buffers.depth(u, v) + gradient(u, v, 1, 0) * (q.x() - u) +
-                               gradient(u, v, 0, 1) * (q.y() - v);
-      if (z <= predicted + tolerance_m) return true;
-    }
-  }
-  return false;
+  const double predicted =
+      buffers.depth(u, v) + gradient(1, 0) * (q.x() - u) + gradient(0, 1) * (q.y() - v);
+  return p_in_camera.z() <= predicted + tolerance_m;
 }
 
 bool OutlineOptions::Check() const {

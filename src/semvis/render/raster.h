@@ -115,13 +115,14 @@ void RenderNormals(const Camera& camera, const std::vector<RenderBody>& bodies,
                    const RenderBuffers& buffers, int row_begin, int row_end,
                    Image<Eigen::Vector3f>* normals);
 
-// Visibility of a point against the depth buffer. The point projects to q; for each of the
-// (up to) four pixel centres c around q, the surface depth at q is predicted from c as
-// depth(c) + g(c) . (q - c), with g the depth gradient at c estimated from neighbours on the
-// same triangle (else the same body; else 0). The point is visible when p.z is within
-// tolerance_m in front of or behind the prediction of at least one of them, or in front of
-// it, or one of them is background. False when q is outside the image or (perspective)
-// z <= 0. Meant for points on the model's own surface (edge samples of the tracker).
+// Visibility of a point against the depth buffer: the point projects to q, c is the pixel
+// centre nearest to q; visible when c is background or p.z <= depth(c) + g . (q - c) +
+// tolerance_m, with g the depth gradient per pixel at c from its neighbours on the same
+// triangle (else the same body; else 0), so a point on a steep face is compared with the
+// face's depth at q, not at c. False when q is outside the image or (perspective) z <= 0.
+// Agrees with the exact ray cast (IsVisibleRayCast) except where an outline passes between
+// q and c (within half a pixel); O(1), no allocation. Meant for points on the models' own
+// surfaces (the tracker's edge samples); tolerance_m absorbs rounding, not geometry.
 bool IsVisible(const Camera& camera, const RenderBuffers& buffers,
                const Eigen::Vector3d& p_in_camera, double tolerance_m);
 
