@@ -535,40 +535,67 @@ void OutlineDistance(const RenderBuffers& buffers, int row_begin, int row_end,
   const int win_end = std::min(height, row_end + reach);
   const int win_rows = win_end - win_begin;
   const bool use_depth = options.depth_jump_m > 0.0;
-  auto differs = [&](int u, int v, int un, int vn) {
-    const int a = buffers.body_id(u, v), b = buffers.body_id(un, vn);
-    if (a != b) return true;
-    if (!use_depth || a < 0) return false;
-    return std::abs(buffers.depth(u, v) - buffers.depth(un, vn)) > options.depth_jump_m;
-  };
-  // Column pass: squared vertical distance to the nearest seed in the window, capped.
+  const double jump = options.depth_jump_m;
+  // Seeds, row by row (row-major, so the passes below stream through memory).
+  std::vector<std::uint8_t> seed(static_cast<std::size_t>(win_rows) * width);
+  for (int r = 0; r < win_rows; ++r) {
+    const int v = win_begin + r;
+    const std::int32_t* id = buffers.body_id.row(v);
+    const std::int32_t* up = v > 0 ? buffers.body_id.row(v - 1) : nullptr;
+    const std::int32_t* down = v + 1 < height ? buffers.body_id.row(v + 1) : nullptr;
+    std::uint8_t* out = seed.data() + static_cast<std::size_t>(r) * width;
+    for (int u = 0; u < width; ++u) {
+      const std::int32_t c = id[u];
+      out[u] = (u > 0 && id[u - 1] != c) || (u + 1 < width && id[u + 1] != c) ||
+               (up && up[u] != c) || (down && down[u] != c);
+    }
+    if (!use_depth) continue;
+    const double* d = buffers.depth.row(v);
+    const double* d_up = v > 0 ? buffers.depth.row(v - 1) : nullptr;
+    const double* d_down = v + 1 < height ? buffers.depth.row(v + 1) : nullptr;
+    for (int u = 0; u < width; ++u) {
+      const std::int32_t c = id[u];
+      if (c < 0 || out[u]) continue;  // background, or already a seed (all ids equal here)
+      out[u] = (u > 0 && std::abs(d[u - 1] - d[u]) > jump) ||
+               (u + 1 < width && std::abs(d[u + 1] - d[u]) > jump) ||
+               (d_up && std::abs(d_up[u] - d[u]) > jump) ||
+               (d_down && std::abs(d_down[u] - d[u]) > jump);
+    }
+  }
+  // Column pass: vertical distance to the nearest seed in the window (capped), by a
+  // downward and an upward sweep over whole rows; then squared, with `big` beyond reach.
+  const double cap = max_d + 1.0;
   const double big = 4.0 * (max_d + 2.0) * (max_d + 2.0) + 4.0;
   std::vector<double> g(static_cast<std::size_t>(win_rows) * width);
-  for (int u = 0; u < width; ++u) {
-    double dist = kInf;
-    for (int r = 0; r < win_rows; ++r) {
-      const int v = win_begin + r;
-      const bool seed = (u > 0 && differs(u, v, u - 1, v)) ||
-                        (u + 1 < width && differs(u, v, u + 1, v)) ||
-                        (v > 0 && differs(u, v, u, v - 1)) ||
-                        (v + 1 < height && differs(u, v, u, v + 1));
-      dist = seed ? 0.0 : dist + 1.0;
-      g[static_cast<std::size_t>(r) * width + u] = dist;
+  for (int r = 0; r < win_rows; ++r) {
+    const std::uint8_t* sd = seed.data() + static_cast<std::size_t>(r) * width;
+    double* row = g.data() + static_cast<std::size_t>(r) * width;
+    const double* prev = r > 0 ? row - width : nullptr;
+    for (int u = 0; u < width; ++u) {
+      row[u] = sd[u] ? 0.0 : (prev ? std::min(prev[u] + 1.0, cap) : cap);
     }
-    dist = kInf;
-    for (int r = win_rows - 1; r >= 0; --r) {
-      double& cell = g[static_cast<std::size_t>(r) * width + u];
-      dist = cell == 0.0 ? 0.0 : dist + 1.0;
-      cell = std::min(cell, dist);
-      cell = cell > max_d + 1.0 ? big : cell * cell;
-    }
+  }
+  for (int r = win_rows - 2; r >= 0; --r) {
+    double* row = g.data() + static_cast<std::size_t>(r) * width;
+    const double* next = row + width;
+    for (int u = 0; u < width; ++u) row[u] = std::min(row[u], next[u] + 1.0);
   }
   // Row pass: lower envelope of parabolas (Felzenszwalb & Huttenlocher 2012).
   std::vector<int> hull(width);
   std::vector<double> bound(width + 1);
+  std::vector<double> f(width);
   for (int v = row_begin; v < row_end; ++v) {
-    const double* f = g.data() + static_cast<std::size_t>(v - win_begin) * width;
+    const double* col = g.data() + static_cast<std::size_t>(v - win_begin) * width;
     float* out = distance_px->row(v);
+    bool any = false;
+    for (int u = 0; u < width; ++u) {
+      f[u] = col[u] >= cap ? big : col[u] * col[u];
+      any |= col[u] < cap;
+    }
+    if (!any) {
+      std::fill(out, out + width, static_cast<float>(max_d));
+      continue;
+    }
     int k = 0;
     hull[0] = 0;
     bound[0] = -kInf;
