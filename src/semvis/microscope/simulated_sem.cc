@@ -239,7 +239,7 @@ ScanResult SimulatedSem::Scan(const ScanRequest& request) {
       for (int u = c0; u < c1; ++u) {
         const Ray ray = PixelRay(camera, Eigen::Vector2d(u, v));
         double substrate_depth = kInf;
-        Eigen::Vector3d p_substrate;
+        Eigen::Vector3d p_substrate = Eigen::Vector3d::Zero();
         if (substrate.enabled) {
           const double denom = substrate_normal.dot(ray.direction);
           if (std::abs(denom) > 1e-12) {
@@ -327,7 +327,7 @@ ScanResult SimulatedSem::Scan(const ScanRequest& request) {
         double y;
         if (shift != 0) {
           const double x = std::clamp(u - shift, static_cast<double>(c0), static_cast<double>(c1 - 1));
-          const int x0 = std::min(static_cast<int>(std::floor(x)), c1 - 2 < c0 ? c0 : c1 - 2);
+          const int x0 = static_cast<int>(std::floor(x));
           const double f = x - x0;
           y = x0 + 1 < c1 ? (1 - f) * yield_row[x0] + f * yield_row[x0 + 1] : yield_row[x0];
         } else {
