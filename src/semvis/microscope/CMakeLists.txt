@@ -8,3 +8,8 @@ semvis_add_test(MODULE microscope NAME scan SRCS scan_test.cc timing_test.cc DEP
 semvis_add_test(MODULE microscope NAME sem_files SRCS sem_metadata_test.cc sem_tiff_test.cc
   DEPS semvis::microscope TIFF::TIFF nlohmann_json::nlohmann_json)
 semvis_add_test(MODULE microscope NAME replay SRCS replay_test.cc DEPS semvis::microscope)
+
+semvis_add_test(MODULE microscope NAME simulated_sem
+  SRCS trajectory_test.cc contrast_test.cc simulated_sem_test.cc
+  DEPS semvis::microscope ${OpenCV_LIBS})
+target_include_directories(test_microscope_simulated_sem SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
