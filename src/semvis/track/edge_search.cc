@@ -1,0 +1,75 @@
+#include "semvis/track/edge_search.h"
+
+#include <cmath>
+
+namespace semvis {
+
+bool EdgeSearchOptions::Check() const {
+  return half_length_px >= 1 && half_length_px <= kMaxHalfLength && std::isfinite(threshold) &&
+         threshold >= 0.0 && multiple_edge_ratio > 0.0 && multiple_edge_ratio <= 1.0;
+}
+
+EdgeObservation SearchAlongNormal(const ImageView<float>& image, const Eigen::Vector2d& pixel,
+                                  const Eigen::Vector2d& normal, const EdgeSearchOptions& options) {
+  EdgeObservation out;
+  const int L = options.half_length_px;
+  const double umax = image.width() - 1.0;
+  const double vmax = image.height() - 1.0;
+  // Both ends of the line inside the image means every sample is (the line is straight).
+  const Eigen::Vector2d first = pixel - (L + 1) * normal;
+  const Eigen::Vector2d last = pixel + (L + 1) * normal;
+  if (image.width() < 2 || image.height() < 2 || !(first.x() >= 0 && first.x() <= umax) ||
+      !(first.y() >= 0 && first.y() <= vmax) || !(last.x() >= 0 && last.x() <= umax) ||
+      !(last.y() >= 0 && last.y() <= vmax)) {
+    return out;
+  }
+  float samples[2 * EdgeSearchOptions::kMaxHalfLength + 3];
+  float gradient[2 * EdgeSearchOptions::kMaxHalfLength + 1];
+  const int n = 2 * L + 3;
+  for (int i = 0; i < n; ++i) {
+    const Eigen::Vector2d q = first + i * normal;
+    samples[i] = Bilinear(image, q.x(), q.y());
+  }
+  // gradient[j] is at offset k = j - L; the [-1 0 1] kernel spans samples j and j + 2.
+  int best = -1;
+  float best_strength = 0.0f;
+  const int m = 2 * L + 1;
+  for (int j = 0; j < m; ++j) {
+    gradient[j] = std::abs(samples[j + 2] - samples[j]);
+    if (gradient[j] > best_strength) {
+      best_strength = gradient[j];
+      best = j;
+    }
+  }
+  if (best < 0 || best_strength <= options.threshold) return out;
+
+  const float level =
+      std::max(static_cast<float>(options.threshold),
+               static_cast<float>(options.multiple_edge_ratio) * best_strength);
+  int chosen = best;
+  int nearest_offset = m;
+  for (int j = 0; j < m; ++j) {
+    const float g = gradient[j];
+    const bool peak = (j == 0 || g >= gradient[j - 1]) && (j == m - 1 || g > gradient[j + 1]);
+    if (!peak || g < level) continue;
+    ++out.edge_count;
+    const int offset = std::abs(j - L);
+    if (options.selection == EdgeSelection::kNearestAboveThreshold && offset < nearest_offset) {
+      nearest_offset = offset;
+      chosen = j;
+    }
+  }
+  double sub = 0.0;
+  if (chosen > 0 && chosen < m - 1) {
+    const double a = gradient[chosen - 1], b = gradient[chosen], c = gradient[chosen + 1];
+    const double denom = a - 2.0 * b + c;
+    if (denom < 0.0) sub = 0.5 * (a - c) / denom;
+  }
+  out.distance_px = (chosen - L) + sub;
+  out.strength = gradient[chosen];
+  out.found = true;
+  if (out.edge_count == 0) out.edge_count = 1;
+  return out;
+}
+
+}  // namespace semvis

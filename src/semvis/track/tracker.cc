@@ -1,0 +1,341 @@
+#include "semvis/track/tracker.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "semvis/core/check.h"
+#include "semvis/track/pose_solver.h"
+
+namespace semvis {
+namespace {
+
+constexpr double kCountsToUnit = 1.0 / 65535.0;
+
+SE3 Embed(const SE2& q, double z) {
+  const double c = std::cos(q.angle()), s = std::sin(q.angle());
+  Eigen::Matrix3d r;
+  r << c, -s, 0, s, c, 0, 0, 0, 1;
+  return SE3(SO3::FromMatrix(r), Eigen::Vector3d(q.translation().x(), q.translation().y(), z));
+}
+
+double Median(std::vector<double>* values) {
+  if (values->empty()) return 0.0;
+  auto mid = values->begin() + values->size() / 2;
+  std::nth_element(values->begin(), mid, values->end());
+  return *mid;
+}
+
+}  // namespace
+
+const char* TrackStatusName(TrackStatus status) {
+  return status == TrackStatus::kOk ? "ok" : "lost";
+}
+
+bool LossOptions::Check() const {
+  return min_samples >= 1 && found_strength_ratio > 0 && found_strength_ratio < 1 &&
+         min_found_fraction >= 0 && min_found_fraction < 1 && collapse_ratio > 0 &&
+         collapse_ratio < 1 && max_rms_px > 0 && rms_jump_ratio > 1 && max_motion_px > 0;
+}
+
+bool TrackerOptions::Check() const {
+  return max_iterations >= 1 && min_iterations >= 1 && min_iterations <= max_iterations &&
+         convergence_px > 0 && std::isfinite(smoothing_sigma_px) && smoothing_sigma_px >= 0 &&
+         smoothing_sigma_px <= 10 && search.Check() && weights.Check() && sampling.Check() &&
+         edge_classes.Check() && loss.Check();
+}
+
+bool TrackResult::AllOk() const {
+  return std::all_of(bodies.begin(), bodies.end(),
+                     [](const BodyTrackResult& b) { return b.status == TrackStatus::kOk; });
+}
+
+Tracker::Tracker(const Camera& camera, std::vector<EdgeModel> models,
+                 std::vector<SE3> initial_camera_from_model, const TrackerOptions& options)
+    : camera_(camera), options_(options), models_(std::move(models)),
+      poses_(std::move(initial_camera_from_model)) {
+  SEMVIS_CHECK(CheckCamera(camera_), "invalid camera");
+  SEMVIS_CHECK(options_.Check(), "invalid tracker options");
+  SEMVIS_CHECK(!models_.empty(), "no model to track");
+  SEMVIS_CHECK(models_.size() == poses_.size(),
+               models_.size() << " models but " << poses_.size() << " initial poses");
+  SEMVIS_CHECK(!options_.se2 || IsParallel(camera_),
+               "SE(2) tracking needs a parallel camera (sec. 4.5)");
+  state_.resize(models_.size());
+  for (std::size_t b = 0; b < models_.size(); ++b) {
+    const SE3& h = poses_[b];
+    SEMVIS_CHECK(h.matrix().allFinite(), "initial pose of body " << b << " is not finite");
+    BodyState& s = state_[b];
+    s.last_good = h;
+    if (options_.se2) {
+      s.planar = SE2(std::atan2(h.rotation()(1, 0), h.rotation()(0, 0)), h.translation().head<2>());
+      s.plane_z = h.translation().z();
+      s.tilt = Embed(s.planar, s.plane_z).Inverse() * h;
+    }
+  }
+  // Fix the per-body spacing for the target count, then insist that every body is in view.
+  spacing_.assign(models_.size(), options_.sampling.spacing_px);
+  const int passes = options_.sampling.target_samples_per_body > 0 ? 3 : 1;
+  for (int pass = 0; pass < passes; ++pass) {
+    SampleVisibleEdges(camera_, models_, poses_, options_.sampling, &spacing_, &samples_);
+  }
+  std::vector<int> count(models_.size(), 0);
+  for (const EdgeSample& s : samples_) ++count[s.body];
+  for (std::size_t b = 0; b < models_.size(); ++b) {
+    SEMVIS_CHECK(count[b] > 0, "body " << b
+                                       << ": the model does not project into the image at its "
+                                          "initial pose (no visible edge samples)");
+  }
+  const double sigma = options_.smoothing_sigma_px;
+  const int radius = static_cast<int>(std::ceil(3.0 * sigma));
+  kernel_.assign(2 * radius + 1, 0.0f);
+  double sum = 0.0;
+  for (int i = -radius; i <= radius; ++i) {
+    const double w = sigma > 0 ? std::exp(-0.5 * i * i / (sigma * sigma)) : 1.0;
+    kernel_[i + radius] = static_cast<float>(w);
+    sum += w;
+  }
+  for (float& k : kernel_) k = static_cast<float>(k / sum);
+}
+
+void Tracker::ResetPose(int body, const SE3& camera_from_model) {
+  SEMVIS_CHECK(body >= 0 && body < static_cast<int>(models_.size()), "no body " << body);
+  SEMVIS_CHECK(camera_from_model.matrix().allFinite(), "pose is not finite");
+  poses_[body] = camera_from_model;
+  BodyState& s = state_[body];
+  s.last_good = camera_from_model;
+  if (options_.se2) {
+    const SE3 plane = camera_from_model * s.tilt.Inverse();
+    s.planar = SE2(std::atan2(plane.rotation()(1, 0), plane.rotation()(0, 0)),
+                   plane.translation().head<2>());
+  }
+}
+
+void Tracker::Smooth(const ImageView<std::uint16_t>& image) {
+  const int w = image.width(), h = image.height();
+  smoothed_.Resize(w, h);
+  scratch_image_.Resize(w, h);
+  const int radius = static_cast<int>(kernel_.size() / 2);
+  const float* k = kernel_.data() + radius;
+  // Separable Gaussian with clamped borders; horizontal pass into scratch, vertical into output.
+  for (int v = 0; v < h; ++v) {
+    const std::uint16_t* in = image.row(v);
+    float* out = scratch_image_.row(v);
+    for (int u = 0; u < w; ++u) {
+      float acc = 0.0f;
+      for (int i = -radius; i <= radius; ++i) {
+        const int uu = std::clamp(u + i, 0, w - 1);
+        acc += k[i] * static_cast<float>(in[uu]);
+      }
+      out[u] = acc * static_cast<float>(kCountsToUnit);
+    }
+  }
+  for (int v = 0; v < h; ++v) {
+    float* out = smoothed_.row(v);
+    std::fill(out, out + w, 0.0f);
+    for (int i = -radius; i <= radius; ++i) {
+      const float* in = scratch_image_.row(std::clamp(v + i, 0, h - 1));
+      const float ki = k[i];
+      for (int u = 0; u < w; ++u) out[u] += ki * in[u];
+    }
+  }
+}
+
+SE3 Tracker::PoseFromPlanar(int body) const {
+  const BodyState& s = state_[body];
+  return Embed(s.planar, s.plane_z) * s.tilt;
+}
+
+Eigen::Vector2d Tracker::ProjectCentre(int body, const SE3& pose) const {
+  return Project(camera_, pose * models_[body].centre_in_model);
+}
+
+// One Gauss-Newton step for every body; returns the largest predicted sample motion (px).
+double Tracker::Iterate(BodyTrackResult* results, bool last) {
+  SampleVisibleEdges(camera_, models_, poses_, options_.sampling, &spacing_, &samples_);
+  const std::size_t n = samples_.size();
+  observations_.resize(n);
+  weights_.assign(n, 0.0);
+  rows_.resize(n);
+  const ImageView<float> image = smoothed_.view();
+  for (std::size_t i = 0; i < n; ++i) {
+    const EdgeSample& s = samples_[i];
+    observations_[i] = SearchAlongNormal(image, s.pixel, s.normal, options_.search);
+    Eigen::Matrix<double, 1, 6> row = Eigen::Matrix<double, 1, 6>::Zero();
+    if (options_.se2) {
+      const BodyState& st = state_[s.body];
+      const Eigen::Vector3d y = st.tilt * s.p_in_model;
+      Eigen::Matrix<double, 2, 3> j = Eigen::Matrix<double, 2, 3>::Zero();
+      ProjectPlanar(std::get<ParallelCamera>(camera_), st.planar, y.head<2>(), &j);
+      row.head<3>() = s.normal.transpose() * j;
+    } else {
+      Eigen::Matrix<double, 2, 6> j = Eigen::Matrix<double, 2, 6>::Zero();
+      ProjectModelPoint(camera_, poses_[s.body], s.p_in_model, &j);
+      row = s.normal.transpose() * j;  // eq. 4.9
+    }
+    rows_[i] = row;
+  }
+
+  double max_motion_px = 0.0;
+  // Samples are grouped by body (SampleVisibleEdges emits them body by body).
+  std::size_t begin = 0;
+  for (int b = 0; b < static_cast<int>(models_.size()); ++b) {
+    std::size_t end = begin;
+    while (end < n && samples_[end].body == b) ++end;
+    BodyTrackResult& r = results[b];
+    r.samples = static_cast<int>(end - begin);
+    const std::span<const EdgeObservation> obs(observations_.data() + begin, end - begin);
+    const std::span<double> w(weights_.data() + begin, end - begin);
+    const WeightStats stats = ComputeWeights(obs, options_.weights, w, &weight_scratch_);
+    r.used = stats.used;
+    ++r.iterations;
+    if (stats.used == 0) {
+      begin = end;
+      continue;
+    }
+    const int dof = options_.se2 ? 3 : 6;
+    NormalEquations<6> ne6;
+    NormalEquations<3> ne3;
+    for (std::size_t i = begin; i < end; ++i) {
+      if (weights_[i] <= 0) continue;
+      if (dof == 3) {
+        ne3.Add(rows_[i].head<3>(), observations_[i].distance_px, weights_[i]);
+      } else {
+        ne6.Add(rows_[i], observations_[i].distance_px, weights_[i]);
+      }
+    }
+    SolveSummary summary;
+    Eigen::Matrix<double, 6, 1> alpha = Eigen::Matrix<double, 6, 1>::Zero();
+    bool solved = false;
+    Eigen::MatrixXd inv;
+    int m = 0;
+    if (dof == 3) {
+      Eigen::Vector3d a3;
+      solved = Solve<3>(ne3, &a3, &summary);
+      if (solved) alpha.head<3>() = a3;
+      if (last) inv = PseudoInverse<3>(ne3.jtwj);
+      m = ne3.rows;
+    } else if (options_.optical_axis_constraint || IsParallel(camera_)) {
+      // Eq. 4.22: alpha = N beta with N spanning the null space of c Ad(H).
+      const Eigen::Matrix<double, 1, 6> c = poses_[b].Adjoint().row(2);
+      Eigen::JacobiSVD<Eigen::Matrix<double, 1, 6>> svd(c, Eigen::ComputeFullV);
+      const Eigen::Matrix<double, 6, 5> null = svd.matrixV().rightCols<5>();
+      NormalEquations<5> ne5;
+      ne5.jtwj = null.transpose() * ne6.jtwj * null;
+      ne5.jtwd = null.transpose() * ne6.jtwd;
+      ne5.dtwd = ne6.dtwd;
+      ne5.weight_sum = ne6.weight_sum;
+      ne5.rows = ne6.rows;
+      Eigen::Matrix<double, 5, 1> beta;
+      solved = Solve<5>(ne5, &beta, &summary);
+      if (solved) alpha = null * beta;
+      if (last) inv = null * PseudoInverse<5>(ne5.jtwj) * null.transpose();
+      m = ne6.rows;
+    } else {
+      solved = Solve<6>(ne6, &alpha, &summary);
+      if (last) inv = PseudoInverse<6>(ne6.jtwj);
+      m = ne6.rows;
+    }
+    if (solved) {
+      if (dof == 3) {
+        state_[b].planar = state_[b].planar * SE2::Exp(alpha.head<3>());
+        poses_[b] = PoseFromPlanar(b);
+      } else {
+        poses_[b] = poses_[b] * SE3::Exp(alpha);  // eq. 4.12
+      }
+      for (std::size_t i = begin; i < end; ++i) {
+        max_motion_px = std::max(max_motion_px, std::abs(rows_[i].dot(alpha)));
+      }
+    }
+    r.rms_px = std::sqrt(summary.weighted_residual_variance);
+    if (last && solved) {
+      // sigma^2 (J^T W J)^-1 with sigma^2 = r^T W r / (m - p), the weights' scale cancels.
+      const double rtwr = summary.weighted_residual_variance * (dof == 3 ? ne3.weight_sum : ne6.weight_sum);
+      const int free = dof == 6 && (options_.optical_axis_constraint || IsParallel(camera_)) ? 5 : dof;
+      const double sigma2 = m > free ? rtwr / (m - free) : 0.0;
+      r.covariance = sigma2 * inv;
+    }
+    begin = end;
+  }
+  return max_motion_px;
+}
+
+void Tracker::Finish(std::vector<BodyTrackResult>* results) {
+  std::vector<double> strengths;
+  std::size_t begin = 0;
+  for (int b = 0; b < static_cast<int>(models_.size()); ++b) {
+    std::size_t end = begin;
+    while (end < samples_.size() && samples_[end].body == b) ++end;
+    BodyTrackResult& r = (*results)[b];
+    BodyState& s = state_[b];
+    strengths.clear();
+    for (std::size_t i = begin; i < end; ++i) {
+      if (weights_[i] > 0) strengths.push_back(observations_[i].strength);
+    }
+    const double frame_strength = Median(&strengths);
+    const double reference = s.good_frames > 0 ? s.reference_strength : frame_strength;
+    int found = 0;
+    for (std::size_t i = begin; i < end; ++i) {
+      if (observations_[i].found &&
+          observations_[i].strength >= options_.loss.found_strength_ratio * reference) {
+        ++found;
+      }
+    }
+    r.found_fraction = r.samples > 0 ? static_cast<double>(found) / r.samples : 0.0;
+    const double motion_px =
+        (ProjectCentre(b, poses_[b]) - ProjectCentre(b, s.last_good)).norm();
+
+    const LossOptions& loss = options_.loss;
+    const bool history = s.good_frames >= 3;
+    char reason[160] = "";
+    if (r.samples < loss.min_samples) {
+      std::snprintf(reason, sizeof(reason), "only %d visible edge samples (left the field of view?)", r.samples);
+    } else if (r.found_fraction < loss.min_found_fraction ||
+               (history && r.found_fraction < loss.collapse_ratio * s.recent_found_fraction)) {
+      std::snprintf(reason, sizeof(reason), "only %.0f%% of samples found an edge (occluded?)",
+                    100.0 * r.found_fraction);
+    } else if (r.rms_px > loss.max_rms_px ||
+               (history && r.rms_px > 1.0 && r.rms_px > loss.rms_jump_ratio * s.recent_rms_px)) {
+      std::snprintf(reason, sizeof(reason), "residual RMS jumped to %.2f px", r.rms_px);
+    } else if (!poses_[b].matrix().allFinite() || motion_px > loss.max_motion_px) {
+      std::snprintf(reason, sizeof(reason), "implausible motion of %.1f px between images", motion_px);
+    }
+    if (reason[0] != '\0') {
+      r.status = TrackStatus::kLost;
+      r.reason = reason;
+      ResetPose(b, s.last_good);
+    } else {
+      r.status = TrackStatus::kOk;
+      s.last_good = poses_[b];
+      const double a = s.good_frames == 0 ? 1.0 : 0.3;  // exponential memory of good frames
+      s.reference_strength = (1 - a) * s.reference_strength + a * frame_strength;
+      s.recent_found_fraction = (1 - a) * s.recent_found_fraction + a * r.found_fraction;
+      s.recent_rms_px = (1 - a) * s.recent_rms_px + a * r.rms_px;
+      ++s.good_frames;
+    }
+    r.camera_from_model = poses_[b];
+    begin = end;
+  }
+}
+
+TrackResult Tracker::Track(const ImageView<std::uint16_t>& image) {
+  SEMVIS_CHECK(!image.empty(), "empty image");
+  SEMVIS_CHECK(image.width() == Width(camera_) && image.height() == Height(camera_),
+               "image is " << image.width() << "x" << image.height() << " but the camera is "
+                           << Width(camera_) << "x" << Height(camera_));
+  Smooth(image);
+  TrackResult result;
+  result.bodies.resize(models_.size());
+  for (int it = 0; it < options_.max_iterations; ++it) {
+    const bool last = it + 1 == options_.max_iterations;
+    const double motion = Iterate(result.bodies.data(), last);
+    if (!last && it + 1 >= options_.min_iterations && motion < options_.convergence_px) {
+      // Converged: one more pass at the final pose gives the residuals and covariance there.
+      Iterate(result.bodies.data(), true);
+      break;
+    }
+  }
+  Finish(&result.bodies);
+  return result;
+}
+
+}  // namespace semvis

@@ -1,0 +1,140 @@
+// Model-based rigid-body edge tracker in SE(3) and SE(2) (thesis ch. 4, Fig. 4.1, 4.4).
+//
+// Per image: smooth lightly; then iterate: sample visible model edges at the current pose
+// (visible_edges.h), search each sample's normal for the image edge (edge_search.h), weight
+// the rows (weights.h, sec. 4.3.1), solve the weighted least squares J alpha = d (eq. 4.9-4.13)
+// for each body, and update H <- H * Exp(alpha) (eq. 4.12). SE(2) mode (sec. 4.5) needs the
+// parallel camera and moves bodies in the camera's x-y plane: the pose is
+// Embed(q) * tilt, with q in SE(2) updated by eq. 4.31-4.36 and `tilt` fixed from the initial pose.
+//
+// After the iterations each body gets a covariance sigma^2 (J^T W J)^-1 (sigma^2 the weighted
+// residual variance, px^2), the residual RMS and a status. Loss detection (sec. 6.3 names its
+// absence as the main gap): a body is `lost` when too few of its samples find a clear edge
+// (left the field, occluded), its residuals jump, or its pose moves implausibly; the tracker
+// then keeps the last good pose, says so in the result, and tries again from it next image.
+//
+// Steady state allocates nothing per iteration: all buffers live in the tracker.
+#pragma once
+
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+#include "semvis/camera/camera.h"
+#include "semvis/core/image.h"
+#include "semvis/lie/se2.h"
+#include "semvis/lie/se3.h"
+#include "semvis/track/edge_search.h"
+#include "semvis/track/visible_edges.h"
+#include "semvis/track/weights.h"
+
+namespace semvis {
+
+enum class TrackStatus { kOk, kLost };
+const char* TrackStatusName(TrackStatus status);
+
+struct LossOptions {
+  int min_samples = 12;              // fewer visible samples: lost (left the field)
+  // A sample "finds" its edge when the strength reaches this fraction of the body's reference
+  // strength (the median of its recent good frames). Below `min_found_fraction` of found
+  // samples, or below `collapse_ratio` of the recent fraction: lost.
+  double found_strength_ratio = 0.5;
+  double min_found_fraction = 0.3;
+  double collapse_ratio = 0.5;
+  double max_rms_px = 4.0;           // residual RMS above this: lost
+  double rms_jump_ratio = 4.0;       // or above this times the recent RMS (and > 1 px)
+  double max_motion_px = 40.0;       // projected motion of the body centre between images
+  bool Check() const;
+};
+
+struct TrackerOptions {
+  bool se2 = false;                  // SE(2) with a parallel camera (sec. 4.5)
+  // SE(3) only: forbid motion along the optical axis in the camera frame, c Ad(H) alpha = 0
+  // with c = [0 0 1 0 0 0] (sec. 4.4.2, eq. 4.18-4.22). Under parallel projection that
+  // motion is unobservable, so the constraint is always applied there; with a perspective
+  // camera it is weakly observable and the thesis applied it for its best figures (Table 4.2).
+  bool optical_axis_constraint = true;
+  int max_iterations = 10;           // per image
+  int min_iterations = 1;
+  double convergence_px = 0.02;      // stop when the update moves no sample further than this
+  double smoothing_sigma_px = 1.0;   // Gaussian pre-smoothing ("lightly smoothed image")
+  EdgeSearchOptions search;
+  WeightOptions weights;
+  SamplingOptions sampling;
+  EdgeClassOptions edge_classes;
+  LossOptions loss;
+  bool Check() const;
+};
+
+struct BodyTrackResult {
+  SE3 camera_from_model;
+  Eigen::MatrixXd covariance;  // 6x6 [v w] (SE3) or 3x3 [v1 v2 w] (SE2), body frame
+  int samples = 0;             // searched
+  int used = 0;                // weight > 0 in the last iteration
+  double found_fraction = 0.0;
+  double rms_px = 0.0;         // weighted RMS of the normal residuals after the update
+  int iterations = 0;
+  TrackStatus status = TrackStatus::kOk;
+  std::string reason;          // why lost; empty when ok
+};
+
+struct TrackResult {
+  std::vector<BodyTrackResult> bodies;
+  bool AllOk() const;
+};
+
+class Tracker {
+ public:
+  // `initial_camera_from_model[i]` poses `models[i]` at the first image. Throws
+  // InvalidArgument for invalid options or camera, SE(2) without a parallel camera, a
+  // non-finite pose, or a model that does not project into the image at its initial pose.
+  Tracker(const Camera& camera, std::vector<EdgeModel> models,
+          std::vector<SE3> initial_camera_from_model, const TrackerOptions& options);
+
+  // Tracks one image (16-bit counts, the camera's size). Throws InvalidArgument for an empty
+  // image or one whose size differs from the camera's.
+  TrackResult Track(const ImageView<std::uint16_t>& image);
+
+  const std::vector<SE3>& poses() const { return poses_; }
+  const std::vector<EdgeSample>& last_samples() const { return samples_; }
+  const std::vector<double>& last_weights() const { return weights_; }
+  const std::vector<EdgeModel>& models() const { return models_; }
+  const Camera& camera() const { return camera_; }
+  // Re-initialises a body (e.g. after a loss, from another localiser).
+  void ResetPose(int body, const SE3& camera_from_model);
+
+ private:
+  struct BodyState {
+    SE3 last_good;
+    SE2 planar;               // SE(2) mode
+    SE3 tilt;                 // SE(2) mode: fixed plane_from_model
+    double plane_z = 0.0;     // SE(2) mode: depth of the plane origin
+    double reference_strength = 0.0;
+    double recent_found_fraction = 0.0;
+    double recent_rms_px = 0.0;
+    int good_frames = 0;
+  };
+
+  void Smooth(const ImageView<std::uint16_t>& image);
+  double Iterate(BodyTrackResult* results, bool last);
+  void Finish(std::vector<BodyTrackResult>* results);
+  SE3 PoseFromPlanar(int body) const;
+  Eigen::Vector2d ProjectCentre(int body, const SE3& pose) const;
+
+  Camera camera_;
+  TrackerOptions options_;
+  std::vector<EdgeModel> models_;
+  std::vector<SE3> poses_;
+  std::vector<BodyState> state_;
+
+  ImageF32 smoothed_, scratch_image_;
+  std::vector<float> kernel_;
+  std::vector<EdgeSample> samples_;
+  std::vector<EdgeObservation> observations_;
+  std::vector<double> weights_;
+  std::vector<double> weight_scratch_;
+  std::vector<double> spacing_;
+  std::vector<Eigen::Matrix<double, 1, 6>> rows_;
+};
+
+}  // namespace semvis
