@@ -7,5 +7,6 @@ namespace semvis::apps {
 int RunCamera(int argc, char** argv);
 int RunScanTime(int argc, char** argv);
 int RunInfo(int argc, char** argv);
+int RunSimulate(int argc, char** argv);
 
 }  // namespace semvis::apps

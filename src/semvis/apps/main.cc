@@ -21,6 +21,7 @@ constexpr Command kCommands[] = {
     {"camera", semvis::apps::RunCamera, "SEM camera for a magnification and working distance"},
     {"scan-time", semvis::apps::RunScanTime, "scan duration and frame rate (Table 4.1)"},
     {"info", semvis::apps::RunInfo, "image size and SEM metadata of an image file, as JSON"},
+    {"simulate", semvis::apps::RunSimulate, "render a scenario with the simulated SEM: TIFF frames, ground truth"},
 };
 
 // Library errors read "semvis/<module>/<file>.cc:<line>: <message>"; users get the message.
