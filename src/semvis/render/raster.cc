@@ -119,16 +119,30 @@ struct TriangleTarget {
   int triangle = 0;
 };
 
-// Scan-converts one triangle given in pixels (any orientation) into the buffers.
+using Snapped = internal::RasterScratch::Snapped;
+
+Snapped Snap(const Eigen::Vector2d& pixel) {
+  Snapped s;
+  const double extent = std::max(std::abs(pixel.x()), std::abs(pixel.y()));
+  if (!(extent < kInt128Range)) {
+    s.range = 2;  // also catches NaN
+    return s;
+  }
+  s.range = extent < kInt64Range ? 0 : 1;
+  const double scale = static_cast<double>(kSubpixel);
+  s.x = std::llround(pixel.x() * scale);
+  s.y = std::llround(pixel.y() * scale);
+  return s;
+}
+
+// Scan-converts one triangle, vertices snapped to 1/256 px (any orientation), into the
+// buffers.
 template <typename EdgeT>
-void DrawTriangle(const Eigen::Vector2d& s0, const Eigen::Vector2d& s1, const Eigen::Vector2d& s2,
+void DrawTriangle(const Snapped& s0, const Snapped& s1, const Snapped& s2,
                   const DepthPlane& plane, const Scissor& sc, const TriangleTarget& target,
                   RenderBuffers* buffers, RasterStats* stats) {
-  const double scale = static_cast<double>(kSubpixel);
-  std::int64_t x[3] = {std::llround(s0.x() * scale), std::llround(s1.x() * scale),
-                       std::llround(s2.x() * scale)};
-  std::int64_t y[3] = {std::llround(s0.y() * scale), std::llround(s1.y() * scale),
-                       std::llround(s2.y() * scale)};
+  std::int64_t x[3] = {s0.x, s1.x, s2.x};
+  std::int64_t y[3] = {s0.y, s1.y, s2.y};
   const EdgeT area = EdgeT(x[1] - x[0]) * EdgeT(y[2] - y[0]) - EdgeT(y[1] - y[0]) * EdgeT(x[2] - x[0]);
   if (area == 0) return;
   if (area < 0) {
@@ -169,48 +183,61 @@ void DrawTriangle(const Eigen::Vector2d& s0, const Eigen::Vector2d& s1, const Ei
   const std::int32_t body_id = target.body_id;
   const std::int32_t triangle_id = target.triangle;
   std::int64_t written = 0;
+  const EdgeT last = px1 - px0;
   for (int py = py0; py <= py1; ++py) {
-    EdgeT e0 = row_e[0], e1 = row_e[1], e2 = row_e[2];
-    double* depth_row = buffers->depth.row(py);
-    std::int32_t* body_row = buffers->body_id.row(py);
-    std::int32_t* tri_row = buffers->triangle_id.row(py);
-    const double row_term = plane.b * py + plane.c;
-    for (int px = px0; px <= px1; ++px) {
-      if ((e0 | e1 | e2) >= 0) {
-        const double lin = plane.a * px + row_term;
-        double z = plane.perspective ? plane.num / lin : lin;
-        // Clamp guards the 1/512 px fringe that snapping can add; NaN fails the test below.
-        z = z < plane.z_min ? plane.z_min : (z > plane.z_max ? plane.z_max : z);
-        if (z < depth_row[px]) {
-          depth_row[px] = z;
-          body_row[px] = body_id;
-          tri_row[px] = triangle_id;
-          ++written;
+    // The covered pixels of a row are one exact span: edge i needs e_i + k * step_x_i >= 0
+    // for the k-th pixel, a bound on k from one integer division.
+    EdgeT k_lo = 0, k_hi = last;
+    for (int i = 0; i < 3 && k_lo <= k_hi; ++i) {
+      const EdgeT e = row_e[i], sx = step_x[i];
+      if (sx > 0) {
+        if (e < 0) k_lo = std::max(k_lo, (-e + sx - 1) / sx);
+      } else if (sx < 0) {
+        if (e < 0) {
+          k_hi = -1;
+        } else {
+          k_hi = std::min(k_hi, e / -sx);
         }
+      } else if (e < 0) {
+        k_hi = -1;
       }
-      e0 += step_x[0];
-      e1 += step_x[1];
-      e2 += step_x[2];
     }
     row_e[0] += step_y[0];
     row_e[1] += step_y[1];
     row_e[2] += step_y[2];
+    if (k_lo > k_hi) continue;
+    double* depth_row = buffers->depth.row(py);
+    std::int32_t* body_row = buffers->body_id.row(py);
+    std::int32_t* tri_row = buffers->triangle_id.row(py);
+    const double row_term = plane.b * py + plane.c;
+    const int x_end = px0 + static_cast<int>(k_hi);
+    for (int px = px0 + static_cast<int>(k_lo); px <= x_end; ++px) {
+      const double lin = plane.a * px + row_term;
+      double z = plane.perspective ? plane.num / lin : lin;
+      // Clamp guards the 1/512 px fringe that snapping can add; NaN fails the test below.
+      z = z < plane.z_min ? plane.z_min : (z > plane.z_max ? plane.z_max : z);
+      if (z < depth_row[px]) {
+        depth_row[px] = z;
+        body_row[px] = body_id;
+        tri_row[px] = triangle_id;
+        ++written;
+      }
+    }
   }
   stats->pixels_written += written;
 }
 
 // Picks the integer width of the edge functions from the coordinate range.
-void DrawScreenTriangle(const Eigen::Vector2d& s0, const Eigen::Vector2d& s1,
-                        const Eigen::Vector2d& s2, const DepthPlane& plane, const Scissor& sc,
-                        const TriangleTarget& target, RenderBuffers* buffers, RasterStats* stats) {
-  const double extent = std::max({std::abs(s0.x()), std::abs(s0.y()), std::abs(s1.x()),
-                                  std::abs(s1.y()), std::abs(s2.x()), std::abs(s2.y())});
-  if (extent < kInt64Range) {
+void DrawSnappedTriangle(const Snapped& s0, const Snapped& s1, const Snapped& s2,
+                         const DepthPlane& plane, const Scissor& sc, const TriangleTarget& target,
+                         RenderBuffers* buffers, RasterStats* stats) {
+  const int range = std::max({s0.range, s1.range, s2.range});
+  if (range == 0) {
     DrawTriangle<std::int64_t>(s0, s1, s2, plane, sc, target, buffers, stats);
-  } else if (extent < kInt128Range) {
+  } else if (range == 1) {
     DrawTriangle<Int128>(s0, s1, s2, plane, sc, target, buffers, stats);
   } else {
-    ++stats->triangles_dropped;  // also catches NaN coordinates
+    ++stats->triangles_dropped;
   }
 }
 
@@ -299,11 +326,14 @@ RasterStats Rasterize(const Camera& camera, const std::vector<RenderBody>& bodie
     const int num_vertices = static_cast<int>(mesh.vertices.size());
     p_cam.resize(num_vertices);
     pix.resize(num_vertices);
+    std::vector<Snapped>& snapped = buffers->scratch.snapped;
+    snapped.resize(num_vertices);
     const Eigen::Matrix3d& r = body.camera_from_model.rotation();
     const Eigen::Vector3d& t = body.camera_from_model.translation();
     for (int i = 0; i < num_vertices; ++i) {
       p_cam[i] = r * mesh.vertices[i] + t;
       pix[i] = in.Project(p_cam[i]);  // garbage for z <= 0 (perspective), never used then
+      snapped[i] = Snap(pix[i]);
     }
     const int num_triangles = static_cast<int>(mesh.triangles.size());
     stats.triangles += num_triangles;
@@ -328,7 +358,8 @@ RasterStats Rasterize(const Camera& camera, const std::vector<RenderBody>& bodie
         if (!MakeDepthPlane(in, p0, p1, p2, &plane)) continue;
         plane.z_min = std::min({p0.z(), p1.z(), p2.z()});
         plane.z_max = std::max({p0.z(), p1.z(), p2.z()});
-        DrawScreenTriangle(pix[i0], pix[i1], pix[i2], plane, sc, target, buffers, &stats);
+        DrawSnappedTriangle(snapped[i0], snapped[i1], snapped[i2], plane, sc, target, buffers,
+                            &stats);
         continue;
       }
       if (!in0 && !in1 && !in2) continue;
@@ -358,10 +389,15 @@ RasterStats Rasterize(const Camera& camera, const std::vector<RenderBody>& bodie
       plane.z_min = near;
       plane.z_max = std::max({p0.z(), p1.z(), p2.z()});
       Eigen::Vector2d sp[4];
-      for (int k = 0; k < n; ++k) sp[k] = in.Project(poly[k]);
+      Snapped snap[4];
+      for (int k = 0; k < n; ++k) {
+        // The unclipped vertices reuse their snapped values, so neighbours agree exactly.
+        sp[k] = in.Project(poly[k]);
+        snap[k] = Snap(sp[k]);
+      }
       for (int k = 1; k + 1 < n; ++k) {
         if (OutsideScissor(sp[0], sp[k], sp[k + 1], sc)) continue;
-        DrawScreenTriangle(sp[0], sp[k], sp[k + 1], plane, sc, target, buffers, &stats);
+        DrawSnappedTriangle(snap[0], snap[k], snap[k + 1], plane, sc, target, buffers, &stats);
       }
     }
   }

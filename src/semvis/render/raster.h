@@ -48,8 +48,13 @@ struct RenderBody {
 namespace internal {
 // Per-vertex scratch reused between frames (grows, never shrinks).
 struct RasterScratch {
+  struct Snapped {
+    std::int64_t x = 0, y = 0;  // pixel * 256, rounded
+    int range = 0;  // 0: fits 64-bit edge functions, 1: needs 128-bit, 2: too far (or NaN)
+  };
   std::vector<Eigen::Vector3d> p_in_camera;
   std::vector<Eigen::Vector2d> pixel;
+  std::vector<Snapped> snapped;
 };
 }  // namespace internal
 
