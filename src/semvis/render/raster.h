@@ -8,7 +8,7 @@
 //
 // Rasterization rules (exact, no tolerance):
 // - Vertices are snapped to 1/256 pixel and edge functions are evaluated in integers
-//   (64-bit, or 128-bit for projected coordinates beyond +-2^22 px), with the top-left fill
+//   (64-bit, or 128-bit for projected coordinates beyond +-2^21 px), with the top-left fill
 //   rule: two triangles sharing an edge cover each pixel centre on it exactly once, and a
 //   closed surface leaves no gaps. Triangles reaching beyond +-2^50 px are dropped (counted).
 // - Depth is not interpolated from the snapped vertices but evaluated from the triangle's
@@ -16,13 +16,14 @@
 //   perspective model (eq. 3.8), z is affine for the parallel model (eq. 3.9), so the depth
 //   buffer holds the exact ray-plane depth (to rounding), clamped to the triangle's z range.
 // - Faces are double-sided (no back-face culling): CAD models are often open surfaces.
-// - Perspective near plane: triangles entirely at z <= near_plane_m are skipped; triangles
+// - Perspective near plane: triangles entirely at z < near_plane_m are skipped; triangles
 //   crossing it are clipped against z = near_plane_m (the clip points are computed from the
 //   edge's endpoints in vertex-index order, so neighbours agree bit for bit). The parallel
 //   model has no near plane: every triangle is drawn, whatever its z.
 // - Scissor: only pixels in rows [row_begin, row_end) and columns [col_begin, col_end) are
 //   read or written, so a caller can render bands of rows with different poses (scan-time
-//   motion of the simulated SEM) or regions of interest at a cost proportional to their area.
+//   motion of the simulated SEM) or regions of interest. Pixel work is proportional to the
+//   scissor's area; each call still transforms every vertex and bounds-tests every triangle.
 // No heap allocation per pixel or per triangle; per-vertex scratch lives in RenderBuffers.
 #pragma once
 
