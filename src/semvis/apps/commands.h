@@ -7,6 +7,10 @@ namespace semvis::apps {
 int RunCamera(int argc, char** argv);
 int RunScanTime(int argc, char** argv);
 int RunInfo(int argc, char** argv);
+int RunModel(int argc, char** argv);
+int RunMeshInfo(int argc, char** argv);
 int RunSimulate(int argc, char** argv);
+int RunTrack(int argc, char** argv);
+int RunPlot(int argc, char** argv);
 
 }  // namespace semvis::apps

@@ -21,6 +21,10 @@ constexpr Command kCommands[] = {
     {"camera", semvis::apps::RunCamera, "SEM camera for a magnification and working distance"},
     {"scan-time", semvis::apps::RunScanTime, "scan duration and frame rate (Table 4.1)"},
     {"info", semvis::apps::RunInfo, "image size and SEM metadata of an image file, as JSON"},
+    {"model", semvis::apps::RunModel, "write a CAD model (gripper, probe, pollen, from-mask, ...) as STL"},
+    {"track", semvis::apps::RunTrack, "track rigid bodies through SEM images (model-based edges)"},
+    {"plot", semvis::apps::RunPlot, "plot tracked poses against frame number (PNG)"},
+    {"mesh-info", semvis::apps::RunMeshInfo, "triangles, edge classes, bounding box of an STL model, as JSON"},
     {"simulate", semvis::apps::RunSimulate, "render a scenario with the simulated SEM: TIFF frames, ground truth"},
 };
 
