@@ -46,15 +46,15 @@ int RunScanTime(int argc, char** argv) {
   SEMVIS_CHECK(std::isfinite(flyback_us) && flyback_us >= 0 && std::isfinite(settle_us) &&
                    settle_us >= 0 && std::isfinite(overhead_us) && overhead_us >= 0,
                "--flyback-us, --settle-us and --overhead-us must be non-negative");
-  const double dwell_s = dwell_ns * 1e-9;
+  const double dwell_s = dwell_ns / 1e9;
   SEMVIS_CHECK(std::isfinite(dwell_s) && dwell_s >= caps.min_dwell_s * (1 - 1e-9) &&
                    dwell_s <= caps.max_dwell_s * (1 + 1e-9),
                "--dwell-ns " << dwell_ns << " is outside the scan controller's range "
                              << caps.min_dwell_s * 1e9 << " .. " << caps.max_dwell_s * 1e9
                              << " ns");
-  caps.line_flyback_s = flyback_us * 1e-6;
-  caps.region_settle_s = settle_us * 1e-6;
-  caps.request_overhead_s = overhead_us * 1e-6;
+  caps.line_flyback_s = flyback_us / 1e6;
+  caps.region_settle_s = settle_us / 1e6;
+  caps.request_overhead_s = overhead_us / 1e6;
 
   ScanRequest request;
   request.image_width = width;

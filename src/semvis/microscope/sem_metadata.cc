@@ -63,25 +63,37 @@ std::string NormalizeUnit(std::string_view unit) {
   return out;
 }
 
-std::optional<double> UnitFactor(const std::string& unit, Quantity quantity) {
+// value_si = value * multiply / divide; powers of ten below one are divisions, so that
+// "6.2 mm" gives the double nearest 0.0062 (6.2 * 1e-3 would not).
+struct Scale {
+  double multiply = 1;
+  double divide = 1;
+};
+
+std::optional<Scale> UnitScale(const std::string& unit, Quantity quantity) {
   struct Entry {
     const char* unit;
-    double factor;
+    Scale scale;
   };
   static const std::vector<Entry> kLength = {
-      {"m", 1}, {"mm", 1e-3}, {"um", 1e-6}, {"nm", 1e-9}, {"pm", 1e-12}};
-  static const std::vector<Entry> kTime = {{"s", 1},      {"sec", 1},   {"secs", 1},
-                                           {"Secs", 1},   {"ms", 1e-3}, {"us", 1e-6},
-                                           {"ns", 1e-9},  {"min", 60},  {"mins", 60},
-                                           {"Mins", 60}};
-  static const std::vector<Entry> kAngle = {
-      {"rad", 1}, {"mrad", 1e-3}, {"urad", 1e-6}, {"deg", std::numbers::pi / 180}};
-  static const std::vector<Entry> kEnergy = {
-      {"V", 1}, {"kV", 1e3}, {"KV", 1e3}, {"eV", 1}, {"keV", 1e3}, {"MV", 1e6}};
-  static const std::vector<Entry> kCurrent = {
-      {"A", 1}, {"mA", 1e-3}, {"uA", 1e-6}, {"nA", 1e-9}, {"pA", 1e-12}, {"fA", 1e-15}};
+      {"m", {}}, {"mm", {1, 1e3}}, {"um", {1, 1e6}}, {"nm", {1, 1e9}}, {"pm", {1, 1e12}}};
+  static const std::vector<Entry> kTime = {
+      {"s", {}},           {"sec", {}},         {"secs", {}},     {"Secs", {}},
+      {"ms", {1, 1e3}},    {"us", {1, 1e6}},    {"ns", {1, 1e9}}, {"min", {60, 1}},
+      {"mins", {60, 1}},   {"Mins", {60, 1}}};
+  static const std::vector<Entry> kAngle = {{"rad", {}},
+                                            {"mrad", {1, 1e3}},
+                                            {"urad", {1, 1e6}},
+                                            {"deg", {std::numbers::pi, 180}}};
+  static const std::vector<Entry> kEnergy = {{"V", {}},          {"eV", {}},
+                                             {"kV", {1e3, 1}},   {"KV", {1e3, 1}},
+                                             {"keV", {1e3, 1}},  {"MV", {1e6, 1}}};
+  static const std::vector<Entry> kCurrent = {{"A", {}},           {"mA", {1, 1e3}},
+                                              {"uA", {1, 1e6}},    {"nA", {1, 1e9}},
+                                              {"pA", {1, 1e12}},   {"fA", {1, 1e15}}};
   static const std::vector<Entry> kMagnification = {
-      {"X", 1}, {"x", 1}, {"KX", 1e3}, {"kX", 1e3}, {"Kx", 1e3}, {"kx", 1e3}, {"MX", 1e6}};
+      {"X", {}},          {"x", {}},          {"KX", {1e3, 1}}, {"kX", {1e3, 1}},
+      {"Kx", {1e3, 1}},   {"kx", {1e3, 1}},   {"MX", {1e6, 1}}};
   const std::vector<Entry>* table = nullptr;
   switch (quantity) {
     case Quantity::kLength: table = &kLength; break;
@@ -92,9 +104,9 @@ std::optional<double> UnitFactor(const std::string& unit, Quantity quantity) {
     case Quantity::kMagnification: table = &kMagnification; break;
   }
   // A bare number is SI (FEI writes plain SI values); for angles that means radians.
-  if (unit.empty()) return 1.0;
+  if (unit.empty()) return Scale{};
   for (const Entry& e : *table) {
-    if (unit == e.unit) return e.factor;
+    if (unit == e.unit) return e.scale;
   }
   return std::nullopt;
 }
@@ -126,9 +138,9 @@ std::optional<double> ParseQuantity(std::string_view text, Quantity quantity) {
   if (ec != std::errc() || !std::isfinite(value)) return std::nullopt;
   const std::string unit =
       NormalizeUnit(ToUtf8(Trim(std::string_view(end, text.data() + text.size() - end))));
-  const std::optional<double> factor = UnitFactor(unit, quantity);
-  if (!factor) return std::nullopt;
-  return value * *factor;
+  const std::optional<Scale> scale = UnitScale(unit, quantity);
+  if (!scale) return std::nullopt;
+  return value * scale->multiply / scale->divide;
 }
 
 }  // namespace internal
