@@ -34,8 +34,7 @@ bool ContrastOptions::Check() const {
 }
 
 double TiltYield(double delta0, double cos_theta, const ContrastOptions& options) {
-  const double c = std::max(std::abs(cos_theta), std::cos(options.max_tilt_rad));
-  return options.tilt_exponent == 1.0 ? delta0 / c : delta0 / std::pow(c, options.tilt_exponent);
+  return TiltYield(delta0, cos_theta, std::cos(options.max_tilt_rad), options.tilt_exponent);
 }
 
 double EdgeFactor(double distance_px, const ContrastOptions& options) {
@@ -87,8 +86,12 @@ double PixelRng::Uniform() {
 }
 
 double PixelRng::Normal() {
-  const double r = std::sqrt(-2.0 * std::log(Uniform()));
-  return r * std::cos(2.0 * kPi * Uniform());
+  // Marsaglia's polar method: no trigonometry.
+  for (;;) {
+    const double x = 2.0 * Uniform() - 1.0, y = 2.0 * Uniform() - 1.0;
+    const double r2 = x * x + y * y;
+    if (r2 < 1.0 && r2 > 0.0) return x * std::sqrt(-2.0 * std::log(r2) / r2);
+  }
 }
 
 std::uint32_t SamplePoisson(double mean, PixelRng* rng) {
@@ -110,7 +113,7 @@ std::uint32_t SamplePoisson(double mean, PixelRng* rng) {
   const double a = -0.059 + 0.02483 * b;
   const double inv_alpha = 1.1239 + 1.1328 / (b - 3.4);
   const double vr = 0.9277 - 3.6224 / (b - 2.0);
-  const double log_mean = std::log(mean);
+  double log_mean = 0;  // only the (rare) slow path needs it
   for (;;) {
     const double u = rng->Uniform() - 0.5;
     const double v = rng->Uniform();
@@ -118,6 +121,7 @@ std::uint32_t SamplePoisson(double mean, PixelRng* rng) {
     const double k = std::floor((2.0 * a / us + b) * u + mean + 0.43);
     if (us >= 0.07 && v <= vr) return static_cast<std::uint32_t>(k);
     if (k < 0 || (us < 0.013 && v > us)) continue;
+    if (log_mean == 0) log_mean = std::log(mean);
     if (std::log(v) + std::log(inv_alpha) - std::log(a / (us * us) + b) <=
         -mean + k * log_mean - std::lgamma(k + 1.0)) {
       return static_cast<std::uint32_t>(k);
@@ -136,9 +140,10 @@ std::uint16_t SampleGrey(double yield, double n_primaries, double charging_gain,
   const double g = options.offset_counts +
                    options.gain_counts_per_yield * (charging_gain * recorded + charging_offset);
   if (options.bit_depth == 8) {
-    return static_cast<std::uint16_t>(std::clamp(std::round(g / 257.0), 0.0, 255.0));
+    return static_cast<std::uint16_t>(std::clamp(g / 257.0, 0.0, 255.0) + 0.5);
   }
-  return static_cast<std::uint16_t>(std::clamp(std::round(g), 0.0, 65535.0));
+  // Round half up (values are clamped non-negative first).
+  return static_cast<std::uint16_t>(std::clamp(g, 0.0, 65535.0) + 0.5);
 }
 
 void GaussianBlur(double sigma_px, int u0, int v0, int u1, int v1, ImageF32* image) {
@@ -180,34 +185,46 @@ void ChamferDistance(const ImageU8& seeds, int u0, int v0, int u1, int v1, float
   SEMVIS_CHECK(u0 >= 0 && v0 >= 0 && u1 <= seeds.width() && v1 <= seeds.height() &&
                    distance->width() == seeds.width() && distance->height() == seeds.height(),
                "chamfer rectangle outside the image");
+  if (u1 <= u0 || v1 <= v0) return;
+  // Costs 3 (axial) and 4 (diagonal) on a copy with a one-pixel border at the cap, so the
+  // two raster passes need no bounds checks.
   const float cap = 3.0f * max_px;
+  const int w = u1 - u0 + 2, h = v1 - v0 + 2;
+  static thread_local std::vector<float> buffer;
+  buffer.assign(static_cast<std::size_t>(w) * h, cap);
   for (int v = v0; v < v1; ++v) {
-    for (int u = u0; u < u1; ++u) (*distance)(u, v) = seeds(u, v) ? 0.0f : cap;
+    const std::uint8_t* in = seeds.row(v) + u0;
+    float* row = buffer.data() + static_cast<std::size_t>(v - v0 + 1) * w + 1;
+    for (int u = 0; u < u1 - u0; ++u) row[u] = in[u] ? 0.0f : cap;
   }
-  auto relax = [&](int u, int v, int du, int dv, float cost) {
-    const int uu = u + du, vv = v + dv;
-    if (uu < u0 || uu >= u1 || vv < v0 || vv >= v1) return;
-    float& d = (*distance)(u, v);
-    d = std::min(d, (*distance)(uu, vv) + cost);
-  };
-  for (int v = v0; v < v1; ++v) {
-    for (int u = u0; u < u1; ++u) {
-      relax(u, v, -1, 0, 3);
-      relax(u, v, -1, -1, 4);
-      relax(u, v, 0, -1, 3);
-      relax(u, v, 1, -1, 4);
+  for (int y = 1; y < h - 1; ++y) {
+    float* row = buffer.data() + static_cast<std::size_t>(y) * w;
+    const float* up = row - w;
+    for (int x = 1; x < w - 1; ++x) {
+      float d = row[x];
+      d = std::min(d, row[x - 1] + 3.0f);
+      d = std::min(d, up[x - 1] + 4.0f);
+      d = std::min(d, up[x] + 3.0f);
+      d = std::min(d, up[x + 1] + 4.0f);
+      row[x] = d;
     }
   }
-  for (int v = v1 - 1; v >= v0; --v) {
-    for (int u = u1 - 1; u >= u0; --u) {
-      relax(u, v, 1, 0, 3);
-      relax(u, v, 1, 1, 4);
-      relax(u, v, 0, 1, 3);
-      relax(u, v, -1, 1, 4);
+  for (int y = h - 2; y >= 1; --y) {
+    float* row = buffer.data() + static_cast<std::size_t>(y) * w;
+    const float* down = row + w;
+    for (int x = w - 2; x >= 1; --x) {
+      float d = row[x];
+      d = std::min(d, row[x + 1] + 3.0f);
+      d = std::min(d, down[x + 1] + 4.0f);
+      d = std::min(d, down[x] + 3.0f);
+      d = std::min(d, down[x - 1] + 4.0f);
+      row[x] = d;
     }
   }
   for (int v = v0; v < v1; ++v) {
-    for (int u = u0; u < u1; ++u) (*distance)(u, v) = std::min((*distance)(u, v), cap) / 3.0f;
+    const float* row = buffer.data() + static_cast<std::size_t>(v - v0 + 1) * w + 1;
+    float* out = distance->row(v) + u0;
+    for (int u = 0; u < u1 - u0; ++u) out[u] = std::min(row[u], cap) / 3.0f;
   }
 }
 

@@ -29,6 +29,8 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
 
 #include "semvis/core/image.h"
@@ -53,6 +55,8 @@ struct ContrastOptions {
 
 // Eq.: delta0 / max(cos_theta, cos(max_tilt))^n, cos_theta = |n . beam|.
 double TiltYield(double delta0, double cos_theta, const ContrastOptions& options);
+// The same with min_cos = cos(max_tilt_rad) precomputed (per-pixel loops).
+inline double TiltYield(double delta0, double cos_theta, double min_cos, double exponent);
 // 1 + A (exp(-d/lambda) - exp(-dmax/lambda)) / (1 - exp(-dmax/lambda)) for d < dmax, else 1:
 // the exponential, shifted to reach exactly 1 at edge_max_distance_px (so a distance clamped
 // there is exact and region renders match full frames).
@@ -103,5 +107,10 @@ void GaussianBlur(double sigma_px, int u0, int v0, int u1, int v1, ImageF32* ima
 // [u0, u1) x [v0, v1), clamped at max_px; pixels outside the rectangle are not touched.
 void ChamferDistance(const ImageU8& seeds, int u0, int v0, int u1, int v1, float max_px,
                      ImageF32* distance);
+
+inline double TiltYield(double delta0, double cos_theta, double min_cos, double exponent) {
+  const double c = std::max(cos_theta < 0 ? -cos_theta : cos_theta, min_cos);
+  return exponent == 1.0 ? delta0 / c : delta0 / std::pow(c, exponent);
+}
 
 }  // namespace semvis

@@ -17,11 +17,10 @@ std::uint64_t Mix(std::uint64_t z) {
   return z ^ (z >> 31);
 }
 
-// Lattice value in [-1, 1] for integer cell (i, j).
+// Lattice value in [-1, 1] for integer cell (i, j): one SplitMix64 finaliser.
 double LatticeValue(std::int64_t i, std::int64_t j, std::uint64_t seed) {
-  const std::uint64_t h =
-      Mix(seed ^ Mix(static_cast<std::uint64_t>(i) * 0x9E3779B97F4A7C15ull +
-                     static_cast<std::uint64_t>(j) * 0xC2B2AE3D27D4EB4Full));
+  const std::uint64_t h = Mix(seed + static_cast<std::uint64_t>(i) * 0x9E3779B97F4A7C15ull +
+                              static_cast<std::uint64_t>(j) * 0xC2B2AE3D27D4EB4Full);
   return static_cast<double>(h >> 11) * (2.0 / 9007199254740992.0) - 1.0;
 }
 
@@ -61,7 +60,7 @@ double Substrate::Texture(double x_m, double y_m) const {
   if (texture_amplitude == 0) return 1.0;
   const double x = x_m / grain_size_m, y = y_m / grain_size_m;
   return 1.0 + texture_amplitude *
-                   (0.6 * ValueNoise(x, y, seed) + 0.4 * ValueNoise(x / 3.0, y / 3.0, seed + 1));
+                   (0.6 * ValueNoise(x, y, seed) + 0.4 * ValueNoise(x / 3.0, y / 3.0, Mix(seed + 1)));
 }
 
 bool DriftModel::Check() const {

@@ -38,6 +38,32 @@ Camera GridCamera(const Camera& camera, double ax, double ay, double b, int widt
       camera);
 }
 
+// Viewing rays with an unnormalised direction (z component 1), without the variant dispatch
+// of PixelRay: the per-pixel loops only need plane intersections and directions.
+struct PixelRays {
+  explicit PixelRays(const Camera& camera) {
+    std::visit(
+        [&](const auto& c) {
+          using T = std::decay_t<decltype(c)>;
+          if constexpr (std::is_same_v<T, PerspectiveCamera>) {
+            parallel = false, fu = c.fu, fv = c.fv;
+          } else {
+            parallel = true, fu = c.k, fv = c.k;
+          }
+          s = c.s, u0 = c.u0, v0 = c.v0;
+        },
+        camera);
+  }
+  Ray operator()(int u, int v) const {
+    const double y = (v - v0) / fv;
+    const double x = (u - u0 - s * y) / fu;
+    if (parallel) return {Eigen::Vector3d(x, y, 0), Eigen::Vector3d::UnitZ()};
+    return {Eigen::Vector3d::Zero(), Eigen::Vector3d(x, y, 1)};
+  }
+  bool parallel = false;
+  double fu = 1, fv = 1, s = 0, u0 = 0, v0 = 0;
+};
+
 std::array<Eigen::Vector3d, 8> BoxCorners(const BoundingBox& box) {
   std::array<Eigen::Vector3d, 8> c;
   for (int i = 0; i < 8; ++i) {
@@ -163,9 +189,10 @@ ScanResult SimulatedSem::Scan(const ScanRequest& request) {
   const double jitter_px = scene_.drift.line_jitter_px;
   const int jitter_margin = jitter_px > 0 ? static_cast<int>(std::ceil(4.0 * jitter_px)) + 1 : 0;
   const int edge_margin =
-      contrast.edge_gain > 0 ? static_cast<int>(std::ceil(contrast.edge_max_distance_px)) + 1 : 1;
-  const int margin = edge_margin + blur_radius + jitter_margin;
+      contrast.edge_gain > 0 ? static_cast<int>(std::ceil(contrast.edge_max_distance_px)) + 1 : 0;
   const float cos_sharp = static_cast<float>(std::cos(contrast.sharp_edge_angle_rad));
+  const double min_cos = std::cos(contrast.max_tilt_rad);
+  const PixelRays pixel_ray(camera);
   const float depth_jump_m = static_cast<float>(8.0 * pixel_size_m);
 
   bool moving = !scene_.drift.IsZero();
@@ -209,9 +236,13 @@ ScanResult SimulatedSem::Scan(const ScanRequest& request) {
     const ScanLine& last = lines[j - 1];
     const double t_band = 0.5 * (first.start_s + line_end(last));
 
-    // Band rectangle with margin, clamped to the image.
-    const int r0 = std::max(0, first.v - margin), r1 = std::min(height, last.v + 1 + margin);
-    const int c0 = std::max(0, first.u_begin - margin), c1 = std::min(width, first.u_end + margin);
+    // Shaded rectangle S: the band plus what the blur (and jitter) reads; surface rectangle:
+    // S plus what the edge distance of S reads. Both clamped to the image.
+    const int s0 = std::max(0, first.v - blur_radius), s1 = std::min(height, last.v + 1 + blur_radius);
+    const int t0 = std::max(0, first.u_begin - blur_radius - jitter_margin);
+    const int t1 = std::min(width, first.u_end + blur_radius + jitter_margin);
+    const int r0 = std::max(0, s0 - edge_margin), r1 = std::min(height, s1 + edge_margin);
+    const int c0 = std::max(0, t0 - edge_margin), c1 = std::min(width, t1 + edge_margin);
     ++stats_.bands;
     stats_.rasterized_pixels += static_cast<long>(r1 - r0) * (c1 - c0);
 
@@ -233,45 +264,34 @@ ScanResult SimulatedSem::Scan(const ScanRequest& request) {
 
     const Eigen::Vector3d substrate_normal = camera_from_world.rotation().col(2);
     const Eigen::Vector3d substrate_point = camera_from_world * Eigen::Vector3d(0, 0, substrate.offset_m);
+    // Ray parameter of the substrate plane along a pixel ray; +inf when it is missed.
+    auto substrate_hit = [&](const Ray& ray) {
+      if (!substrate.enabled) return kInf;
+      const double denom = substrate_normal.dot(ray.direction);
+      if (std::abs(denom) <= 1e-12) return kInf;
+      const double s = substrate_normal.dot(substrate_point - ray.origin) / denom;
+      return s > 0 ? s : kInf;
+    };
 
-    // Surface at every pixel of the rectangle: yield without edge effects, id, normal, depth.
+    // Pass 1, surface rectangle: what is seen (body index, -1 substrate, -2 nothing), its
+    // normal facing the beam source and its depth; this is all the edge distance needs.
     for (int v = r0; v < r1; ++v) {
       for (int u = c0; u < c1; ++u) {
-        const Ray ray = PixelRay(camera, Eigen::Vector2d(u, v));
-        double substrate_depth = kInf;
-        Eigen::Vector3d p_substrate = Eigen::Vector3d::Zero();
-        if (substrate.enabled) {
-          const double denom = substrate_normal.dot(ray.direction);
-          if (std::abs(denom) > 1e-12) {
-            const double s = substrate_normal.dot(substrate_point - ray.origin) / denom;
-            if (s > 0) {
-              p_substrate = ray.origin + s * ray.direction;
-              substrate_depth = p_substrate.z();
-            }
-          }
-        }
+        const Ray ray = pixel_ray(u, v);
+        const double s = substrate_hit(ray);
+        const double substrate_depth = std::isfinite(s) ? ray.origin.z() + s * ray.direction.z() : kInf;
         const int id = ws.buffers.body_id(u, v);
-        const double body_depth = id >= 0 ? ws.buffers.depth(u, v) : kInf;
-        float& yield = ws.yield(u, v);
-        if (id >= 0 && id < num_bodies && body_depth < substrate_depth) {
+        if (id >= 0 && id < num_bodies && ws.buffers.depth(u, v) < substrate_depth) {
           Eigen::Vector3f n = rotations[id] * model_normals_[id][ws.buffers.triangle_id(u, v)];
-          const Eigen::Vector3f d = ray.direction.cast<float>();
-          float c = n.dot(d);
-          if (c > 0) n = -n, c = -c;
-          yield = static_cast<float>(TiltYield(scene_.bodies[id].yield, -c, contrast) *
-                                     DetectorShading(n.cast<double>(), contrast));
+          if (n.dot(ray.direction.cast<float>()) > 0) n = -n;
           ws.surface_id(u, v) = id;
           ws.normal(u, v) = n;
-          ws.depth(u, v) = static_cast<float>(body_depth);
-        } else if (Finite(substrate_depth)) {
-          const Eigen::Vector3d p_world = world_from_camera * p_substrate;
-          yield = static_cast<float>(TiltYield(substrate.yield * substrate.Texture(p_world.x(), p_world.y()),
-                                               substrate_normal.dot(ray.direction), contrast));
+          ws.depth(u, v) = static_cast<float>(ws.buffers.depth(u, v));
+        } else if (std::isfinite(substrate_depth)) {
           ws.surface_id(u, v) = -1;
           ws.normal(u, v) = -substrate_normal.cast<float>();
           ws.depth(u, v) = static_cast<float>(substrate_depth);
         } else {
-          yield = static_cast<float>(contrast.background_yield);
           ws.surface_id(u, v) = -2;
           ws.normal(u, v).setZero();
           ws.depth(u, v) = std::numeric_limits<float>::infinity();
@@ -279,7 +299,8 @@ ScanResult SimulatedSem::Scan(const ScanRequest& request) {
       }
     }
 
-    // Edge brightening: distance to outlines (surface id changes) and, optionally, creases.
+    // Edge distance: to outlines (the seen surface changes) and, optionally, creases.
+    bool any_seed = false;
     if (contrast.edge_gain > 0) {
       for (int v = r0; v < r1; ++v) std::fill(ws.seeds.row(v) + c0, ws.seeds.row(v) + c1, 0);
       auto mark = [&](int ua, int va, int ub, int vb) {
@@ -289,7 +310,10 @@ ScanResult SimulatedSem::Scan(const ScanRequest& request) {
           edge = std::abs(ws.depth(ua, va) - ws.depth(ub, vb)) > depth_jump_m ||
                  (contrast.sharp_edges && ws.normal(ua, va).dot(ws.normal(ub, vb)) < cos_sharp);
         }
-        if (edge) ws.seeds(ua, va) = ws.seeds(ub, vb) = 1;
+        if (edge) {
+          ws.seeds(ua, va) = ws.seeds(ub, vb) = 1;
+          any_seed = true;
+        }
       };
       for (int v = r0; v < r1; ++v) {
         for (int u = c0; u < c1; ++u) {
@@ -297,17 +321,37 @@ ScanResult SimulatedSem::Scan(const ScanRequest& request) {
           if (v + 1 < r1) mark(u, v, u, v + 1);
         }
       }
-      ChamferDistance(ws.seeds, c0, r0, c1, r1, static_cast<float>(contrast.edge_max_distance_px),
-                      &ws.distance);
-      for (int v = r0; v < r1; ++v) {
-        for (int u = c0; u < c1; ++u) {
-          if (ws.surface_id(u, v) >= 0) {
-            ws.yield(u, v) *= static_cast<float>(EdgeFactor(ws.distance(u, v), contrast));
-          }
+      if (any_seed) {
+        ChamferDistance(ws.seeds, c0, r0, c1, r1, static_cast<float>(contrast.edge_max_distance_px),
+                        &ws.distance);
+      }
+    }
+
+    // Pass 2, shaded rectangle: SE yield with tilt, texture, shading and edge brightening.
+    for (int v = s0; v < s1; ++v) {
+      for (int u = t0; u < t1; ++u) {
+        const int id = ws.surface_id(u, v);
+        float& yield = ws.yield(u, v);
+        if (id >= 0) {
+          const Eigen::Vector3f& n = ws.normal(u, v);
+          const Ray ray = pixel_ray(u, v);
+          double y = TiltYield(scene_.bodies[id].yield, n.cast<double>().dot(ray.direction.normalized()),
+                               min_cos, contrast.tilt_exponent);
+          if (contrast.detector_shading > 0) y *= DetectorShading(n.cast<double>(), contrast);
+          if (any_seed) y *= EdgeFactor(ws.distance(u, v), contrast);
+          yield = static_cast<float>(y);
+        } else if (id == -1) {
+          const Ray ray = pixel_ray(u, v);
+          const Eigen::Vector3d p_world = world_from_camera * (ray.origin + substrate_hit(ray) * ray.direction);
+          yield = static_cast<float>(TiltYield(substrate.yield * substrate.Texture(p_world.x(), p_world.y()),
+                                               substrate_normal.dot(ray.direction.normalized()), min_cos,
+                                               contrast.tilt_exponent));
+        } else {
+          yield = static_cast<float>(contrast.background_yield);
         }
       }
     }
-    GaussianBlur(blur_sigma_px, c0, r0, c1, r1, &ws.yield);
+    GaussianBlur(blur_sigma_px, t0, s0, t1, s1, &ws.yield);
 
     // Sample every pixel of the band's lines at its own dwell.
     for (std::size_t k = i; k < j; ++k) {
@@ -326,10 +370,10 @@ ScanResult SimulatedSem::Scan(const ScanRequest& request) {
       for (int u = line.u_begin; u < line.u_end; ++u) {
         double y;
         if (shift != 0) {
-          const double x = std::clamp(u - shift, static_cast<double>(c0), static_cast<double>(c1 - 1));
+          const double x = std::clamp(u - shift, static_cast<double>(t0), static_cast<double>(t1 - 1));
           const int x0 = static_cast<int>(std::floor(x));
           const double f = x - x0;
-          y = x0 + 1 < c1 ? (1 - f) * yield_row[x0] + f * yield_row[x0 + 1] : yield_row[x0];
+          y = x0 + 1 < t1 ? (1 - f) * yield_row[x0] + f * yield_row[x0 + 1] : yield_row[x0];
         } else {
           y = yield_row[u];
         }

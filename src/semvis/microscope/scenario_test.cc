@@ -1,0 +1,157 @@
+#include "semvis/microscope/scenario.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "semvis/core/check.h"
+
+namespace semvis {
+namespace {
+
+const std::filesystem::path kScenarios = std::filesystem::path(SEMVIS_SOURCE_DIR) / "scenarios";
+
+std::string Minimal(const std::string& bodies, const std::string& extra = "") {
+  return R"({"microscope": {"magnification": 500, "working_distance_mm": 10, "width": 128, "height": 96},)" +
+         extra + R"("bodies": )" + bodies + "}";
+}
+
+// The message of the InvalidArgument/IoError that parsing `text` throws.
+template <typename E>
+std::string ErrorOf(const std::string& text, const std::filesystem::path& dir = ".") {
+  try {
+    ParseScenario(text, "test.json", dir);
+  } catch (const E& e) {
+    return e.what();
+  }
+  return "(no error)";
+}
+
+TEST(Scenario, ParsesMicroscopeBodiesAndUnits) {
+  const Scenario s = ParseScenario(
+      Minimal(R"([{"name": "g", "generator": "gripper", "options": {"gap_um": 30},
+                   "pose": {"translation_um": [0, -100, -25], "rotation_deg": [0, 0, 90]},
+                   "trajectory": [{"type": "circle", "radius_um": 50, "speed_um_s": 55}],
+                   "opening": {"amplitude_um": 5, "period_s": 2}}])",
+              R"("drift": {"velocity_nm_per_min": [0, 30]}, "sequence": {"frames": 7}, )"),
+      "test.json", ".");
+  EXPECT_EQ(s.frames, 7);
+  EXPECT_DOUBLE_EQ(s.scene.magnification, 500);
+  EXPECT_EQ(Width(s.scene.camera), 128);
+  EXPECT_EQ(Height(s.scene.camera), 96);
+  EXPECT_FALSE(IsParallel(s.scene.camera));
+  EXPECT_DOUBLE_EQ(s.dwell_s, 500e-9);
+  EXPECT_NEAR(s.scene.drift.velocity_m_per_s.y(), 30e-9 / 60, 1e-20);
+  ASSERT_EQ(s.scene.bodies.size(), 2u);
+  EXPECT_EQ(s.scene.bodies[0].name, "g_left");
+  EXPECT_EQ(s.scene.bodies[1].name, "g_right");
+  // Circle (base) * pose * opening (local, along the model x axis, arms apart).
+  const Trajectory& right = s.scene.bodies[1].trajectory;
+  EXPECT_EQ(right.motions().size(), 3u);
+  const CirclePath& circle = std::get<CirclePath>(right.motions()[0]);
+  EXPECT_DOUBLE_EQ(circle.speed_m_per_s, 55e-6);
+  EXPECT_DOUBLE_EQ(circle.radius_m, 50e-6);
+  const double t_open = 1.0;  // half a period: fully open
+  const Eigen::Vector3d l = s.scene.bodies[0].trajectory.Pose(t_open).translation();
+  const Eigen::Vector3d r = right.Pose(t_open).translation();
+  // The pose turns model x onto world y: the arms separate by 2 * 5 um along y.
+  EXPECT_NEAR((r - l).y(), 10e-6, 1e-12);
+  EXPECT_NEAR((r - l).x(), 0, 1e-12);
+}
+
+TEST(Scenario, OverridesReplaceFramesSeedSpeedAndDwell) {
+  ScenarioOverrides o;
+  o.frames = 3;
+  o.seed = 99;
+  o.speed_m_per_s = 138e-6;
+  o.dwell_s = 1e-6;
+  const Scenario s = ParseScenario(
+      Minimal(R"([{"generator": "sphere", "trajectory": [{"type": "rectangle", "speed_um_s": 28}]}])"),
+      "test.json", ".", o);
+  EXPECT_EQ(s.frames, 3);
+  EXPECT_EQ(s.sem.seed, 99u);
+  EXPECT_DOUBLE_EQ(s.dwell_s, 1e-6);
+  EXPECT_DOUBLE_EQ(std::get<RectanglePath>(s.scene.bodies[0].trajectory.motions()[0]).speed_m_per_s, 138e-6);
+}
+
+TEST(Scenario, ErrorsNameTheJsonPathAndTheExpectation) {
+  EXPECT_NE(ErrorOf<InvalidArgument>(Minimal(R"([{"generator": "sphere"},
+      {"generator": "sphere", "trajectory": [{"type": "rectangle", "speed_um_s": "fast"}]}])"))
+                .find("test.json: bodies[1].trajectory[0].speed_um_s: expected a number"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf<InvalidArgument>(Minimal(R"([{"generator": "sphere", "yeild": 0.3}])")).find("bodies[0].yeild: unknown key"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf<InvalidArgument>(Minimal(R"([{"generator": "cube"}])")).find("bodies[0].generator: expected one of"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf<InvalidArgument>(Minimal(R"([{"generator": "sphere", "trajectory": [{"type": "circle", "radius_um": -1}]}])"))
+                .find("bodies[0].trajectory[0].radius_um: expected a positive number"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf<InvalidArgument>(R"({"bodies": []})").find("test.json: (top level): missing \"microscope\""),
+            std::string::npos);
+  EXPECT_NE(ErrorOf<InvalidArgument>(R"({"microscope": {"magnification": "500x"}, "bodies": []})")
+                .find("microscope.magnification: expected a number"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf<InvalidArgument>(Minimal("[]", R"("sequence": {"regions": [[100, 0, 64, 64]]}, )"))
+                .find("sequence.regions[0]: region outside the 128x96 image"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf<InvalidArgument>("{not json").find("test.json: not valid JSON"), std::string::npos);
+  EXPECT_NE(ErrorOf<InvalidArgument>(Minimal(R"([{"generator": "sphere", "pose": {"translation_um": [1, 2]}}])"))
+                .find("bodies[0].pose.translation_um: expected an array of 3 numbers"),
+            std::string::npos);
+}
+
+TEST(Scenario, StlBodiesAreReadRelativeToTheScenarioAndErrorsNameTheFile) {
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() / "semvis_scenario_test";
+  std::filesystem::create_directories(dir / "models");
+  {
+    std::ofstream f(dir / "models" / "tet.stl");
+    f << "solid t\n";
+    const char* facets[4][3] = {{"0 0 0", "1 0 0", "0 1 0"}, {"0 0 0", "0 0 1", "1 0 0"},
+                                {"0 0 0", "0 1 0", "0 0 1"}, {"1 0 0", "0 0 1", "0 1 0"}};
+    for (const auto& t : facets) {
+      f << "facet normal 0 0 0\nouter loop\n";
+      for (const char* v : t) f << "vertex " << v << "\n";
+      f << "endloop\nendfacet\n";
+    }
+    f << "endsolid t\n";
+  }
+  const Scenario s = ParseScenario(Minimal(R"([{"name": "tet", "stl": "models/tet.stl", "stl_unit": "um"}])"),
+                                   "test.json", dir);
+  ASSERT_EQ(s.scene.bodies.size(), 1u);
+  EXPECT_EQ(s.scene.bodies[0].mesh->triangles.size(), 4u);
+  EXPECT_NEAR(ComputeBoundingBox(*s.scene.bodies[0].mesh).size().x(), 1e-6, 1e-15);
+
+  const std::string missing = ErrorOf<IoError>(Minimal(R"([{"stl": "models/none.stl"}])"), dir);
+  EXPECT_NE(missing.find("bodies[0].stl"), std::string::npos) << missing;
+  EXPECT_NE(missing.find("none.stl"), std::string::npos) << missing;
+  { std::ofstream(dir / "models" / "broken.stl") << "solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0\n"; }
+  const std::string broken = ErrorOf<IoError>(Minimal(R"([{"stl": "models/broken.stl"}])"), dir);
+  EXPECT_NE(broken.find("broken.stl"), std::string::npos) << broken;
+  std::filesystem::remove_all(dir);
+}
+
+TEST(Scenario, EveryShippedScenarioParses) {
+  int count = 0;
+  for (const auto& entry : std::filesystem::directory_iterator(kScenarios)) {
+    if (entry.path().extension() != ".json") continue;
+    ScenarioOverrides o;
+    const Scenario s = ReadScenario(entry.path(), o);
+    EXPECT_FALSE(s.scene.bodies.empty()) << entry.path();
+    EXPECT_GE(s.frames, 1) << entry.path();
+    ++count;
+  }
+  EXPECT_GE(count, 10);
+  const Scenario pollen = ReadScenario(kScenarios / "pollen_nanohelix.json");
+  EXPECT_TRUE(IsParallel(pollen.scene.camera));
+  EXPECT_EQ(pollen.frames, 36);
+  const auto& g = std::get<GoniometerMotion>(pollen.scene.bodies[0].trajectory.motions().back());
+  EXPECT_NEAR(GoniometerAngle(g, 35.5) * 180 / 3.14159265358979323846, 350.0, 1e-5);  // step_um has 9 digits
+  const Scenario g200 = ReadScenario(kScenarios / "gripper_static_200x.json");
+  EXPECT_NEAR(g200.scene.pixel_size_m, 1.143e-6, 1e-9);  // Table 4.3
+}
+
+}  // namespace
+}  // namespace semvis
