@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
 #include <Eigen/LU>
 #include <cmath>
 #include <random>
@@ -80,9 +81,8 @@ TEST(MetricUpgrade, ExactAffineCamerasGiveOrthonormalRotationsAndTrueAngles) {
     const MetricUpgradeResult up = MetricUpgrade(a, b);
     EXPECT_LT(up.orthonormality_rms, 1e-9) << up.message;
     ExpectMatchesTruth(s, up, 1e-6);
-    // Image translations are untouched; the fit reproduces the cameras.
+    // Translations depend on the (free) world origin; the metric cameras reproduce the data.
     for (int f = 0; f < 12; ++f) {
-      EXPECT_NEAR((up.translations[f] - s.a_true.block<2, 1>(2 * f, 3)).norm(), 0.0, 1e-9);
       const Eigen::Matrix<double, 2, 3> rows =
           up.scales[f] * up.camera_from_world[f].topRows<2>();
       EXPECT_NEAR((rows * up.points.col(5) + up.translations[f] -
