@@ -12,6 +12,22 @@
 #include "semvis/core/check.h"
 
 namespace semvis::apps {
+namespace {
+
+// kPositive prints the whole double range; say what is wrong instead.
+const CLI::Validator kPositive(
+    [](std::string& text) -> std::string {
+      try {
+        std::size_t used = 0;
+        const double x = std::stod(text, &used);
+        if (used == text.size() && std::isfinite(x) && x > 0) return "";
+      } catch (const std::exception&) {
+      }
+      return "expected a positive number, got '" + text + "'";
+    },
+    "POSITIVE");
+
+}  // namespace
 
 int RunCamera(int argc, char** argv) {
   CLI::App app("SEM camera for a magnification and working distance (thesis eq. 3.7, sec. 3.3)",
@@ -20,10 +36,14 @@ int RunCamera(int argc, char** argv) {
   double magnification = 0, wd_m = 0, depth_range_m = 0, tolerance_px = 1.0;
   int width = 0, height = 0;
   std::string model = "auto";
-  app.add_option("--magnification", magnification, "vendor magnification M")->required();
-  app.add_option("--working-distance", wd_m, "working distance d_w (metres)")->required();
-  app.add_option("--width", width, "image width (px)")->required();
-  app.add_option("--height", height, "image height (px)")->required();
+  app.add_option("--magnification", magnification, "vendor magnification M")
+      ->required()
+      ->check(kPositive);
+  app.add_option("--working-distance", wd_m, "working distance d_w (metres)")
+      ->required()
+      ->check(kPositive);
+  app.add_option("--width", width, "image width (px)")->required()->check(kPositive);
+  app.add_option("--height", height, "image height (px)")->required()->check(kPositive);
   app.add_option("--lambda", optics.lambda_per_m,
                  "1 / reference display width (1/m); f_px = lambda*M*(d_w+d_o)*width")
       ->capture_default_str();
@@ -36,6 +56,7 @@ int RunCamera(int argc, char** argv) {
                  "depth range of the scene (metres); <= 0: the depth of field")
       ->capture_default_str();
   app.add_option("--tolerance-px", tolerance_px, "largest acceptable model error (px)")
+      ->check(kPositive)
       ->capture_default_str();
   app.add_option("--model", model, "camera model")
       ->check(CLI::IsMember({"perspective", "parallel", "auto"}))
