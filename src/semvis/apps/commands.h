@@ -12,5 +12,6 @@ int RunMeshInfo(int argc, char** argv);
 int RunSimulate(int argc, char** argv);
 int RunTrack(int argc, char** argv);
 int RunPlot(int argc, char** argv);
+int RunFactorize(int argc, char** argv);
 
 }  // namespace semvis::apps

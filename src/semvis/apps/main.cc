@@ -26,6 +26,7 @@ constexpr Command kCommands[] = {
     {"plot", semvis::apps::RunPlot, "plot tracked poses against frame number (PNG)"},
     {"mesh-info", semvis::apps::RunMeshInfo, "triangles, edge classes, bounding box of an STL model, as JSON"},
     {"simulate", semvis::apps::RunSimulate, "render a scenario with the simulated SEM: TIFF frames, ground truth"},
+    {"factorize", semvis::apps::RunFactorize, "missing-data matrix factorization (CBC + VarPro) of a measurement matrix"},
 };
 
 // Library errors read "semvis/<module>/<file>.cc:<line>: <message>"; users get the message.
