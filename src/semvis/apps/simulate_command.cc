@@ -77,8 +77,8 @@ int RunSimulate(int argc, char** argv) {
   ScenarioOverrides overrides;
   overrides.frames = frames;
   overrides.seed = seed;
-  if (speed_um_s) overrides.speed_m_per_s = *speed_um_s * 1e-6;
-  if (dwell_ns) overrides.dwell_s = *dwell_ns * 1e-9;
+  if (speed_um_s) overrides.speed_m_per_s = *speed_um_s / 1e6;
+  if (dwell_ns) overrides.dwell_s = *dwell_ns / 1e9;
   const Scenario scenario = ReadScenario(scenario_path, overrides);
 
   const std::filesystem::path dir(out_dir);

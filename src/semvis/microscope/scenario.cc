@@ -146,7 +146,7 @@ class Node {
 
 SE3 ParsePose(const Node& n) {
   n.ExpectObject({"translation_um", "rotation_deg"});
-  const Eigen::Vector3d t = n.Vector<3>("translation_um", Eigen::Vector3d::Zero()) * kUm;
+  const Eigen::Vector3d t = n.Vector<3>("translation_um", Eigen::Vector3d::Zero()) / 1e6;
   const Eigen::Vector3d r = n.Vector<3>("rotation_deg", Eigen::Vector3d::Zero()) * kDeg;
   return SE3(SO3::Exp(r), t);
 }
@@ -186,10 +186,10 @@ Motion ParseMotion(const Node& n, const ScenarioOverrides& overrides) {
     if (type == "rectangle") {
       n.ExpectObject({"type", "width_um", "height_um", "speed_um_s", "axis_u", "axis_v", "start_s"});
       RectanglePath m;
-      m.width_m = n.NonNegative("width_um", 100) * kUm;
-      m.height_m = n.NonNegative("height_um", 100) * kUm;
+      m.width_m = n.NonNegative("width_um", 100) / 1e6;
+      m.height_m = n.NonNegative("height_um", 100) / 1e6;
       if (m.width_m + m.height_m <= 0) n.Fail("width_um and height_um must not both be 0");
-      m.speed_m_per_s = overrides.speed_m_per_s.value_or(n.NonNegative("speed_um_s", 28) * kUm);
+      m.speed_m_per_s = overrides.speed_m_per_s.value_or(n.NonNegative("speed_um_s", 28) / 1e6);
       m.axis_u = n.UnitVector("axis_u", ex);
       m.axis_v = n.UnitVector("axis_v", ey);
       CheckOrthogonal(n, m.axis_u, m.axis_v);
@@ -199,8 +199,8 @@ Motion ParseMotion(const Node& n, const ScenarioOverrides& overrides) {
     if (type == "circle") {
       n.ExpectObject({"type", "radius_um", "speed_um_s", "axis_u", "axis_v", "start_s"});
       CirclePath m;
-      m.radius_m = n.Positive("radius_um", 50) * kUm;
-      m.speed_m_per_s = overrides.speed_m_per_s.value_or(n.NonNegative("speed_um_s", 28) * kUm);
+      m.radius_m = n.Positive("radius_um", 50) / 1e6;
+      m.speed_m_per_s = overrides.speed_m_per_s.value_or(n.NonNegative("speed_um_s", 28) / 1e6);
       m.axis_u = n.UnitVector("axis_u", ex);
       m.axis_v = n.UnitVector("axis_v", ey);
       CheckOrthogonal(n, m.axis_u, m.axis_v);
@@ -219,9 +219,9 @@ Motion ParseMotion(const Node& n, const ScenarioOverrides& overrides) {
       } else {
         n.At("profile").Fail("expected \"periodic\" or \"ramp\"");
       }
-      m.amplitude_m = n.NonNegative("amplitude_um", 10) * kUm;
+      m.amplitude_m = n.NonNegative("amplitude_um", 10) / 1e6;
       m.period_s = n.Positive("period_s", 4);
-      m.rate_m_per_s = n.Number("rate_um_s", 0) * kUm;
+      m.rate_m_per_s = n.Number("rate_um_s", 0) / 1e6;
       m.start_s = n.Number("start_s", 0);
       return m;
     }
@@ -230,7 +230,7 @@ Motion ParseMotion(const Node& n, const ScenarioOverrides& overrides) {
                       "step_period_s", "start_s"});
       RotationMotion m;
       m.axis = n.UnitVector("axis", ey);
-      m.point_m = n.Vector<3>("point_um", Eigen::Vector3d::Zero()) * kUm;
+      m.point_m = n.Vector<3>("point_um", Eigen::Vector3d::Zero()) / 1e6;
       m.angle0_rad = n.Number("angle0_deg", 0) * kDeg;
       m.rate_rad_per_s = n.Number("rate_deg_s", 0) * kDeg;
       m.step_rad = n.Number("step_deg", 0) * kDeg;
@@ -243,13 +243,13 @@ Motion ParseMotion(const Node& n, const ScenarioOverrides& overrides) {
                       "step_um", "step_period_s", "start_s"});
       GoniometerMotion m;
       m.axis = n.UnitVector("axis", ey);
-      m.point_m = n.Vector<3>("point_um", Eigen::Vector3d::Zero()) * kUm;
+      m.point_m = n.Vector<3>("point_um", Eigen::Vector3d::Zero()) / 1e6;
       const double deg_per_um = n.Number("deg_per_um", GoniometerMotion::kDegPerUm);
       if (deg_per_um == 0) n.At("deg_per_um").Fail("expected a non-zero number");
       m.rad_per_m = deg_per_um * kDeg / kUm;
-      m.displacement0_m = n.Number("displacement0_um", 0) * kUm;
-      m.rate_m_per_s = n.Number("rate_um_s", 0) * kUm;
-      m.step_m = n.Number("step_um", 0) * kUm;
+      m.displacement0_m = n.Number("displacement0_um", 0) / 1e6;
+      m.rate_m_per_s = n.Number("rate_um_s", 0) / 1e6;
+      m.step_m = n.Number("step_um", 0) / 1e6;
       m.step_period_s = n.Positive("step_period_s", 1);
       m.start_s = n.Number("start_s", 0);
       return m;
@@ -257,7 +257,7 @@ Motion ParseMotion(const Node& n, const ScenarioOverrides& overrides) {
     if (type == "vibration") {
       n.ExpectObject({"type", "amplitude_um", "frequency_hz", "phase_deg"});
       VibrationMotion m;
-      m.amplitude_m = n.Vector<3>("amplitude_um", Eigen::Vector3d::Zero()) * kUm;
+      m.amplitude_m = n.Vector<3>("amplitude_um", Eigen::Vector3d::Zero()) / 1e6;
       m.frequency_hz = n.NonNegative("frequency_hz", 0);
       m.phase_rad = n.Number("phase_deg", 0) * kDeg;
       return m;
@@ -501,7 +501,7 @@ Scenario ParseScenario(std::string_view json_text, std::string_view source_name,
                     "brightness", "contrast", "bit_depth", "shot_noise", "seed", "optics"});
   if (!mic.Has("magnification")) mic.Fail("missing \"magnification\"");
   const double magnification = mic.Positive("magnification", 0);
-  const double wd_m = mic.Positive("working_distance_mm", 10) * 1e-3;
+  const double wd_m = mic.Positive("working_distance_mm", 10) / 1e3;
   const int width = mic.Integer("width", 512, 1, 16384);
   const int height = mic.Integer("height", 512, 1, 16384);
   const std::string projection_name = mic.String("projection", "perspective");
@@ -517,15 +517,15 @@ Scenario ParseScenario(std::string_view json_text, std::string_view source_name,
     const Node o = mic.At("optics");
     o.ExpectObject({"lambda_per_m", "offset_mm", "aperture_half_angle_mrad"});
     s.optics.lambda_per_m = o.Positive("lambda_per_m", s.optics.lambda_per_m);
-    s.optics.offset_m = o.Number("offset_mm", s.optics.offset_m * 1e3) * 1e-3;
+    s.optics.offset_m = o.Number("offset_mm", s.optics.offset_m * 1e3) / 1e3;
     s.optics.aperture_half_angle_rad =
-        o.Positive("aperture_half_angle_mrad", s.optics.aperture_half_angle_rad * 1e3) * 1e-3;
+        o.Positive("aperture_half_angle_mrad", s.optics.aperture_half_angle_rad * 1e3) / 1e3;
   }
   if (wd_m + s.optics.offset_m <= 0) mic.Fail("working distance + optics offset must be > 0");
   s.scene = MakeEmptyScene(s.optics, magnification, wd_m, width, height, projection);
-  s.dwell_s = overrides.dwell_s.value_or(mic.Positive("dwell_ns", 500) * 1e-9);
+  s.dwell_s = overrides.dwell_s.value_or(mic.Positive("dwell_ns", 500) / 1e9);
   NoiseOptions& noise = s.sem.noise;
-  noise.beam_current_a = mic.Positive("beam_current_pa", noise.beam_current_a * 1e12) * 1e-12;
+  noise.beam_current_a = mic.Positive("beam_current_pa", noise.beam_current_a * 1e12) / 1e12;
   s.sem.beam_energy_ev = mic.Positive("beam_energy_kv", 20) * 1e3;
   noise.detector_noise_se = mic.NonNegative("detector_noise_se", noise.detector_noise_se);
   noise.offset_counts = mic.Number("brightness", noise.offset_counts);
@@ -553,7 +553,7 @@ Scenario ParseScenario(std::string_view json_text, std::string_view source_name,
     o.detector_shading = c.NonNegative("detector_shading", o.detector_shading);
     o.detector_direction = c.UnitVector("detector_direction", o.detector_direction);
     o.blur_sigma_px = c.NonNegative("blur_sigma_px", o.blur_sigma_px);
-    o.blur_sigma_m = c.NonNegative("blur_sigma_nm", o.blur_sigma_m * 1e9) * 1e-9;
+    o.blur_sigma_m = c.NonNegative("blur_sigma_nm", o.blur_sigma_m * 1e9) / 1e9;
     o.background_yield = c.NonNegative("background_yield", o.background_yield);
     if (!o.Check()) c.Fail("invalid contrast settings (max_tilt_deg < 90, edge_max_distance_px "
                            "in 1..64, blur_sigma_px <= 16)");
@@ -565,11 +565,11 @@ Scenario ParseScenario(std::string_view json_text, std::string_view source_name,
     n.ExpectObject({"enabled", "offset_um", "yield", "texture", "grain_um", "seed"});
     Substrate& o = s.scene.substrate;
     o.enabled = n.Bool("enabled", o.enabled);
-    o.offset_m = n.Number("offset_um", o.offset_m / kUm) * kUm;
+    o.offset_m = n.Number("offset_um", o.offset_m / kUm) / 1e6;
     o.yield = n.NonNegative("yield", o.yield);
     o.texture_amplitude = n.NonNegative("texture", o.texture_amplitude);
     if (o.texture_amplitude >= 1) n.At("texture").Fail("expected a number in [0, 1)");
-    o.grain_size_m = n.Positive("grain_um", o.grain_size_m / kUm) * kUm;
+    o.grain_size_m = n.Positive("grain_um", o.grain_size_m / kUm) / 1e6;
     o.seed = n.Seed("seed", o.seed);
   }
   if (root.Has("drift")) {
@@ -578,7 +578,7 @@ Scenario ParseScenario(std::string_view json_text, std::string_view source_name,
                     "vibration_phase_deg", "line_jitter_px"});
     DriftModel& o = s.scene.drift;
     o.velocity_m_per_s = n.Vector<2>("velocity_nm_per_min", o.velocity_m_per_s * 60e9) / 60e9;
-    o.vibration_amplitude_m = n.Vector<2>("vibration_amplitude_nm", o.vibration_amplitude_m * 1e9) * 1e-9;
+    o.vibration_amplitude_m = n.Vector<2>("vibration_amplitude_nm", o.vibration_amplitude_m * 1e9) / 1e9;
     o.vibration_frequency_hz = n.NonNegative("vibration_frequency_hz", o.vibration_frequency_hz);
     o.vibration_phase_rad = n.Number("vibration_phase_deg", 0) * kDeg;
     o.line_jitter_px = n.NonNegative("line_jitter_px", o.line_jitter_px);
