@@ -6,3 +6,9 @@ target_include_directories(semvis_track SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 
 semvis_add_test(MODULE track NAME edge_search SRCS edge_search_test.cc DEPS semvis::track)
 semvis_add_test(MODULE track NAME tracker SRCS tracker_test.cc DEPS semvis::track)
+
+semvis_add_benchmark(NAME track SRCS tracker_bench.cc
+  DEPS semvis::track semvis::microscope nlohmann_json::nlohmann_json)
+if(TARGET bench_track)
+  target_compile_definitions(bench_track PRIVATE SEMVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()

@@ -1,0 +1,106 @@
+// bench_track: time per tracker iteration (sample visible edges with exact BVH visibility,
+// search along the normals, weights, pose solve) on simulated SEM frames, 512x512, one thread
+// (issue 4, Speed: 500 samples at >= 2,000 iterations/s).
+//
+// - SE3/<samples>/<iterations>: the two gripper arms of scenarios/gripper_static_500x.json
+//   (its 500x500 frame widened to 512x512), perspective camera, about 170, 500 and 1000
+//   samples in all (half per arm).
+// - SE2/<samples>/<iterations>: the cantilever of scenarios/cantilever_static_se2.json,
+//   parallel camera.
+// Each Track() call runs exactly `iterations` iterations (min = max) from the ground-truth
+// pose, so the time per call is smoothing + iterations x iteration + result. Counters:
+// us_per_iteration (the call divided by its iterations), samples (per iteration, all bodies),
+// ns_per_sample. The marginal cost of one iteration (without the per-image smoothing) is the
+// difference of the /10 and /1 runs divided by 9.
+#include <benchmark/benchmark.h>
+
+#include <filesystem>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "semvis/core/check.h"
+#include "semvis/core/file.h"
+#include "semvis/microscope/scenario.h"
+#include "semvis/microscope/simulated_sem.h"
+#include "semvis/track/tracker.h"
+
+namespace semvis {
+namespace {
+
+struct Fixture {
+  Camera camera;
+  std::vector<EdgeModel> models;
+  std::vector<SE3> truth;
+  ImageU16 image;
+};
+
+// One simulated frame of a scenario at 512x512, with the scenario's own meshes as models.
+const Fixture& LoadFixture(const std::string& name) {
+  static std::vector<std::pair<std::string, std::unique_ptr<Fixture>>> cache;
+  for (const auto& [key, f] : cache) {
+    if (key == name) return *f;
+  }
+  const std::filesystem::path path = std::filesystem::path(SEMVIS_SOURCE_DIR) / "scenarios" / name;
+  nlohmann::json doc = nlohmann::json::parse(ReadFile(path, 1u << 20));
+  doc["microscope"]["width"] = 512;
+  doc["microscope"]["height"] = 512;
+  const Scenario scenario = ParseScenario(doc.dump(), path.string(), path.parent_path());
+  SimulatedSem sem(scenario.scene, scenario.sem);
+  ScanResult scan = sem.Scan(scenario.FrameRequest());
+  auto f = std::make_unique<Fixture>();
+  f->camera = scenario.scene.camera;
+  for (const SceneBody& body : scenario.scene.bodies) f->models.push_back(BuildEdgeModel(*body.mesh));
+  for (const BodyPose& body : sem.GroundTruth(scan.MidTime())) f->truth.push_back(body.camera_from_model);
+  f->image = std::move(scan.image);
+  SEMVIS_CHECK(Width(f->camera) == 512 && f->image.width() == 512, name << ": not 512 px wide");
+  cache.emplace_back(name, std::move(f));
+  return *cache.back().second;
+}
+
+void Run(benchmark::State& state, const std::string& scenario, bool se2) {
+  const Fixture& f = LoadFixture(scenario);
+  const int total_samples = static_cast<int>(state.range(0));
+  const int iterations = static_cast<int>(state.range(1));
+  TrackerOptions options;
+  options.se2 = se2;
+  options.max_iterations = options.min_iterations = iterations;
+  options.sampling.target_samples_per_body = total_samples / static_cast<int>(f.models.size());
+  Tracker tracker(f.camera, f.models, f.truth, options);
+  const ImageView<std::uint16_t> image = f.image.view();
+  // Settle the adaptive spacing (it follows the previous iteration's counts).
+  for (int i = 0; i < 3; ++i) tracker.Track(image);
+  long sample_sum = 0, calls = 0;
+  for (auto _ : state) {
+    for (int b = 0; b < static_cast<int>(f.truth.size()); ++b) tracker.ResetPose(b, f.truth[b]);
+    TrackResult r = tracker.Track(image);
+    benchmark::DoNotOptimize(r.bodies.data());
+    for (const BodyTrackResult& body : r.bodies) sample_sum += body.samples;
+    ++calls;
+  }
+  const double samples = calls > 0 ? static_cast<double>(sample_sum) / calls : 0.0;
+  state.counters["samples"] = samples;
+  state.counters["us_per_iteration"] = benchmark::Counter(
+      1e-6 * iterations, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+  state.counters["ns_per_sample"] = benchmark::Counter(
+      1e-9 * iterations * samples,
+      benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+}
+
+void BM_SE3(benchmark::State& s) { Run(s, "gripper_static_500x.json", false); }
+void BM_SE2(benchmark::State& s) { Run(s, "cantilever_static_se2.json", true); }
+
+void Args(benchmark::internal::Benchmark* b) {
+  for (int samples : {170, 500, 1000}) {
+    for (int iterations : {1, 10}) b->Args({samples, iterations});
+  }
+  b->ArgNames({"samples", "iterations"})->Unit(benchmark::kMicrosecond);
+}
+BENCHMARK(BM_SE3)->Apply(Args);
+BENCHMARK(BM_SE2)->Apply(Args);
+
+}  // namespace
+}  // namespace semvis
+
+BENCHMARK_MAIN();
