@@ -119,10 +119,10 @@ SimulatedSem::SimulatedSem(Scene scene, SimulatedSemOptions options)
     const auto corners = BoxCorners(ComputeBoundingBox(*body.mesh));
     model_corners_.emplace_back(corners.begin(), corners.end());
   }
-  workspace_ = new Workspace();
+  workspace_ = std::make_unique<Workspace>();
 }
 
-SimulatedSem::~SimulatedSem() { delete workspace_; }
+SimulatedSem::~SimulatedSem() = default;
 
 void SimulatedSem::Wait(double seconds) {
   SEMVIS_CHECK(Finite(seconds) && seconds >= 0, "wait time must be >= 0, got " << seconds);

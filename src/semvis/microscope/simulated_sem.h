@@ -21,6 +21,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -96,7 +97,7 @@ class SimulatedSem : public ScanController {
   SimulatedScanStats stats_;
   std::vector<std::vector<Eigen::Vector3f>> model_normals_;     // per body, per triangle
   std::vector<std::vector<Eigen::Vector3d>> model_corners_;     // bounding-box corners
-  Workspace* workspace_ = nullptr;  // render buffers reused between scans
+  std::unique_ptr<Workspace> workspace_;  // render buffers reused between scans
 };
 
 // Tiles 16-bit frames (scaled to 8 bits by the joint 0.5 / 99.5 percentiles) into a grey RGB
