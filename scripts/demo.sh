@@ -19,11 +19,17 @@ for mag in 200 500 1000 5000; do
   "$semvis" camera --magnification "$mag" --working-distance 0.010 --width 512 --height 512 --model auto
 done
 
-if "$semvis" --help | grep -q '^  simulate'; then
-  echo "== simulated SEM: gripper on the rectangle path =="
-  "$semvis" simulate scenarios/gripper_rectangle.json -o "$out.tmp/gripper_rectangle" --frames 8 \
-    --contact-sheet "$out.tmp/gripper_rectangle_contact_sheet.png"
-fi
+echo "== simulated SEM: gripper on the rectangle path (Table 4.7), 200x, 500x500 at 500 ns =="
+seq="$out.tmp/gripper_rectangle"
+"$semvis" simulate scenarios/gripper_rectangle.json -o "$seq" --frames 16 \
+  --contact-sheet "$out.tmp/gripper_rectangle_contact_sheet.png"
+
+echo "== tracking the gripper arms (SE(3), perspective, from the first frame's true pose) =="
+"$semvis" track --camera "$seq/camera.json" \
+  --model "$out.tmp/models/gripper_left.stl" --model "$out.tmp/models/gripper_right.stl" \
+  --ground-truth "$seq/ground_truth.jsonl" --overlay "$out.tmp/track_overlay" \
+  -o "$out.tmp/track_poses.jsonl" "$seq"/frame_*.tif | tee "$out.tmp/track_summary.json"
+"$semvis" plot "$out.tmp/track_poses.jsonl" -o "$out.tmp/track_poses.png"
 
 rm -rf "$out"
 mv "$out.tmp" "$out"
