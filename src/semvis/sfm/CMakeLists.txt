@@ -5,10 +5,15 @@ endif()
 
 semvis_add_library(NAME sfm
   SRCS measurement_matrix.cc factorization.cc metric_upgrade.cc
-  DEPS ${semvis_sfm_deps} Eigen3::Eigen)
+       features.cc matching.cc tracks.cc reconstruction.cc export.cc
+  DEPS ${semvis_sfm_deps} Eigen3::Eigen
+  PRIVATE_DEPS ${OpenCV_LIBS} nlohmann_json::nlohmann_json)
+target_include_directories(semvis_sfm SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 
 semvis_add_test(MODULE sfm NAME measurement_matrix SRCS measurement_matrix_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME factorization SRCS factorization_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME metric_upgrade SRCS metric_upgrade_test.cc DEPS semvis::sfm)
+semvis_add_test(MODULE sfm NAME matching SRCS matching_test.cc DEPS semvis::sfm)
+semvis_add_test(MODULE sfm NAME tracks SRCS tracks_test.cc DEPS semvis::sfm)
 
 semvis_add_benchmark(NAME factorization SRCS factorization_bench.cc DEPS semvis::sfm)

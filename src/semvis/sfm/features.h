@@ -1,0 +1,60 @@
+// Local features for structure from motion (thesis sec. 5.1.1, Table 5.1): SIFT (Lowe 2004,
+// cv::SIFT) and AKAZE (Alcantarilla et al. 2013, cv::AKAZE), detected separately and combined as
+// a union, since different region detectors find largely disjoint regions (Table 5.1).
+//
+// Keypoints are in pixels, (0, 0) the centre of the top-left pixel. Descriptors are kept per
+// detector: SIFT as 128 floats (matched by L2), AKAZE as 61 bytes (matched by Hamming); a
+// keypoint's descriptor row is its index minus the detector's first index.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "semvis/core/image.h"
+
+namespace semvis {
+
+enum class FeatureType : std::uint8_t { kSift = 0, kAkaze = 1 };
+
+struct FeatureOptions {
+  bool sift = true;
+  bool akaze = true;
+  int max_sift = 8000;                    // strongest kept; 0: all
+  double sift_contrast_threshold = 0.02;  // OpenCV's 0.04 misses much of the low-contrast SEM texture
+  double akaze_threshold = 0.0005;        // detector response threshold
+  int max_akaze = 8000;                   // strongest kept; 0: all
+  bool Check() const;
+};
+
+struct Keypoint {
+  Eigen::Vector2d xy;   // pixels
+  float size = 0;       // diameter of the region, pixels
+  float response = 0;
+  FeatureType type = FeatureType::kSift;
+};
+
+struct FrameFeatures {
+  int width = 0;
+  int height = 0;
+  std::vector<Keypoint> keypoints;   // SIFT first (indices [0, num_sift)), then AKAZE
+  int num_sift = 0;
+  int num_akaze = 0;
+  std::vector<float> sift_descriptors;          // num_sift x 128, row-major
+  std::vector<std::uint8_t> akaze_descriptors;  // num_akaze x kAkazeBytes, row-major
+  static constexpr int kSiftDims = 128;
+  static constexpr int kAkazeBytes = 61;
+  int size() const { return static_cast<int>(keypoints.size()); }
+};
+
+// Detects and describes features in one grey image. Throws InvalidArgument for an empty image
+// or invalid options.
+FrameFeatures DetectFeatures(const ImageU8& image, const FeatureOptions& options);
+
+// 16-bit grey to 8 bits by a linear stretch between the low and high percentiles (of the
+// pixels), so feature thresholds see the same contrast whatever the detector gain.
+ImageU8 StretchToU8(const ImageU16& image, double low_percentile = 0.5,
+                    double high_percentile = 99.5);
+
+}  // namespace semvis

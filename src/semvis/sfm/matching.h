@@ -1,0 +1,103 @@
+// Feature matching across a series and robust two-view filtering (thesis sec. 5.1.1, Fig. 5.3).
+//
+// Pairs: every frame with the next `window` frames. Putative matches: nearest descriptor with
+// Lowe's ratio test and a mutual (cross) check, per detector (SIFT by L2, AKAZE by Hamming).
+// Filtering: RANSAC on the fundamental matrix — the AFFINE fundamental matrix for parallel
+// projection (Hartley & Zisserman 2003, sec. 14.2), the general one (cv::findFundamentalMat,
+// USAC) for perspective — then the distance filter of sec. 5.1.1: a match whose displacement
+// lies more than k standard deviations from the median displacement is rejected.
+//
+// Affine fundamental matrix: F = [0 0 a; 0 0 b; c d e], x2^T F x1 = a u2 + b v2 + c u1 + d v1 + e,
+// normalised to |(a, b, c, d)| = 1, so |x2^T F x1| is the orthogonal (geometric = Sampson)
+// distance of the joint point (u2, v2, u1, v1) to the 3-plane of the model, pixels.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "semvis/sfm/features.h"
+
+namespace semvis {
+
+enum class TwoViewModel { kAffine, kPerspective };
+
+struct MatchOptions {
+  int window = 3;                      // frame i is matched with frames i+1 .. i+window
+  double ratio = 0.8;                  // Lowe's ratio test: best < ratio * second best
+  bool mutual = true;                  // keep (i, j) only if i is also j's best match
+  TwoViewModel model = TwoViewModel::kAffine;
+  double ransac_threshold_px = 1.5;    // epipolar distance of an inlier
+  double ransac_confidence = 0.999;
+  int ransac_max_iterations = 5000;
+  double distance_filter_k = 2.5;      // 0: no distance filter
+  double distance_filter_min_sigma_px = 1.0;  // floor on the standard deviation
+  int min_matches = 12;                // a pair with fewer surviving matches is dropped
+  std::uint64_t seed = 1;
+  bool Check() const;
+};
+
+// Least-squares affine fundamental matrix from >= 4 correspondences (H&Z Algorithm 14.1:
+// centre the joint points, (a, b, c, d) = smallest right singular vector, e from the centroid).
+// Throws InvalidArgument for fewer than 4 points or sizes that differ.
+Eigen::Matrix3d FitAffineFundamental(const std::vector<Eigen::Vector2d>& x1,
+                                     const std::vector<Eigen::Vector2d>& x2);
+
+// |x2^T F x1| / |(F02, F12, F20, F21)|: orthogonal distance to an affine F, pixels.
+double AffineEpipolarDistance(const Eigen::Matrix3d& f, const Eigen::Vector2d& x1,
+                              const Eigen::Vector2d& x2);
+
+struct RobustFitResult {
+  bool ok = false;
+  Eigen::Matrix3d f = Eigen::Matrix3d::Zero();
+  std::vector<char> inliers;  // one per correspondence
+  int num_inliers = 0;
+  int iterations = 0;
+};
+
+// RANSAC over minimal 4-point samples, adaptive iteration count, then a least-squares refit on
+// the inliers (and inliers recounted). ok = false with fewer than 4 points or no model.
+RobustFitResult RansacAffineFundamental(const std::vector<Eigen::Vector2d>& x1,
+                                        const std::vector<Eigen::Vector2d>& x2,
+                                        double threshold_px, double confidence,
+                                        int max_iterations, std::uint64_t seed);
+
+// The perspective fundamental matrix by OpenCV's USAC (Sampson distance threshold).
+RobustFitResult RansacFundamental(const std::vector<Eigen::Vector2d>& x1,
+                                  const std::vector<Eigen::Vector2d>& x2, double threshold_px,
+                                  double confidence, int max_iterations);
+
+// Sec. 5.1.1: keep[i] = |d_i - median(d)| <= k * max(sigma, min_sigma_px), d_i = x2_i - x1_i,
+// median per component, sigma = RMS of |d_i - median(d)|.
+std::vector<char> DistanceFilter(const std::vector<Eigen::Vector2d>& x1,
+                                 const std::vector<Eigen::Vector2d>& x2, double k,
+                                 double min_sigma_px);
+
+struct PairMatches {
+  int frame_a = 0;
+  int frame_b = 0;
+  std::vector<std::pair<int, int>> matches;  // keypoint indices (in a, in b), filtered
+  Eigen::Matrix3d f = Eigen::Matrix3d::Zero();  // x_b^T F x_a = 0
+  int putative = 0;        // after the ratio and mutual tests
+  int after_ransac = 0;
+  int after_distance = 0;
+  bool ok = false;         // at least min_matches survived
+  std::string message;
+};
+
+// Putative matches between two frames (ratio + mutual test, per detector); keypoint indices.
+std::vector<std::pair<int, int>> MatchDescriptors(const FrameFeatures& a, const FrameFeatures& b,
+                                                  double ratio, bool mutual);
+
+// Putative matching, robust two-view filtering and the distance filter for one pair.
+PairMatches MatchPair(const FrameFeatures& a, const FrameFeatures& b, const MatchOptions& options);
+
+// Every pair (i, j), i < j <= i + window, in order; pairs that are not ok are kept with their
+// counts but an empty match list. Throws InvalidArgument for invalid options.
+std::vector<PairMatches> MatchSeries(const std::vector<FrameFeatures>& frames,
+                                     const MatchOptions& options);
+
+}  // namespace semvis

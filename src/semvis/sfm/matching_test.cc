@@ -1,0 +1,143 @@
+#include "semvis/sfm/matching.h"
+
+#include <cmath>
+#include <random>
+
+#include <Eigen/Geometry>
+#include <gtest/gtest.h>
+
+#include "semvis/core/check.h"
+
+namespace semvis {
+namespace {
+
+// Two scaled-orthographic views of random 3D points: x_k = s_k R_k[0:2] X + t_k.
+struct AffinePair {
+  std::vector<Eigen::Vector2d> x1, x2;
+};
+
+AffinePair MakeAffinePair(int n, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> coord(-100.0, 100.0);
+  const Eigen::Matrix3d r1 = Eigen::AngleAxisd(0.05, Eigen::Vector3d(0.1, 1, 0).normalized()).toRotationMatrix();
+  const Eigen::Matrix3d r2 = Eigen::AngleAxisd(-0.12, Eigen::Vector3d(0.2, 1, 0.1).normalized()).toRotationMatrix();
+  AffinePair pair;
+  for (int i = 0; i < n; ++i) {
+    const Eigen::Vector3d x(coord(rng), coord(rng), coord(rng));
+    pair.x1.push_back(1.0 * (r1 * x).head<2>() + Eigen::Vector2d(256, 250));
+    pair.x2.push_back(1.01 * (r2 * x).head<2>() + Eigen::Vector2d(261, 244));
+  }
+  return pair;
+}
+
+TEST(AffineFundamental, ExactCorrespondencesHaveZeroResidual) {
+  const AffinePair pair = MakeAffinePair(50, 3);
+  const Eigen::Matrix3d f = FitAffineFundamental(pair.x1, pair.x2);
+  EXPECT_EQ(f(0, 0), 0.0);
+  EXPECT_EQ(f(1, 1), 0.0);
+  EXPECT_NEAR(Eigen::Vector4d(f(0, 2), f(1, 2), f(2, 0), f(2, 1)).norm(), 1.0, 1e-12);
+  for (int i = 0; i < 50; ++i) {
+    EXPECT_LT(AffineEpipolarDistance(f, pair.x1[i], pair.x2[i]), 1e-9);
+    EXPECT_LT(std::abs(pair.x2[i].homogeneous().dot(f * pair.x1[i].homogeneous())), 1e-9);
+  }
+  // Minimal case: four points are fitted exactly as well.
+  const std::vector<Eigen::Vector2d> a(pair.x1.begin(), pair.x1.begin() + 4);
+  const std::vector<Eigen::Vector2d> b(pair.x2.begin(), pair.x2.begin() + 4);
+  const Eigen::Matrix3d f4 = FitAffineFundamental(a, b);
+  for (int i = 0; i < 50; ++i) EXPECT_LT(AffineEpipolarDistance(f4, pair.x1[i], pair.x2[i]), 1e-6);
+}
+
+TEST(AffineFundamental, DistanceIsOrthogonalDistanceInJointSpace) {
+  const AffinePair pair = MakeAffinePair(20, 5);
+  const Eigen::Matrix3d f = FitAffineFundamental(pair.x1, pair.x2);
+  const Eigen::Vector4d normal(f(0, 2), f(1, 2), f(2, 0), f(2, 1));
+  // Moving the joint point 2.5 px along the plane normal gives distance 2.5 exactly.
+  const Eigen::Vector2d x2 = pair.x2[0] + 2.5 * normal.head<2>();
+  const Eigen::Vector2d x1 = pair.x1[0] + 2.5 * normal.tail<2>();
+  EXPECT_NEAR(AffineEpipolarDistance(f, x1, x2), 2.5, 1e-9);
+}
+
+TEST(AffineFundamental, RejectsTooFewPoints) {
+  const AffinePair pair = MakeAffinePair(3, 1);
+  EXPECT_THROW(FitAffineFundamental(pair.x1, pair.x2), InvalidArgument);
+}
+
+TEST(AffineFundamental, RansacRejectsPlantedOutliers) {
+  AffinePair pair = MakeAffinePair(300, 7);
+  std::mt19937_64 rng(11);
+  std::normal_distribution<double> noise(0.0, 0.2);
+  std::uniform_real_distribution<double> shift(-60.0, 60.0);
+  std::vector<char> planted(300, 0);
+  for (int i = 0; i < 300; ++i) {
+    pair.x2[i] += Eigen::Vector2d(noise(rng), noise(rng));
+    if (i % 3 == 0) {  // 100 outliers, far from their epipolar lines
+      Eigen::Vector2d d(shift(rng), shift(rng));
+      if (d.norm() < 20) d *= 20 / d.norm();
+      pair.x2[i] += d;
+      planted[i] = 1;
+    }
+  }
+  const RobustFitResult fit = RansacAffineFundamental(pair.x1, pair.x2, 1.5, 0.999, 5000, 1);
+  ASSERT_TRUE(fit.ok);
+  int false_inliers = 0, lost_inliers = 0;
+  for (int i = 0; i < 300; ++i) {
+    const double d = AffineEpipolarDistance(fit.f, pair.x1[i], pair.x2[i]);
+    if (planted[i] && fit.inliers[i]) ++false_inliers;
+    if (!planted[i] && !fit.inliers[i]) ++lost_inliers;
+    if (!planted[i]) {
+      EXPECT_LT(d, 1.5);
+    }
+  }
+  // An outlier moved along its epipolar line by chance can pass; a few at most.
+  EXPECT_LE(false_inliers, 4);
+  EXPECT_EQ(lost_inliers, 0);
+  EXPECT_GE(fit.num_inliers, 200);
+  EXPECT_LE(fit.num_inliers, 204);
+}
+
+TEST(Fundamental, PerspectiveRansacKeepsInliersOfAnAffinePair) {
+  // An affine pair also satisfies a general fundamental matrix (the affine one, rank 2).
+  AffinePair pair = MakeAffinePair(200, 9);
+  for (int i = 0; i < 200; i += 4) pair.x2[i] += Eigen::Vector2d(35, -28);
+  const RobustFitResult fit = RansacFundamental(pair.x1, pair.x2, 1.0, 0.999, 2000);
+  ASSERT_TRUE(fit.ok);
+  int outliers_kept = 0;
+  for (int i = 0; i < 200; i += 4) outliers_kept += fit.inliers[i];
+  EXPECT_LE(outliers_kept, 3);
+  EXPECT_GE(fit.num_inliers, 145);
+}
+
+TEST(DistanceFilter, RejectsDisplacementsFarFromTheMedian) {
+  std::vector<Eigen::Vector2d> x1, x2;
+  std::mt19937_64 rng(2);
+  std::normal_distribution<double> noise(0.0, 1.0);
+  for (int i = 0; i < 200; ++i) {
+    x1.emplace_back(i, 2 * i);
+    x2.push_back(x1.back() + Eigen::Vector2d(10 + noise(rng), -4 + noise(rng)));
+  }
+  x2[17] = x1[17] + Eigen::Vector2d(40, -4);   // 30 px off the median displacement
+  x2[90] = x1[90] + Eigen::Vector2d(10, 25);
+  const std::vector<char> keep = DistanceFilter(x1, x2, 2.5, 1.0);
+  EXPECT_EQ(keep[17], 0);
+  EXPECT_EQ(keep[90], 0);
+  int kept = 0;
+  for (char k : keep) kept += k;
+  // sigma ~ 1.414 * sqrt(1 + outlier share) ~ 3.1 px: only the two planted ones and the
+  // noise tail beyond ~7.8 px (none at 2 dof with 200 draws, seed 2) go.
+  EXPECT_EQ(kept, 198);
+  // k = 0 rejected as a caller mistake.
+  EXPECT_THROW(DistanceFilter(x1, x2, 0.0, 1.0), InvalidArgument);
+}
+
+TEST(DistanceFilter, SigmaFloorKeepsExactTranslations) {
+  std::vector<Eigen::Vector2d> x1, x2;
+  for (int i = 0; i < 50; ++i) {
+    x1.emplace_back(i, i);
+    x2.emplace_back(i + 3.0 + (i % 2 ? 1e-3 : -1e-3), i);
+  }
+  const std::vector<char> keep = DistanceFilter(x1, x2, 2.5, 1.0);
+  for (char k : keep) EXPECT_EQ(k, 1);
+}
+
+}  // namespace
+}  // namespace semvis

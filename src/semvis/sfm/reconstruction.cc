@@ -1,0 +1,331 @@
+#include "semvis/sfm/reconstruction.h"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/Geometry>
+
+#include "semvis/core/check.h"
+#include "semvis/core/log.h"
+#include "semvis/sfm/metric_upgrade.h"
+
+namespace semvis {
+
+bool ReconstructionOptions::Check() const {
+  if (!features.Check() || !matching.Check() || !tracks.Check() || !factorization.Check()) {
+    return false;
+  }
+  for (std::size_t k = 0; k < outlier_thresholds_px.size(); ++k) {
+    if (!(outlier_thresholds_px[k] > 0)) return false;
+  }
+  return min_point_frames >= 2 && min_frame_points >= 4 && pixel_size_m >= 0 &&
+         std::isfinite(pixel_size_m);
+}
+
+namespace {
+
+// Per observation (frame f, column p): |m - a b^T| over the frame's two rows.
+Eigen::MatrixXd ObservationErrors(const MeasurementMatrix& data, const Eigen::MatrixXd& a,
+                                  const Eigen::MatrixXd& b) {
+  const Eigen::MatrixXd residual = data.w.cwiseProduct(data.m - a * b.transpose());
+  Eigen::MatrixXd errors(data.Frames(), data.Cols());
+  for (int f = 0; f < data.Frames(); ++f) {
+    errors.row(f) = (residual.row(2 * f).cwiseAbs2() + residual.row(2 * f + 1).cwiseAbs2()).cwiseSqrt();
+  }
+  return errors;
+}
+
+MeasurementMatrix KeepColumns(const MeasurementMatrix& data, const std::vector<int>& columns) {
+  MeasurementMatrix out;
+  out.m.resize(data.Rows(), static_cast<int>(columns.size()));
+  out.w.resize(data.Rows(), static_cast<int>(columns.size()));
+  for (int k = 0; k < static_cast<int>(columns.size()); ++k) {
+    out.m.col(k) = data.m.col(columns[k]);
+    out.w.col(k) = data.w.col(columns[k]);
+  }
+  return out;
+}
+
+// Frames with fewer than `min_points` observed points, as text ("" when none).
+std::string SparseFrames(const MeasurementMatrix& data, int min_points) {
+  std::ostringstream out;
+  for (int f = 0; f < data.Frames(); ++f) {
+    const int seen = static_cast<int>(data.w.row(2 * f).sum());
+    if (seen < min_points) out << (out.tellp() > 0 ? ", " : "") << f << " (" << seen << " points)";
+  }
+  return out.str();
+}
+
+}  // namespace
+
+void FitRotationAxis(Reconstruction& reconstruction) {
+  std::vector<ReconstructedFrame>& frames = reconstruction.frames;
+  if (frames.empty()) return;
+  std::vector<Eigen::Vector3d> steps;
+  Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
+  for (std::size_t f = 1; f < frames.size(); ++f) {
+    const Eigen::AngleAxisd step(frames[f].camera_from_world *
+                                 frames[f - 1].camera_from_world.transpose());
+    steps.push_back(step.angle() * step.axis());
+    scatter += steps.back() * steps.back().transpose();
+  }
+  frames[0].angle_rad = 0.0;
+  if (steps.empty()) return;
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eigen(scatter);
+  Eigen::Vector3d axis = eigen.eigenvectors().col(2);
+  double turn = 0;
+  for (const Eigen::Vector3d& w : steps) turn += w.dot(axis);
+  if (turn < 0) axis = -axis;
+  double off_axis_sq = 0;
+  for (std::size_t f = 1; f < frames.size(); ++f) {
+    const Eigen::Vector3d& w = steps[f - 1];
+    frames[f].angle_rad = frames[f - 1].angle_rad + w.dot(axis);
+    off_axis_sq += (w - w.dot(axis) * axis).squaredNorm();
+  }
+  reconstruction.axis = axis;
+  reconstruction.axis_rms_rad = std::sqrt(off_axis_sq / steps.size());
+}
+
+Reconstruction ReconstructFromMeasurements(const MeasurementMatrix& data,
+                                           const ReconstructionOptions& options) {
+  SEMVIS_CHECK(options.Check(), "ReconstructFromMeasurements: invalid ReconstructionOptions");
+  CheckMeasurementMatrix(data, true);
+  Reconstruction rec;
+  rec.missing_fraction = data.MissingFraction();
+  rec.tracks = data.Cols();
+  const int frames = data.Frames();
+  if (frames < 3) {
+    rec.message = "needs at least 3 frames, got " + std::to_string(frames);
+    return rec;
+  }
+  std::vector<int> columns;
+  for (int p = 0; p < data.Cols(); ++p) {
+    if (data.w.col(p).sum() >= 2 * options.min_point_frames) columns.push_back(p);
+  }
+  MeasurementMatrix current = KeepColumns(data, columns);
+  if (const std::string sparse = SparseFrames(current, options.min_frame_points); !sparse.empty()) {
+    rec.message = "too few tracked points in frame(s) " + sparse;
+    return rec;
+  }
+
+  FactorizationOptions factor_options = options.factorization;
+  factor_options.rank = 4;
+  factor_options.affine = true;
+  LogInfo("factorization: " + std::to_string(frames) + " frames, " +
+          std::to_string(current.Cols()) + " tracks, " +
+          std::to_string(static_cast<int>(100 * current.MissingFraction() + 0.5)) + "% missing");
+  FactorizationResult fact = Factorize(current, factor_options);
+  if (!std::isfinite(fact.rms)) {
+    rec.message = "factorization failed: " + fact.message;
+    return rec;
+  }
+
+  // Sec. 5.3: shrinking reprojection threshold, refit from the previous cameras.
+  for (double threshold : options.outlier_thresholds_px) {
+    OutlierRound round;
+    round.threshold_px = threshold;
+    const Eigen::MatrixXd errors = ObservationErrors(current, fact.a, fact.b);
+    for (int p = 0; p < current.Cols(); ++p) {
+      for (int f = 0; f < frames; ++f) {
+        if (current.w(2 * f, p) != 0 && errors(f, p) > threshold) {
+          current.w(2 * f, p) = current.w(2 * f + 1, p) = 0;
+          current.m(2 * f, p) = current.m(2 * f + 1, p) = 0;
+          ++round.observations_removed;
+        }
+      }
+    }
+    std::vector<int> keep, kept_columns;
+    for (int p = 0; p < current.Cols(); ++p) {
+      if (current.w.col(p).sum() >= 2 * options.min_point_frames) {
+        keep.push_back(p);
+        kept_columns.push_back(columns[p]);
+      } else {
+        ++round.points_removed;
+      }
+    }
+    if (round.observations_removed > 0) {
+      current = KeepColumns(current, keep);
+      columns = std::move(kept_columns);
+      if (const std::string sparse = SparseFrames(current, options.min_frame_points);
+          !sparse.empty()) {
+        rec.message = "after the " + std::to_string(threshold) +
+                      " px outlier round, too few points in frame(s) " + sparse;
+        return rec;
+      }
+      fact = RefineFactorization(current, fact.a, factor_options);
+    }
+    round.rms_px = fact.rms;
+    rec.rounds.push_back(round);
+    LogInfo("outlier round " + std::to_string(threshold) + " px: removed " +
+            std::to_string(round.observations_removed) + " observations, " +
+            std::to_string(round.points_removed) + " points; rms " + std::to_string(fact.rms) +
+            " px");
+  }
+  rec.affine_rms_px = fact.rms;
+
+  const MetricUpgradeResult upgrade = MetricUpgrade(fact.a, fact.b);
+  if (!upgrade.ok) {
+    rec.message = "metric upgrade failed: " + upgrade.message;
+    return rec;
+  }
+  rec.orthonormality_rms = upgrade.orthonormality_rms;
+  Eigen::MatrixXd a_metric(2 * frames, 4);
+  for (int f = 0; f < frames; ++f) {
+    a_metric.block<2, 3>(2 * f, 0) = upgrade.scales[f] * upgrade.camera_from_world[f].topRows<2>();
+    a_metric.block<2, 1>(2 * f, 3) = upgrade.translations[f];
+  }
+  const Eigen::MatrixXd b_metric = SolveStructure(current, a_metric, true);
+  const Eigen::MatrixXd errors = ObservationErrors(current, a_metric, b_metric);
+
+  const double unit_m = options.pixel_size_m;
+  rec.units = unit_m > 0 ? "m" : "px";
+  rec.world_unit_m = unit_m;
+  const double to_units = unit_m > 0 ? unit_m : 1.0;
+  std::vector<double> frame_sq(frames, 0.0);
+  std::vector<int> frame_count(frames, 0);
+  double total_sq = 0;
+  long total = 0;
+  rec.points.resize(current.Cols());
+  for (int p = 0; p < current.Cols(); ++p) {
+    ReconstructedPoint& point = rec.points[p];
+    point.position = b_metric.row(p).head<3>().transpose() * to_units;
+    double sq = 0;
+    for (int f = 0; f < frames; ++f) {
+      if (current.w(2 * f, p) == 0) continue;
+      const double e2 = errors(f, p) * errors(f, p);
+      sq += e2;
+      frame_sq[f] += e2;
+      ++frame_count[f];
+      ++point.track_length;
+    }
+    point.reprojection_error_px = std::sqrt(sq / std::max(1, point.track_length));
+    total_sq += sq;
+    total += point.track_length;
+  }
+  rec.point_columns = columns;
+  rec.rms_px = std::sqrt(total_sq / std::max<long>(1, total));
+  rec.frames.resize(frames);
+  for (int f = 0; f < frames; ++f) {
+    ReconstructedFrame& frame = rec.frames[f];
+    frame.image_index = f;
+    frame.camera_from_world = upgrade.camera_from_world[f];
+    frame.translation_px = upgrade.translations[f];
+    frame.scale = upgrade.scales[f] / to_units;
+    frame.observations = frame_count[f];
+    frame.rms_px = std::sqrt(frame_sq[f] / std::max(1, frame_count[f]));
+  }
+  FitRotationAxis(rec);
+  rec.ok = true;
+  if (unit_m <= 0) rec.message = "no pixel size known: positions are in pixels at the mean magnification";
+  return rec;
+}
+
+Reconstruction Reconstruct(const std::vector<ImageU8>& images, const ReconstructionOptions& options) {
+  SEMVIS_CHECK(options.Check(), "Reconstruct: invalid ReconstructionOptions");
+  SEMVIS_CHECK(images.size() >= 3, "Reconstruct: needs at least 3 images, got " << images.size());
+  for (std::size_t i = 0; i < images.size(); ++i) {
+    SEMVIS_CHECK(!images[i].empty(), "Reconstruct: image " << i << " is empty");
+    SEMVIS_CHECK(images[i].width() == images[0].width() && images[i].height() == images[0].height(),
+                 "Reconstruct: image " << i << " is " << images[i].width() << "x"
+                                       << images[i].height() << ", image 0 is "
+                                       << images[0].width() << "x" << images[0].height());
+  }
+  const int n = static_cast<int>(images.size());
+  std::vector<FrameFeatures> features(n);
+  std::vector<int> counts(n);
+  for (int i = 0; i < n; ++i) {
+    features[i] = DetectFeatures(images[i], options.features);
+    counts[i] = features[i].size();
+    LogProgress("features", i + 1, n);
+  }
+  EndProgress();
+  MatchOptions match_options = options.matching;
+  match_options.model = options.camera == CameraChoice::kParallel ? TwoViewModel::kAffine
+                                                                  : TwoViewModel::kPerspective;
+  std::vector<PairMatches> pairs = MatchSeries(features, match_options);
+
+  // Largest set of frames connected by usable pairs.
+  UnionFind connected(n);
+  for (const PairMatches& pair : pairs) {
+    if (pair.ok) connected.Union(pair.frame_a, pair.frame_b);
+  }
+  int best_root = 0;
+  for (int i = 0; i < n; ++i) {
+    if (connected.SetSize(i) > connected.SetSize(best_root)) best_root = connected.Find(i);
+  }
+  best_root = connected.Find(best_root);
+  std::vector<int> local_of(n, -1), image_of;
+  std::vector<int> left_out;
+  for (int i = 0; i < n; ++i) {
+    if (connected.Find(i) == best_root) {
+      local_of[i] = static_cast<int>(image_of.size());
+      image_of.push_back(i);
+    } else {
+      left_out.push_back(i);
+    }
+  }
+  Reconstruction rec;
+  const auto keep_stats = [&](Reconstruction& r) {
+    r.keypoints_per_frame = counts;
+    r.pairs = pairs;
+    for (PairMatches& pair : r.pairs) pair.matches.clear();
+    r.left_out_frames = left_out;
+  };
+  if (image_of.size() < 3) {
+    std::ostringstream msg;
+    msg << "the series does not overlap: the largest set of images connected by matches has "
+        << image_of.size() << " image(s), at least 3 are needed";
+    rec.message = msg.str();
+    keep_stats(rec);
+    return rec;
+  }
+  std::vector<FrameFeatures> used;
+  std::vector<int> used_counts;
+  for (int i : image_of) {
+    used.push_back(std::move(features[i]));
+    used_counts.push_back(counts[i]);
+  }
+  std::vector<PairMatches> used_pairs;
+  for (const PairMatches& pair : pairs) {
+    if (!pair.ok || local_of[pair.frame_a] < 0 || local_of[pair.frame_b] < 0) continue;
+    PairMatches local = pair;
+    local.frame_a = local_of[pair.frame_a];
+    local.frame_b = local_of[pair.frame_b];
+    used_pairs.push_back(std::move(local));
+  }
+  const TrackSet tracks = BuildTracks(used_counts, used_pairs, options.tracks);
+  const MeasurementMatrix data = BuildMeasurementMatrix(tracks.tracks, used);
+  LogInfo("tracks: " + std::to_string(tracks.tracks.size()) + " (" +
+          std::to_string(tracks.rejected_conflicting) + " rejected: two keypoints in one frame)");
+
+  rec = ReconstructFromMeasurements(data, options);
+  keep_stats(rec);
+  rec.tracks = static_cast<int>(tracks.tracks.size());
+  rec.tracks_rejected_conflicting = tracks.rejected_conflicting;
+  for (ReconstructedFrame& frame : rec.frames) frame.image_index = image_of[frame.image_index];
+  for (std::size_t k = 0; k < rec.points.size(); ++k) {
+    const Track& track = tracks.tracks[rec.point_columns[k]];
+    double sum = 0;
+    for (const Observation& o : track.observations) {
+      const Eigen::Vector2d& xy = used[o.frame].keypoints[o.keypoint].xy;
+      const ImageU8& image = images[image_of[o.frame]];
+      const int u = std::clamp(static_cast<int>(std::lround(xy.x())), 0, image.width() - 1);
+      const int v = std::clamp(static_cast<int>(std::lround(xy.y())), 0, image.height() - 1);
+      sum += image(u, v);
+    }
+    const auto grey = static_cast<std::uint8_t>(std::lround(sum / track.observations.size()));
+    rec.points[k].colour = Rgb8{grey, grey, grey};
+  }
+  if (!left_out.empty()) {
+    std::ostringstream msg;
+    msg << "images left out (not connected to the largest overlapping part):";
+    for (int i : left_out) msg << " " << i;
+    LogWarning(msg.str());
+    rec.message = rec.message.empty() ? msg.str() : msg.str() + "; " + rec.message;
+  }
+  return rec;
+}
+
+}  // namespace semvis
