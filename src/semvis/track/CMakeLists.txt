@@ -12,3 +12,10 @@ semvis_add_benchmark(NAME track SRCS tracker_bench.cc
 if(TARGET bench_track)
   target_compile_definitions(bench_track PRIVATE SEMVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
+
+semvis_add_test(MODULE track NAME alloc SRCS tracker_alloc_test.cc DEPS semvis::track)
+if(TARGET test_track_alloc)
+  # Count std::malloc too (Eigen's dynamic matrices), not only operator new.
+  target_link_options(test_track_alloc PRIVATE
+    -Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc,--wrap=free,--wrap=posix_memalign,--wrap=aligned_alloc)
+endif()
