@@ -1,7 +1,9 @@
 #include "semvis/track/tracker.h"
 
 #include <algorithm>
+#include <Eigen/Eigenvalues>
 #include <cmath>
+#include <cstdio>
 
 #include "semvis/core/check.h"
 #include "semvis/track/pose_solver.h"
@@ -25,6 +27,48 @@ double Median(std::vector<double>* values) {
   return *mid;
 }
 
+// Minimises sum w (J a - d)^2 + (c + a)^T P (c + a) over the update a, where c is the current
+// offset from the prior centre (the pose at the start of the image) and P the conditioning-
+// weighted Tikhonov prior of TrackerOptions::weak_direction_prior, built in the column-scaled
+// eigenbasis. Returns false when no row carries weight.
+template <int N>
+bool SolveWithPrior(const NormalEquations<N>& ne, const Eigen::Matrix<double, N, 1>& offset,
+                    double tau, Eigen::Matrix<double, N, 1>* alpha, SolveSummary* summary) {
+  if (tau <= 0.0) return Solve<N>(ne, alpha, summary);
+  if (ne.rows == 0 || ne.weight_sum <= 0.0) return false;
+  using Vec = Eigen::Matrix<double, N, 1>;
+  Vec scale, offset_scaled;
+  for (int i = 0; i < N; ++i) {
+    const double a = ne.jtwj(i, i);
+    scale(i) = a > 0 ? 1.0 / std::sqrt(a) : 0.0;
+    offset_scaled(i) = a > 0 ? offset(i) * std::sqrt(a) : 0.0;
+  }
+  const Eigen::Matrix<double, N, N> scaled = scale.asDiagonal() * ne.jtwj * scale.asDiagonal();
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, N, N>> eig(scaled);
+  const Vec& e = eig.eigenvalues();  // ascending
+  const double e_max = e(N - 1);
+  if (!(e_max > 0.0)) return false;
+  const Vec g = eig.eigenvectors().transpose() * scale.cwiseProduct(ne.jtwd);
+  const Vec q = eig.eigenvectors().transpose() * offset_scaled;
+  const double mu = tau * e_max;
+  Vec y;
+  int rank = 0;
+  for (int k = 0; k < N; ++k) {
+    const double ek = std::max(0.0, e(k));
+    const double r = ek / mu;
+    const double lambda = mu / (1.0 + r * r);
+    y(k) = (g(k) - lambda * q(k)) / (ek + lambda);
+    if (ek > 1e-9 * e_max) ++rank;
+  }
+  *alpha = scale.cwiseProduct(eig.eigenvectors() * y);
+  if (summary) {
+    summary->rank = rank;
+    const double rtwr = ne.dtwd - 2.0 * alpha->dot(ne.jtwd) + alpha->dot(ne.jtwj * *alpha);
+    summary->weighted_residual_variance = std::max(0.0, rtwr) / ne.weight_sum;
+  }
+  return rank > 0;
+}
+
 }  // namespace
 
 const char* TrackStatusName(TrackStatus status) {
@@ -39,7 +83,8 @@ bool LossOptions::Check() const {
 
 bool TrackerOptions::Check() const {
   return max_iterations >= 1 && min_iterations >= 1 && min_iterations <= max_iterations &&
-         convergence_px > 0 && std::isfinite(smoothing_sigma_px) && smoothing_sigma_px >= 0 &&
+         convergence_px > 0 && std::isfinite(weak_direction_prior) && weak_direction_prior >= 0 &&
+         weak_direction_prior < 1 && std::isfinite(smoothing_sigma_px) && smoothing_sigma_px >= 0 &&
          smoothing_sigma_px <= 10 && search.Check() && weights.Check() && sampling.Check() &&
          edge_classes.Check() && loss.Check();
 }
@@ -210,7 +255,8 @@ double Tracker::Iterate(BodyTrackResult* results, bool last) {
     int m = 0;
     if (dof == 3) {
       Eigen::Vector3d a3;
-      solved = Solve<3>(ne3, &a3, &summary);
+      const Eigen::Vector3d offset = (anchor_planar_[b].Inverse() * state_[b].planar).Log();
+      solved = SolveWithPrior<3>(ne3, offset, options_.weak_direction_prior, &a3, &summary);
       if (solved) alpha.head<3>() = a3;
       if (last) inv = PseudoInverse<3>(ne3.jtwj);
       m = ne3.rows;
@@ -226,12 +272,15 @@ double Tracker::Iterate(BodyTrackResult* results, bool last) {
       ne5.weight_sum = ne6.weight_sum;
       ne5.rows = ne6.rows;
       Eigen::Matrix<double, 5, 1> beta;
-      solved = Solve<5>(ne5, &beta, &summary);
+      const Eigen::Matrix<double, 5, 1> offset =
+          null.transpose() * (anchor_[b].Inverse() * poses_[b]).Log();
+      solved = SolveWithPrior<5>(ne5, offset, options_.weak_direction_prior, &beta, &summary);
       if (solved) alpha = null * beta;
       if (last) inv = null * PseudoInverse<5>(ne5.jtwj) * null.transpose();
       m = ne6.rows;
     } else {
-      solved = Solve<6>(ne6, &alpha, &summary);
+      const SE3::Tangent offset = (anchor_[b].Inverse() * poses_[b]).Log();
+      solved = SolveWithPrior<6>(ne6, offset, options_.weak_direction_prior, &alpha, &summary);
       if (last) inv = PseudoInverse<6>(ne6.jtwj);
       m = ne6.rows;
     }
@@ -323,6 +372,9 @@ TrackResult Tracker::Track(const ImageView<std::uint16_t>& image) {
                "image is " << image.width() << "x" << image.height() << " but the camera is "
                            << Width(camera_) << "x" << Height(camera_));
   Smooth(image);
+  anchor_ = poses_;
+  anchor_planar_.resize(state_.size());
+  for (std::size_t b = 0; b < state_.size(); ++b) anchor_planar_[b] = state_[b].planar;
   TrackResult result;
   result.bodies.resize(models_.size());
   for (int it = 0; it < options_.max_iterations; ++it) {

@@ -54,6 +54,15 @@ struct TrackerOptions {
   // motion is unobservable, so the constraint is always applied there; with a perspective
   // camera it is weakly observable and the thesis applied it for its best figures (Table 4.2).
   bool optical_axis_constraint = true;
+  // Prior toward the pose at the start of the image on weakly observable directions. A flat
+  // plate seen frontally barely constrains its out-of-plane rotations (at 500x, rotating a
+  // gripper arm about its x axis and shifting it along y leaves the image nearly unchanged), and
+  // plain Gauss-Newton amplifies noise along such a direction by 1/sqrt(eigenvalue) until the
+  // pose lands where other edges become visible. In the column-scaled normal matrix (unit
+  // diagonal, eigenvalues e_k, largest e_max) direction k gets the Tikhonov weight
+  // mu / (1 + (e_k / mu)^2), mu = weak_direction_prior * e_max: about mu where e_k << mu, and
+  // vanishing (no bias) where the data constrain the pose well. 0: plain Gauss-Newton.
+  double weak_direction_prior = 1e-2;
   int max_iterations = 10;           // per image
   int min_iterations = 1;
   double convergence_px = 0.02;      // stop when the update moves no sample further than this
@@ -125,6 +134,8 @@ class Tracker {
   TrackerOptions options_;
   std::vector<EdgeModel> models_;
   std::vector<SE3> poses_;
+  std::vector<SE3> anchor_;          // pose at the start of the image (prior centre)
+  std::vector<SE2> anchor_planar_;   // SE(2) mode
   std::vector<BodyState> state_;
 
   ImageF32 smoothed_, scratch_image_;

@@ -2,7 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <random>
 
 #include "semvis/track/track_test_util.h"
 
@@ -202,6 +204,51 @@ TEST(Tracker, LostWhenTheBodyDisappears) {
   // Lateral position within 0.05 px (0.2 um pixels); depth is unobservable under parallel
   // projection and held by the optical-axis constraint.
   EXPECT_LT((r.bodies[0].camera_from_model.translation() - pose.translation()).norm(), 0.05 * 0.2e-6);
+}
+
+}  // namespace
+}  // namespace semvis
+
+namespace semvis {
+namespace {
+
+// A flat plate seen frontally at 500x: rotating it about an in-plane axis while shifting it
+// sideways barely changes the image, so noise drives plain Gauss-Newton along that direction.
+// The weak-direction prior must hold the out-of-plane rotation near the truth.
+TEST(Tracker, WeakDirectionPriorHoldsOutOfPlaneRotationOfAFlatPlate) {
+  const Camera camera = TestPerspective();
+  const TriangleMesh plate = MakeBox(120 * kUm, 90 * kUm, 20 * kUm);
+  const SE3 truth(SO3::Exp(Eigen::Vector3d(0, 0, 0.1)), Eigen::Vector3d(-60 * kUm, -45 * kUm, 0.03));
+  const ImageU16 clean = RenderSupersampled(camera, {{&plate, truth, 0}}, 4);
+  std::mt19937_64 rng(3);
+  std::normal_distribution<double> noise(0.0, 4000.0);
+  TrackerOptions options;
+  Tracker tracker(camera, {BuildEdgeModel(plate)}, {truth}, options);
+  double worst = 0.0;
+  for (int f = 0; f < 10; ++f) {
+    ImageU16 image = clean;
+    for (int v = 0; v < image.height(); ++v) {
+      for (int u = 0; u < image.width(); ++u) {
+        image(u, v) = static_cast<std::uint16_t>(std::clamp(image(u, v) + noise(rng), 0.0, 65535.0));
+      }
+    }
+    const TrackResult r = tracker.Track(image.view());
+    ASSERT_EQ(r.bodies[0].status, TrackStatus::kOk) << f << ": " << r.bodies[0].reason;
+    const Eigen::Vector3d w = (truth.so3().Inverse() * r.bodies[0].camera_from_model.so3()).Log();
+    worst = std::max(worst, w.head<2>().norm());
+    // Lateral position of the plate's centre within 0.1 px.
+    const Eigen::Vector3d centre(60 * kUm, 45 * kUm, 0);
+    EXPECT_LT((Project(camera, r.bodies[0].camera_from_model * centre) - Project(camera, truth * centre)).norm(), 0.1);
+  }
+  EXPECT_LT(worst, 0.01);  // rad; without the prior the estimate wanders by ~0.1 rad
+}
+
+TEST(Tracker, WeakDirectionPriorIsValidated) {
+  TrackerOptions options;
+  options.weak_direction_prior = -1.0;
+  EXPECT_FALSE(options.Check());
+  options.weak_direction_prior = 0.0;
+  EXPECT_TRUE(options.Check());
 }
 
 }  // namespace
