@@ -40,6 +40,19 @@ if(SEMVIS_BUILD_FUZZERS)
   add_subdirectory(fuzz)
 endif()
 
+# Optional side-by-side benchmark with ViSP's edge tracker (bench/visp/README.md).
+option(SEMVIS_WITH_VISP "Build the ViSP comparison" ON)
+if(SEMVIS_WITH_VISP)
+  # VISPConfig.cmake sets CMAKE_CXX_STANDARD 17 and appends -fopenmp to CMAKE_CXX_FLAGS: keep
+  # those out of our scope.
+  block(SCOPE_FOR VARIABLES PROPAGATE VISP_FOUND VISP_INCLUDE_DIRS VISP_LIBRARIES)
+    find_package(VISP QUIET)
+  endblock()
+  if(VISP_FOUND)
+    add_subdirectory(bench/visp)
+  endif()
+endif()
+
 # Install and export so that users can find_package(semvis CONFIG).
 include(CMakePackageConfigHelpers)
 install(DIRECTORY src/semvis DESTINATION include FILES_MATCHING PATTERN "*.h")
