@@ -13,5 +13,6 @@ int RunSimulate(int argc, char** argv);
 int RunTrack(int argc, char** argv);
 int RunPlot(int argc, char** argv);
 int RunFactorize(int argc, char** argv);
+int RunReconstruct(int argc, char** argv);
 
 }  // namespace semvis::apps

@@ -27,6 +27,7 @@ constexpr Command kCommands[] = {
     {"mesh-info", semvis::apps::RunMeshInfo, "triangles, edge classes, bounding box of an STL model, as JSON"},
     {"simulate", semvis::apps::RunSimulate, "render a scenario with the simulated SEM: TIFF frames, ground truth"},
     {"factorize", semvis::apps::RunFactorize, "missing-data matrix factorization (CBC + VarPro) of a measurement matrix"},
+    {"reconstruct", semvis::apps::RunReconstruct, "3D point cloud from an SEM tilt/rotation series (features, tracks, factorization)"},
 };
 
 // Library errors read "semvis/<module>/<file>.cc:<line>: <message>"; users get the message.

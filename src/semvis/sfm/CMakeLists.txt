@@ -15,5 +15,10 @@ semvis_add_test(MODULE sfm NAME factorization SRCS factorization_test.cc DEPS se
 semvis_add_test(MODULE sfm NAME metric_upgrade SRCS metric_upgrade_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME matching SRCS matching_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME tracks SRCS tracks_test.cc DEPS semvis::sfm)
+semvis_add_test(MODULE sfm NAME export SRCS export_test.cc DEPS semvis::sfm nlohmann_json::nlohmann_json)
+if(TARGET semvis_microscope)
+  semvis_add_test(MODULE sfm NAME reconstruction SRCS reconstruction_test.cc
+    DEPS semvis::sfm semvis::microscope nlohmann_json::nlohmann_json)
+endif()
 
 semvis_add_benchmark(NAME factorization SRCS factorization_bench.cc DEPS semvis::sfm)

@@ -278,6 +278,7 @@ Reconstruction Reconstruct(const std::vector<ImageU8>& images, const Reconstruct
     msg << "the series does not overlap: the largest set of images connected by matches has "
         << image_of.size() << " image(s), at least 3 are needed";
     rec.message = msg.str();
+    rec.no_overlap = true;
     keep_stats(rec);
     return rec;
   }

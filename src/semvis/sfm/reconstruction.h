@@ -76,6 +76,7 @@ struct OutlierRound {
 
 struct Reconstruction {
   bool ok = false;
+  bool no_overlap = false;              // not ok because no 3 images are connected by matches
   std::string message;                  // why not ok, or notes (frames left out, units)
   std::string units = "px";             // "m" with a pixel size, else "px"
   double world_unit_m = 0.0;            // metres per world unit (0: unknown)

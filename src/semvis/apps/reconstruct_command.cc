@@ -1,0 +1,113 @@
+// `semvis reconstruct [--camera parallel|auto] [--pixel-size M] [--window W] -o DIR IMAGES...`:
+// affine structure from motion of an SEM series (thesis secs. 5.1, 5.3; sfm/reconstruction.h),
+// writing DIR/points.ply and DIR/cameras.json atomically and one JSON summary line to stdout.
+// Scale: --pixel-size, else the pixel size in the first image's SEM metadata, else pixels.
+// Bundle adjustment, meshing and the report are not part of this command yet.
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <numbers>
+#include <string>
+#include <vector>
+
+#include "semvis/apps/cli.h"
+#include "semvis/apps/commands.h"
+#include "semvis/core/check.h"
+#include "semvis/core/file.h"
+#include "semvis/core/log.h"
+#include "semvis/microscope/sem_tiff.h"
+#include "semvis/sfm/export.h"
+#include "semvis/sfm/features.h"
+#include "semvis/sfm/reconstruction.h"
+
+namespace semvis::apps {
+
+int RunReconstruct(int argc, char** argv) {
+  CLI::App app(
+      "3D reconstruction from an SEM tilt or rotation series (affine cameras): SIFT + AKAZE "
+      "features, windowed matching, RANSAC on the (affine) fundamental matrix, distance filter, "
+      "tracks, CBC factorization with the 8 -> 1 px outlier loop, metric upgrade. Writes "
+      "DIR/points.ply and DIR/cameras.json; prints one JSON summary line.",
+      "semvis reconstruct");
+  std::string camera = "parallel";
+  double pixel_size_m = 0;
+  int window = 3;
+  std::string out_dir;
+  std::vector<std::string> paths;
+  app.add_option("--camera", camera,
+                 "parallel: affine fundamental-matrix filter; auto: general fundamental matrix "
+                 "(valid for either projection); the reconstruction is affine either way")
+      ->check(CLI::IsMember({"parallel", "auto"}))
+      ->capture_default_str();
+  app.add_option("--pixel-size", pixel_size_m,
+                 "metres per pixel on the specimen (default: from the SEM metadata; otherwise "
+                 "the result is in pixels)");
+  app.add_option("--window", window, "match each image with the next W images")
+      ->capture_default_str();
+  app.add_option("-o,--output", out_dir, "output folder")->required();
+  app.add_option("images", paths, "image files of the series, in order")->required();
+  if (const auto exit_code = Parse(app, argc, argv)) return *exit_code;
+
+  SEMVIS_CHECK(window >= 1, "--window must be >= 1, got " << window);
+  SEMVIS_CHECK(pixel_size_m >= 0 && std::isfinite(pixel_size_m),
+               "--pixel-size must be a positive number of metres, got " << pixel_size_m);
+  SEMVIS_CHECK(paths.size() >= 3, "need at least 3 images, got " << paths.size());
+
+  std::vector<ImageU8> images;
+  double metadata_pixel_size_m = std::nan("");
+  for (std::size_t i = 0; i < paths.size(); ++i) {
+    const SemImage image = ReadSemImage(paths[i]);
+    if (!images.empty()) {
+      SEMVIS_CHECK(image.pixels.width() == images[0].width() &&
+                       image.pixels.height() == images[0].height(),
+                   paths[i] << ": image is " << image.pixels.width() << "x" << image.pixels.height()
+                            << ", but " << paths[0] << " is " << images[0].width() << "x"
+                            << images[0].height());
+    }
+    if (i == 0) metadata_pixel_size_m = image.metadata.pixel_size_m;
+    images.push_back(StretchToU8(image.pixels));
+    LogProgress("reading", static_cast<long>(i + 1), static_cast<long>(paths.size()));
+  }
+  EndProgress();
+
+  ReconstructionOptions options;
+  options.camera = camera == "auto" ? CameraChoice::kAuto : CameraChoice::kParallel;
+  options.matching.window = window;
+  if (pixel_size_m > 0) {
+    options.pixel_size_m = pixel_size_m;
+  } else if (std::isfinite(metadata_pixel_size_m) && metadata_pixel_size_m > 0) {
+    options.pixel_size_m = metadata_pixel_size_m;
+    LogInfo("pixel size " + std::to_string(metadata_pixel_size_m * 1e9) + " nm from " + paths[0]);
+  } else {
+    LogWarning("no pixel size (no --pixel-size, no SEM metadata): the point cloud is in pixels");
+  }
+  LogInfo("reconstructing " + std::to_string(images.size()) + " images of " +
+          std::to_string(images[0].width()) + "x" + std::to_string(images[0].height()));
+  const Reconstruction rec = Reconstruct(images, options);
+  SEMVIS_CHECK(!rec.no_overlap, "the series does not overlap: " << rec.message);
+  SEMVIS_CHECK_RUNTIME(rec.ok, "reconstruction failed: " << rec.message);
+
+  const std::filesystem::path dir(out_dir);
+  CreateDirectories(dir);
+  WritePointsPly(dir / "points.ply", rec);
+  WriteCamerasJson(dir / "cameras.json", rec, paths);
+
+  constexpr double kDeg = 180.0 / std::numbers::pi;
+  nlohmann::json angles = nlohmann::json::array();
+  for (const ReconstructedFrame& f : rec.frames) angles.push_back(std::round(f.angle_rad * kDeg * 1e4) / 1e4);
+  const nlohmann::ordered_json summary = {{"images", paths.size()},
+                                          {"frames", rec.frames.size()},
+                                          {"left_out", rec.left_out_frames},
+                                          {"points", rec.points.size()},
+                                          {"rms_px", rec.rms_px},
+                                          {"affine_rms_px", rec.affine_rms_px},
+                                          {"units", rec.units},
+                                          {"angles_deg", angles},
+                                          {"axis_rms_deg", rec.axis_rms_rad * kDeg},
+                                          {"output", dir.string()}};
+  std::printf("%s\n", summary.dump().c_str());
+  return kExitOk;
+}
+
+}  // namespace semvis::apps

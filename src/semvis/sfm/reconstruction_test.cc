@@ -1,0 +1,183 @@
+#include "semvis/sfm/reconstruction.h"
+
+#include <cmath>
+#include <filesystem>
+#include <numbers>
+#include <random>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "semvis/core/check.h"
+#include "semvis/core/file.h"
+#include "semvis/microscope/scenario.h"
+#include "semvis/microscope/simulated_sem.h"
+#include "semvis/sfm/metric_upgrade.h"
+
+namespace semvis {
+namespace {
+
+constexpr double kDeg = std::numbers::pi / 180.0;
+
+TEST(ReconstructFromMeasurements, OutlierLoopRemovesPlantedOutliers) {
+  SyntheticSeriesOptions series_options;
+  series_options.frames = 12;
+  series_options.points = 400;
+  series_options.total_angle_rad = 60 * kDeg;
+  series_options.missing_fraction = 0.4;
+  series_options.min_track_frames = 3;
+  series_options.noise_px = 0.2;
+  series_options.seed = 4;
+  SyntheticSeries series = MakeSyntheticRotationSeries(series_options);
+  // Plant gross outliers: 3% of the observations moved by 10-30 px.
+  std::mt19937_64 rng(17);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  Eigen::MatrixXi planted = Eigen::MatrixXi::Zero(series_options.frames, series_options.points);
+  int num_planted = 0;
+  for (int p = 0; p < series_options.points; ++p) {
+    for (int f = 0; f < series_options.frames; ++f) {
+      if (series.data.w(2 * f, p) == 0 || unit(rng) > 0.03) continue;
+      const double angle = 2 * std::numbers::pi * unit(rng);
+      const double length = 10 + 20 * unit(rng);
+      series.data.m(2 * f, p) += length * std::cos(angle);
+      series.data.m(2 * f + 1, p) += length * std::sin(angle);
+      planted(f, p) = 1;
+      ++num_planted;
+    }
+  }
+  ASSERT_GT(num_planted, 50);
+  ReconstructionOptions options;
+  const Reconstruction rec = ReconstructFromMeasurements(series.data, options);
+  ASSERT_TRUE(rec.ok) << rec.message;
+  ASSERT_EQ(rec.rounds.size(), 4u);
+  EXPECT_EQ(rec.units, "px");
+  // Every planted outlier is gone: no kept observation is more than 1 px off (after the
+  // final 1 px round) and the RMS matches the noise (0.2 px per axis, 0.28 px per point).
+  EXPECT_LT(rec.affine_rms_px, 0.25);
+  EXPECT_LT(rec.rms_px, 0.25);
+  int removed = 0;
+  for (const OutlierRound& r : rec.rounds) removed += r.observations_removed;
+  EXPECT_GE(removed, num_planted);
+  EXPECT_LT(removed, num_planted + 0.05 * series.data.Observed() / 2);
+  for (std::size_t k = 0; k < rec.points.size(); ++k) {
+    EXPECT_LT(rec.points[k].reprojection_error_px, 1.0);
+  }
+  // Rotations: relative angles to frame 0 match the truth within 0.15 degree (0.2 px noise;
+  // an in-plane rotation is fixed only by second-order foreshortening, so the angles are far
+  // less certain than the image positions; measured worst 0.06 degree).
+  for (int f = 1; f < series_options.frames; ++f) {
+    const double truth = RelativeRotationAngle(series.camera_from_world[f], series.camera_from_world[0]);
+    const double got = RelativeRotationAngle(rec.frames[f].camera_from_world, rec.frames[0].camera_from_world);
+    EXPECT_NEAR(got, truth, 0.15 * kDeg) << "frame " << f;
+  }
+  // The fitted axis turns the series by the true total angle.
+  EXPECT_NEAR(std::abs(rec.frames.back().angle_rad), 60 * kDeg, 0.15 * kDeg);
+  EXPECT_LT(rec.axis_rms_rad, 0.1 * kDeg);
+}
+
+TEST(ReconstructFromMeasurements, PixelSizeGivesMetres) {
+  SyntheticSeriesOptions series_options;
+  series_options.frames = 8;
+  series_options.points = 200;
+  series_options.total_angle_rad = 40 * kDeg;
+  series_options.missing_fraction = 0.3;
+  series_options.min_track_frames = 3;
+  series_options.scale_jitter = 0.0;
+  const SyntheticSeries series = MakeSyntheticRotationSeries(series_options);
+  ReconstructionOptions options;
+  const Reconstruction px = ReconstructFromMeasurements(series.data, options);
+  options.pixel_size_m = 40e-9;
+  const Reconstruction m = ReconstructFromMeasurements(series.data, options);
+  ASSERT_TRUE(px.ok && m.ok);
+  EXPECT_EQ(m.units, "m");
+  ASSERT_EQ(px.points.size(), m.points.size());
+  EXPECT_NEAR((m.points[0].position - 40e-9 * px.points[0].position).norm(), 0.0, 1e-15);
+  // Distances are true ones (scale 1 px per unit, 40 nm per px), mirror or not.
+  for (int k = 1; k < 20; ++k) {
+    const Eigen::Vector3d want = (series.b_true.row(m.point_columns[k]) -
+                                  series.b_true.row(m.point_columns[0])).head<3>().transpose();
+    EXPECT_NEAR((m.points[k].position - m.points[0].position).norm(), 40e-9 * want.norm(), 1e-12);
+  }
+  EXPECT_NEAR(m.frames[0].scale, 1.0 / 40e-9, 0.01 / 40e-9);
+}
+
+TEST(ReconstructFromMeasurements, RejectsTooFewFrames) {
+  SyntheticSeriesOptions series_options;
+  series_options.frames = 2;
+  series_options.missing_fraction = 0.0;
+  const SyntheticSeries series = MakeSyntheticRotationSeries(series_options);
+  const Reconstruction rec = ReconstructFromMeasurements(series.data, ReconstructionOptions{});
+  EXPECT_FALSE(rec.ok);
+  EXPECT_NE(rec.message.find("at least 3 frames"), std::string::npos);
+}
+
+TEST(Reconstruct, RejectsBadInput) {
+  ReconstructionOptions options;
+  std::vector<ImageU8> two(2, ImageU8(64, 64, 100));
+  EXPECT_THROW(Reconstruct(two, options), InvalidArgument);
+  std::vector<ImageU8> sizes = {ImageU8(64, 64), ImageU8(64, 64), ImageU8(64, 32)};
+  EXPECT_THROW(Reconstruct(sizes, options), InvalidArgument);
+  // Flat images have no features, so no pair overlaps: a value, not an exception.
+  std::vector<ImageU8> flat(3, ImageU8(64, 64, 100));
+  const Reconstruction rec = Reconstruct(flat, options);
+  EXPECT_FALSE(rec.ok);
+  EXPECT_NE(rec.message.find("does not overlap"), std::string::npos);
+}
+
+// Simulated pollen grain on the nanohelix goniometer: 12 frames, 5 degree steps (55 degrees),
+// parallel projection at 2000x; the substrate is switched off (it does not rotate with the
+// grain and would be a second rigid motion).
+TEST(Reconstruct, SimulatedPollenRotationSeries) {
+  const std::filesystem::path path =
+      std::filesystem::path(SEMVIS_SOURCE_DIR) / "scenarios" / "pollen_nanohelix.json";
+  nlohmann::json j = nlohmann::json::parse(ReadFile(path));
+  j["sequence"]["frames"] = 12;
+  j["substrate"]["enabled"] = false;
+  const double step_um = j["bodies"][0]["local"][0]["step_um"].get<double>() / 2;
+  j["bodies"][0]["local"][0]["step_um"] = step_um;
+  const Scenario scenario = ParseScenario(j.dump(), "pollen 12 x 5 deg", path.parent_path());
+  SimulatedSem sem(scenario.scene, scenario.sem);
+  const ScanRequest request = scenario.FrameRequest();
+  std::vector<ImageU8> images;
+  std::vector<Eigen::Matrix3d> truth;
+  for (int k = 0; k < scenario.frames; ++k) {
+    sem.AdvanceTo(scenario.sem.start_s + k * scenario.frame_interval_s);
+    const ScanResult scan = sem.Scan(request);
+    images.push_back(StretchToU8(scan.image));
+    const std::vector<BodyPose> poses = sem.GroundTruth(scan.MidTime());
+    ASSERT_EQ(poses.size(), 1u);
+    truth.push_back(poses[0].camera_from_model.rotation().matrix());
+  }
+  ReconstructionOptions options;
+  options.pixel_size_m = scenario.scene.pixel_size_m;
+  const Reconstruction rec = Reconstruct(images, options);
+  ASSERT_TRUE(rec.ok) << rec.message;
+  ASSERT_EQ(rec.frames.size(), 12u);
+  EXPECT_TRUE(rec.left_out_frames.empty());
+  EXPECT_EQ(rec.units, "m");
+  std::printf("orthonormality %.2e, scale0 %.6g, scale11 %.6g\n", rec.orthonormality_rms, rec.frames[0].scale, rec.frames[11].scale);
+  std::printf("points %zu, tracks %d, rms %.3f px, affine rms %.3f px, axis rms %.4f deg\n",
+              rec.points.size(), rec.tracks, rec.rms_px, rec.affine_rms_px, rec.axis_rms_rad / kDeg);
+  double worst = 0;
+  for (int f = 1; f < 12; ++f) {
+    const double want = RelativeRotationAngle(truth[f], truth[0]);
+    const double got = RelativeRotationAngle(rec.frames[f].camera_from_world, rec.frames[0].camera_from_world);
+    std::printf("frame %d: true %.3f deg, got %.3f deg, about axis %.3f deg\n", f, want / kDeg,
+                got / kDeg, rec.frames[f].angle_rad / kDeg);
+    worst = std::max(worst, std::abs(got - want));
+    EXPECT_NEAR(std::abs(rec.frames[f].angle_rad), want, 1.0 * kDeg) << "frame " << f;
+  }
+  std::printf("worst rotation error %.4f deg\n", worst / kDeg);
+  // Measured: 0.66 degree worst (angles ~1% short). The affine residual (0.28 px) is below the
+  // metric one (0.43 px): SEM contrast changes with surface tilt, so features slide over the
+  // surface as it turns; bundle adjustment (not yet here) is needed for the 0.1 degree target.
+  EXPECT_LT(worst, 1.0 * kDeg);
+  // The goniometer turns about the model's y axis, which the camera sees along R_0 e_y.
+  const Eigen::Vector3d true_axis = truth[0] * Eigen::Vector3d::UnitY();
+  EXPECT_GT(std::abs(rec.axis.dot(true_axis)), std::cos(2 * kDeg));
+  EXPECT_LT(rec.rms_px, 0.5);
+  EXPECT_GT(rec.points.size(), 500u);
+}
+
+}  // namespace
+}  // namespace semvis
