@@ -1,10 +1,11 @@
 // `semvis simulate SCENARIO.json -o DIR`: renders a scenario with the simulated SEM and
 // writes DIR/frame_NNNN.tif (16- or 8-bit TIFF with the scan metadata), DIR/camera.json,
 // DIR/ground_truth.jsonl (one line per frame and body: the drifted camera_from_model at the
-// frame's middle scan time) and DIR/line_times.jsonl (one line per frame: the start time and
-// dwell of every scanned line). Every file is written atomically (temporary + rename), so an
-// interrupted run never leaves a partial frame; ground_truth.jsonl is rewritten after every
-// frame and always matches the frames on disk, line_times.jsonl is written at the end.
+// frame's middle scan time) and DIR/frame_NNNN_lines.json (the start time and dwell of every
+// scanned line of that frame). Every file is written atomically (temporary + rename), and a
+// frame's truth and line times are on disk before its TIFF, so an interrupted run never leaves
+// a frame that looks complete without them. ground_truth.jsonl is rewritten whole after each
+// frame (a few hundred bytes per frame and body).
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
@@ -90,11 +91,9 @@ int RunSimulate(int argc, char** argv) {
   const std::vector<int> sheet_frames = SheetFrames(scenario.frames, sheet_count);
   std::vector<ImageU16> sheet;
   std::string ground_truth;
-  std::ostringstream line_times;
   for (int k = 0; k < scenario.frames; ++k) {
     if (scenario.frame_interval_s > 0) sem.AdvanceTo(scenario.sem.start_s + k * scenario.frame_interval_s);
     const ScanResult scan = sem.Scan(request);
-    WriteSemTiff(dir / FrameName(k), scan.image, scan.metadata, scenario.sem.noise.bit_depth);
 
     const double t_mid = scan.MidTime();
     const Eigen::Vector2d drift = sem.DriftM(t_mid);
@@ -115,20 +114,23 @@ int RunSimulate(int argc, char** argv) {
     for (const ScanLine& l : scan.lines) {
       lines.push_back({l.region, l.v, l.u_begin, l.u_end, l.start_s, l.dwell_s});
     }
-    line_times << nlohmann::json({{"frame", k},
-                                  {"start_s", scan.start_s},
-                                  {"duration_s", scan.duration_s},
-                                  {"columns", {"region", "v", "u_begin", "u_end", "start_s", "dwell_s"}},
-                                  {"lines", lines}})
-                      .dump()
-               << "\n";
+    // Truth and line times first, the frame last: every frame on disk has both.
+    const std::string frame_lines = nlohmann::json({{"frame", k},
+                                                    {"start_s", scan.start_s},
+                                                    {"duration_s", scan.duration_s},
+                                                    {"columns", {"region", "v", "u_begin", "u_end", "start_s", "dwell_s"}},
+                                                    {"lines", lines}})
+                                        .dump();
+    std::string lines_name = FrameName(k);
+    lines_name.replace(lines_name.rfind(".tif"), 4, "_lines.json");
+    WriteFileAtomic(dir / lines_name, frame_lines + "\n");
+    WriteSemTiff(dir / FrameName(k), scan.image, scan.metadata, scenario.sem.noise.bit_depth);
     if (!sheet_path.empty() && std::find(sheet_frames.begin(), sheet_frames.end(), k) != sheet_frames.end()) {
       sheet.push_back(scan.image);
     }
     LogProgress("simulate", k + 1, scenario.frames);
   }
   EndProgress();
-  WriteFileAtomic(dir / "line_times.jsonl", line_times.str());
   if (!sheet_path.empty()) WriteImage(sheet_path, ContactSheet(sheet, sheet_columns));
 
   nlohmann::json summary = {{"scenario", scenario_path},
