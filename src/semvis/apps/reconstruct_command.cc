@@ -85,7 +85,7 @@ int RunReconstruct(int argc, char** argv) {
   LogInfo("reconstructing " + std::to_string(images.size()) + " images of " +
           std::to_string(images[0].width()) + "x" + std::to_string(images[0].height()));
   const Reconstruction rec = Reconstruct(images, options);
-  SEMVIS_CHECK(!rec.no_overlap, "the series does not overlap: " << rec.message);
+  SEMVIS_CHECK(!rec.no_overlap, rec.message);
   SEMVIS_CHECK_RUNTIME(rec.ok, "reconstruction failed: " << rec.message);
 
   const std::filesystem::path dir(out_dir);

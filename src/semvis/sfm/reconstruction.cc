@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <sstream>
 
 #include <Eigen/Eigenvalues>
@@ -20,7 +21,7 @@ bool ReconstructionOptions::Check() const {
   for (std::size_t k = 0; k < outlier_thresholds_px.size(); ++k) {
     if (!(outlier_thresholds_px[k] > 0)) return false;
   }
-  return min_point_frames >= 2 && min_frame_points >= 4 && pixel_size_m >= 0 &&
+  return min_point_frames >= 2 && min_frame_points >= 4 && metric_refinement_iterations >= 0 && pixel_size_m >= 0 &&
          std::isfinite(pixel_size_m);
 }
 
@@ -56,6 +57,81 @@ std::string SparseFrames(const MeasurementMatrix& data, int min_points) {
     if (seen < min_points) out << (out.tellp() > 0 ? ", " : "") << f << " (" << seen << " points)";
   }
   return out.str();
+}
+
+Eigen::MatrixXd MetricCameras(const std::vector<Eigen::Matrix3d>& rotations,
+                              const std::vector<double>& scales,
+                              const std::vector<Eigen::Vector2d>& translations) {
+  const int frames = static_cast<int>(rotations.size());
+  Eigen::MatrixXd a(2 * frames, 4);
+  for (int f = 0; f < frames; ++f) {
+    a.block<2, 3>(2 * f, 0) = scales[f] * rotations[f].topRows<2>();
+    a.block<2, 1>(2 * f, 3) = translations[f];
+  }
+  return a;
+}
+
+// Scaled-orthographic refinement of the upgraded cameras: alternate the points (linear, given
+// the cameras) and every frame's (R_f, s_f, t_f) (Gauss-Newton, given the points), since the
+// nearest scaled rotation to each upgraded affine camera is not the least-squares metric
+// camera. Returns the sum of squared residuals. The gauge is restored afterwards (R_0 = I,
+// mean scale 1).
+double RefineMetricCameras(const MeasurementMatrix& data, std::vector<Eigen::Matrix3d>& rotations,
+                           std::vector<double>& scales, std::vector<Eigen::Vector2d>& translations,
+                           int max_iterations) {
+  const int frames = data.Frames();
+  double cost = std::numeric_limits<double>::infinity();
+  for (int it = 0; it < max_iterations; ++it) {
+    const Eigen::MatrixXd b = SolveStructure(data, MetricCameras(rotations, scales, translations), true);
+    double new_cost = 0;
+    for (int f = 0; f < frames; ++f) {
+      for (int step = 0; step < 2; ++step) {
+        Eigen::Matrix<double, 6, 6> h = Eigen::Matrix<double, 6, 6>::Zero();
+        Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
+        double frame_cost = 0;
+        for (int p = 0; p < data.Cols(); ++p) {
+          if (data.w(2 * f, p) == 0) continue;
+          const Eigen::Vector3d rx = rotations[f] * b.row(p).head<3>().transpose();
+          const Eigen::Vector2d r =
+              scales[f] * rx.head<2>() + translations[f] - data.m.block<2, 1>(2 * f, p);
+          frame_cost += r.squaredNorm();
+          // Parameters: left rotation increment w (R <- Exp(w) R), log scale, translation.
+          Eigen::Matrix<double, 2, 6> j;
+          j(0, 0) = 0;
+          j(0, 1) = scales[f] * rx.z();
+          j(0, 2) = -scales[f] * rx.y();
+          j(1, 0) = -scales[f] * rx.z();
+          j(1, 1) = 0;
+          j(1, 2) = scales[f] * rx.x();
+          j.col(3) = scales[f] * rx.head<2>();
+          j.block<2, 2>(0, 4).setIdentity();
+          h += j.transpose() * j;
+          g += j.transpose() * r;
+        }
+        if (step == 1) new_cost += frame_cost;
+        const Eigen::Matrix<double, 6, 1> delta = -h.ldlt().solve(g);
+        if (!delta.allFinite()) break;
+        rotations[f] = Eigen::AngleAxisd(delta.head<3>().norm(), delta.head<3>().norm() > 0
+                                                                      ? Eigen::Vector3d(delta.head<3>().normalized())
+                                                                      : Eigen::Vector3d::UnitX())
+                           .toRotationMatrix() *
+                       rotations[f];
+        scales[f] *= std::exp(delta(3));
+        translations[f] += delta.tail<2>();
+      }
+    }
+    const bool converged = new_cost > (1 - 1e-7) * cost;
+    cost = new_cost;
+    if (converged) break;
+  }
+  const Eigen::Matrix3d r0 = rotations[0];
+  double mean_scale = 0;
+  for (int f = 0; f < frames; ++f) {
+    rotations[f] = rotations[f] * r0.transpose();
+    mean_scale += scales[f] / frames;
+  }
+  for (int f = 0; f < frames; ++f) scales[f] /= mean_scale;
+  return cost;
 }
 
 }  // namespace
@@ -171,11 +247,14 @@ Reconstruction ReconstructFromMeasurements(const MeasurementMatrix& data,
     return rec;
   }
   rec.orthonormality_rms = upgrade.orthonormality_rms;
-  Eigen::MatrixXd a_metric(2 * frames, 4);
-  for (int f = 0; f < frames; ++f) {
-    a_metric.block<2, 3>(2 * f, 0) = upgrade.scales[f] * upgrade.camera_from_world[f].topRows<2>();
-    a_metric.block<2, 1>(2 * f, 3) = upgrade.translations[f];
+  std::vector<Eigen::Matrix3d> rotations = upgrade.camera_from_world;
+  std::vector<double> scales = upgrade.scales;
+  std::vector<Eigen::Vector2d> translations = upgrade.translations;
+  if (options.metric_refinement_iterations > 0) {
+    RefineMetricCameras(current, rotations, scales, translations,
+                        options.metric_refinement_iterations);
   }
+  const Eigen::MatrixXd a_metric = MetricCameras(rotations, scales, translations);
   const Eigen::MatrixXd b_metric = SolveStructure(current, a_metric, true);
   const Eigen::MatrixXd errors = ObservationErrors(current, a_metric, b_metric);
 
@@ -210,9 +289,9 @@ Reconstruction ReconstructFromMeasurements(const MeasurementMatrix& data,
   for (int f = 0; f < frames; ++f) {
     ReconstructedFrame& frame = rec.frames[f];
     frame.image_index = f;
-    frame.camera_from_world = upgrade.camera_from_world[f];
-    frame.translation_px = upgrade.translations[f];
-    frame.scale = upgrade.scales[f] / to_units;
+    frame.camera_from_world = rotations[f];
+    frame.translation_px = translations[f];
+    frame.scale = scales[f] / to_units;
     frame.observations = frame_count[f];
     frame.rms_px = std::sqrt(frame_sq[f] / std::max(1, frame_count[f]));
   }

@@ -6,7 +6,9 @@
 // M, W -> rank-4 affine factorization (CBC start + VarPro refinement, eq. 5.6) -> outlier loop
 // (sec. 5.3: observations whose reprojection error exceeds a threshold shrinking 8 -> 4 -> 2
 // -> 1 px are dropped, the factorization is refined from the previous cameras after each round)
-// -> metric upgrade (eqs. 5.4-5.5) -> per-point triangulation with the metric cameras.
+// -> metric upgrade (eqs. 5.4-5.5) -> scaled-orthographic refinement (alternating the points
+// and each frame's rotation, scale and translation; no joint bundle adjustment yet) -> per-point
+// triangulation with the metric cameras.
 //
 // Cameras are scaled orthographic: u_f = s_f R_f.topRows<2>() X + t_f (pixels). World frame:
 // frame 0's camera frame (R_0 = I), origin at the points' centroid as the factorization puts
@@ -47,6 +49,7 @@ struct ReconstructionOptions {
   int min_point_frames = 2;     // a point needs this many frames after filtering
   int min_frame_points = 8;     // a frame needs this many points
   double pixel_size_m = 0.0;    // > 0: output in metres; 0: in pixels
+  int metric_refinement_iterations = 200;  // points/cameras alternation after the upgrade; 0: off
   bool Check() const;
 };
 
