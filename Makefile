@@ -1,5 +1,6 @@
 # The two commands of the README: `make demo` and `make test`. Each does its own set-up.
 BUILD_DIR ?= build
+MAKEFLAGS += --no-print-directory
 JOBS ?= $(shell nproc)
 CMAKE_FLAGS ?=
 
