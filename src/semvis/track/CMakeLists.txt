@@ -19,3 +19,8 @@ if(TARGET test_track_alloc)
   target_link_options(test_track_alloc PRIVATE
     -Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc,--wrap=free,--wrap=posix_memalign,--wrap=aligned_alloc)
 endif()
+
+# Issue 4 acceptance figures on the simulated SEM (not a ctest: minutes of run time).
+add_executable(semvis_track_eval track_eval.cc)
+target_link_libraries(semvis_track_eval PRIVATE semvis::track semvis::microscope)
+target_compile_options(semvis_track_eval PRIVATE ${SEMVIS_WARNINGS})

@@ -28,28 +28,27 @@ double Median(std::vector<double>* values) {
 }
 
 // Minimises sum w (J a - d)^2 + (c + a)^T P (c + a) over the update a, where c is the current
-// offset from the prior centre (the pose at the start of the image) and P the conditioning-
-// weighted Tikhonov prior of TrackerOptions::weak_direction_prior, built in the column-scaled
-// eigenbasis. Returns false when no row carries weight.
+// offset from the prior centre (the pose at the start of the image) and P the Tikhonov prior of
+// TrackerOptions::weak_direction_prior. `metric` (SPD) measures an update as the squared motion
+// it causes on the body (translations in m, rotations times the body radius), so that of two
+// motions the image cannot tell apart the prior keeps the smaller physical one (a shift, not
+// a tilt). P is diagonal in the eigenbasis of J^T W J relative to `metric` (A v = e G v).
+// Returns false when no row carries weight.
 template <int N>
-bool SolveWithPrior(const NormalEquations<N>& ne, const Eigen::Matrix<double, N, 1>& offset,
-                    double tau, Eigen::Matrix<double, N, 1>* alpha, SolveSummary* summary) {
+bool SolveWithPrior(const NormalEquations<N>& ne, const Eigen::Matrix<double, N, N>& metric,
+                    const Eigen::Matrix<double, N, 1>& offset, double tau,
+                    Eigen::Matrix<double, N, 1>* alpha, SolveSummary* summary) {
   if (tau <= 0.0) return Solve<N>(ne, alpha, summary);
   if (ne.rows == 0 || ne.weight_sum <= 0.0) return false;
   using Vec = Eigen::Matrix<double, N, 1>;
-  Vec scale, offset_scaled;
-  for (int i = 0; i < N; ++i) {
-    const double a = ne.jtwj(i, i);
-    scale(i) = a > 0 ? 1.0 / std::sqrt(a) : 0.0;
-    offset_scaled(i) = a > 0 ? offset(i) * std::sqrt(a) : 0.0;
-  }
-  const Eigen::Matrix<double, N, N> scaled = scale.asDiagonal() * ne.jtwj * scale.asDiagonal();
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, N, N>> eig(scaled);
-  const Vec& e = eig.eigenvalues();  // ascending
+  Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::Matrix<double, N, N>> eig(ne.jtwj, metric);
+  if (eig.info() != Eigen::Success) return Solve<N>(ne, alpha, summary);
+  const Vec& e = eig.eigenvalues();  // ascending; V^T G V = I, V^T A V = diag(e)
+  const auto& v = eig.eigenvectors();
   const double e_max = e(N - 1);
   if (!(e_max > 0.0)) return false;
-  const Vec g = eig.eigenvectors().transpose() * scale.cwiseProduct(ne.jtwd);
-  const Vec q = eig.eigenvectors().transpose() * offset_scaled;
+  const Vec g = v.transpose() * ne.jtwd;
+  const Vec q = v.transpose() * (metric * offset);  // offset = V q
   const double mu = tau * e_max;
   Vec y;
   int rank = 0;
@@ -60,13 +59,21 @@ bool SolveWithPrior(const NormalEquations<N>& ne, const Eigen::Matrix<double, N,
     y(k) = (g(k) - lambda * q(k)) / (ek + lambda);
     if (ek > 1e-9 * e_max) ++rank;
   }
-  *alpha = scale.cwiseProduct(eig.eigenvectors() * y);
+  *alpha = v * y;
   if (summary) {
     summary->rank = rank;
     const double rtwr = ne.dtwd - 2.0 * alpha->dot(ne.jtwd) + alpha->dot(ne.jtwj * *alpha);
     summary->weighted_residual_variance = std::max(0.0, rtwr) / ne.weight_sum;
   }
   return rank > 0;
+}
+
+// diag(1, 1, 1, r^2, r^2, r^2): a twist's squared motion on a body of radius r.
+Eigen::Matrix<double, 6, 6> BodyMetric(double radius_m) {
+  const double r2 = std::max(radius_m, 1e-12) * std::max(radius_m, 1e-12);
+  Eigen::Matrix<double, 6, 1> d;
+  d << 1, 1, 1, r2, r2, r2;
+  return d.asDiagonal();
 }
 
 }  // namespace
@@ -256,7 +263,9 @@ double Tracker::Iterate(BodyTrackResult* results, bool last) {
     if (dof == 3) {
       Eigen::Vector3d a3;
       const Eigen::Vector3d offset = (anchor_planar_[b].Inverse() * state_[b].planar).Log();
-      solved = SolveWithPrior<3>(ne3, offset, options_.weak_direction_prior, &a3, &summary);
+      const double radius = std::max(models_[b].radius_m, 1e-12);
+      const Eigen::Matrix3d metric = Eigen::Vector3d(1, 1, radius * radius).asDiagonal();
+      solved = SolveWithPrior<3>(ne3, metric, offset, options_.weak_direction_prior, &a3, &summary);
       if (solved) alpha.head<3>() = a3;
       if (last) inv = PseudoInverse<3>(ne3.jtwj);
       m = ne3.rows;
@@ -274,13 +283,15 @@ double Tracker::Iterate(BodyTrackResult* results, bool last) {
       Eigen::Matrix<double, 5, 1> beta;
       const Eigen::Matrix<double, 5, 1> offset =
           null.transpose() * (anchor_[b].Inverse() * poses_[b]).Log();
-      solved = SolveWithPrior<5>(ne5, offset, options_.weak_direction_prior, &beta, &summary);
+      const Eigen::Matrix<double, 5, 5> metric = null.transpose() * BodyMetric(models_[b].radius_m) * null;
+      solved = SolveWithPrior<5>(ne5, metric, offset, options_.weak_direction_prior, &beta, &summary);
       if (solved) alpha = null * beta;
       if (last) inv = null * PseudoInverse<5>(ne5.jtwj) * null.transpose();
       m = ne6.rows;
     } else {
       const SE3::Tangent offset = (anchor_[b].Inverse() * poses_[b]).Log();
-      solved = SolveWithPrior<6>(ne6, offset, options_.weak_direction_prior, &alpha, &summary);
+      solved = SolveWithPrior<6>(ne6, BodyMetric(models_[b].radius_m), offset,
+                                 options_.weak_direction_prior, &alpha, &summary);
       if (last) inv = PseudoInverse<6>(ne6.jtwj);
       m = ne6.rows;
     }
@@ -309,7 +320,7 @@ double Tracker::Iterate(BodyTrackResult* results, bool last) {
 }
 
 void Tracker::Finish(std::vector<BodyTrackResult>* results) {
-  std::vector<double> strengths;
+  std::vector<double>& strengths = strength_scratch_;
   std::size_t begin = 0;
   for (int b = 0; b < static_cast<int>(models_.size()); ++b) {
     std::size_t end = begin;

@@ -58,10 +58,12 @@ struct TrackerOptions {
   // plate seen frontally barely constrains its out-of-plane rotations (at 500x, rotating a
   // gripper arm about its x axis and shifting it along y leaves the image nearly unchanged), and
   // plain Gauss-Newton amplifies noise along such a direction by 1/sqrt(eigenvalue) until the
-  // pose lands where other edges become visible. In the column-scaled normal matrix (unit
-  // diagonal, eigenvalues e_k, largest e_max) direction k gets the Tikhonov weight
-  // mu / (1 + (e_k / mu)^2), mu = weak_direction_prior * e_max: about mu where e_k << mu, and
-  // vanishing (no bias) where the data constrain the pose well. 0: plain Gauss-Newton.
+  // pose lands where other edges become visible. Updates are measured by the motion they cause
+  // on the body (rotations times the model's radius), so among motions the image cannot tell
+  // apart the prior keeps the smaller one. With e_k the eigenvalues of J^T W J relative to that
+  // metric (largest e_max), eigendirection k gets the Tikhonov weight mu / (1 + (e_k / mu)^2),
+  // mu = weak_direction_prior * e_max: about mu where e_k << mu, vanishing (no bias) where the
+  // data constrain the pose well. 0: plain Gauss-Newton.
   double weak_direction_prior = 1e-2;
   int max_iterations = 10;           // per image
   int min_iterations = 1;
@@ -144,6 +146,7 @@ class Tracker {
   std::vector<EdgeObservation> observations_;
   std::vector<double> weights_;
   std::vector<double> weight_scratch_;
+  std::vector<double> strength_scratch_;  // Finish's median
   std::vector<double> spacing_;
   std::vector<Eigen::Matrix<double, 1, 6>> rows_;
 };

@@ -1,0 +1,599 @@
+// semvis_track_eval: the acceptance figures of issue 4 on the simulated SEM (thesis secs.
+// 4.7.1-4.7.2, Tables 4.2-4.7), in process (SimulatedSem + Tracker, no files), seeded.
+// Prints markdown on stdout; with --doc PATH also writes it there (atomically).
+//
+//   semvis_track_eval [--quick] [--doc docs/tracking_results.md]
+//
+// Run from the repository root (scenarios/*.json are read relative to it). --quick uses
+// fewer frames and seeds, for a smoke test.
+#include <Eigen/Core>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <iostream>
+#include <memory>
+#include <random>
+#include <span>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "semvis/core/check.h"
+#include "semvis/core/file.h"
+#include "semvis/microscope/scenario.h"
+#include "semvis/microscope/simulated_sem.h"
+#include "semvis/track/track_test_util.h"
+#include "semvis/track/tracker.h"
+
+namespace semvis {
+namespace {
+
+constexpr double kUm = 1e-6;
+
+struct Config {
+  bool quick = false;
+  int converge_frames = 20;  // thesis sec. 4.7.2: "allowed to converge for 20 turns"
+  int precision_frames = 100;
+  int moving_seeds = 5;
+};
+
+std::string Fmt(const char* format, double a) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), format, a);
+  return buf;
+}
+
+struct Session {
+  Scenario scenario;
+  std::unique_ptr<SimulatedSem> sem;
+  ScanRequest request;
+  Camera camera;
+  std::vector<EdgeModel> models;
+  double pixel_m = 0;
+};
+
+Session Open(const std::string& path, const ScenarioOverrides& overrides) {
+  Session s;
+  s.scenario = ReadScenario(path, overrides);
+  s.sem = std::make_unique<SimulatedSem>(s.scenario.scene, s.scenario.sem);
+  s.request = s.scenario.FrameRequest();
+  s.camera = s.sem->RequestCamera(s.request);
+  for (const SceneBody& b : s.scenario.scene.bodies) s.models.push_back(BuildEdgeModel(*b.mesh));
+  s.pixel_m = s.scenario.scene.pixel_size_m;
+  return s;
+}
+
+std::vector<SE3> Truth(const Session& s, double t) {
+  std::vector<SE3> out;
+  for (const BodyPose& p : s.sem->GroundTruth(t)) out.push_back(p.camera_from_model);
+  return out;
+}
+
+double Mean(const std::vector<double>& v) {
+  double m = 0;
+  for (double x : v) m += x;
+  return v.empty() ? 0.0 : m / v.size();
+}
+double StdDev(const std::vector<double>& v) {
+  if (v.size() < 2) return 0.0;
+  const double m = Mean(v);
+  double s = 0;
+  for (double x : v) s += (x - m) * (x - m);
+  return std::sqrt(s / (v.size() - 1));
+}
+
+// Per body: sigma of camera-frame translation and of the rotation (rotation vector of
+// R_first^T R_i), over the measured frames.
+struct Spread {
+  double sx = 0, sy = 0, sz = 0, rx = 0, ry = 0, rz = 0;
+  double bias_x = 0, bias_y = 0;  // mean - truth, metres
+  int samples = 0;
+  int lost_frames = 0;
+  double vertex_error_px = 0;  // mean over frames of the visible vertices' largest error
+  double rotation_error = 0;   // mean |Log(R_truth^T R)|, rad
+};
+
+double MaxVertexDisplacementPx(const struct Session& s, int body, const SE3& a, const SE3& reference);
+
+Spread Measure(const std::vector<SE3>& poses, const std::vector<SE3>& truths) {
+  Spread out;
+  std::vector<double> x, y, z, a, b, c, ex, ey;
+  for (std::size_t i = 0; i < poses.size(); ++i) {
+    x.push_back(poses[i].translation().x());
+    y.push_back(poses[i].translation().y());
+    z.push_back(poses[i].translation().z());
+    const Eigen::Vector3d w = (poses.front().so3().Inverse() * poses[i].so3()).Log();
+    a.push_back(w.x());
+    b.push_back(w.y());
+    c.push_back(w.z());
+    ex.push_back(poses[i].translation().x() - truths[i].translation().x());
+    ey.push_back(poses[i].translation().y() - truths[i].translation().y());
+  }
+  out.sx = StdDev(x), out.sy = StdDev(y), out.sz = StdDev(z);
+  out.rx = StdDev(a), out.ry = StdDev(b), out.rz = StdDev(c);
+  out.bias_x = Mean(ex), out.bias_y = Mean(ey);
+  return out;
+}
+
+// Tracks a static scenario from the truth: converge frames, then measured frames.
+std::vector<Spread> StaticPrecision(const std::string& path, const TrackerOptions& options,
+                                    const Config& cfg, ScenarioOverrides overrides = {}) {
+  Session s = Open(path, overrides);
+  const double t0 = s.sem->now_s() + 0.5 * s.sem->EstimateDuration(s.request);
+  Tracker tracker(s.camera, s.models, Truth(s, t0), options);
+  const std::size_t nb = s.models.size();
+  std::vector<std::vector<SE3>> poses(nb), truths(nb);
+  std::vector<Spread> out(nb);
+  std::vector<int> samples(nb, 0), lost(nb, 0);
+  std::vector<double> vertex_error(nb, 0.0), rotation_error(nb, 0.0);
+  for (int f = 0; f < cfg.converge_frames + cfg.precision_frames; ++f) {
+    const ScanResult scan = s.sem->Scan(s.request);
+    const TrackResult r = tracker.Track(scan.image.view());
+    const std::vector<SE3> truth = Truth(s, scan.MidTime());
+    for (std::size_t b = 0; b < nb; ++b) {
+      if (r.bodies[b].status != TrackStatus::kOk) ++lost[b];
+      if (f < cfg.converge_frames) continue;
+      poses[b].push_back(r.bodies[b].camera_from_model);
+      truths[b].push_back(truth[b]);
+      samples[b] += r.bodies[b].samples;
+      vertex_error[b] += MaxVertexDisplacementPx(s, static_cast<int>(b), r.bodies[b].camera_from_model, truth[b]);
+      rotation_error[b] += (truth[b].so3().Inverse() * r.bodies[b].camera_from_model.so3()).Log().norm();
+    }
+  }
+  for (std::size_t b = 0; b < nb; ++b) {
+    out[b] = Measure(poses[b], truths[b]);
+    out[b].samples = samples[b] / std::max(1, cfg.precision_frames);
+    out[b].lost_frames = lost[b];
+    out[b].vertex_error_px = vertex_error[b] / std::max(1, cfg.precision_frames);
+    out[b].rotation_error = rotation_error[b] / std::max(1, cfg.precision_frames);
+  }
+  return out;
+}
+
+TrackerOptions ThesisSE3Options() {
+  TrackerOptions o;  // sec. 4.7.1: search 16 px, multiple-edge and strength weights, 5% rejected
+  o.search.half_length_px = 16;
+  o.sampling.border_px = 18;
+  o.weights.reject_fraction = 0.05;
+  if (const char* prior = std::getenv("SEMVIS_EVAL_PRIOR")) o.weak_direction_prior = std::atof(prior);
+  return o;
+}
+
+TrackerOptions ThesisSE2Options() {
+  TrackerOptions o;  // sec. 4.7.2: search 10 px, 2% rejected
+  o.se2 = true;
+  o.search.half_length_px = 10;
+  o.sampling.border_px = 12;
+  o.weights.reject_fraction = 0.02;
+  return o;
+}
+
+struct Doc {
+  std::ostringstream md;
+  std::vector<std::string> misses;
+};
+
+void PrecisionSection(const Config& cfg, Doc* doc) {
+  std::ostringstream& md = doc->md;
+  md << "## SE(3) precision on static targets (Tables 4.2-4.4)\n\n"
+     << "Perspective camera, optical-axis constraint (eq. 4.22), weak-direction prior 1e-2, "
+     << "search +-16 px, 5% largest displacements rejected; tracked from the truth, "
+     << cfg.converge_frames << " frames to converge, then sigma over " << cfg.precision_frames
+     << " frames. Each gripper arm is a separate body; px = um / pixel size.\n\n"
+     << "| case | arm | samples | pixel um | sigma x um (px) | sigma y um (px) | sigma z um | "
+        "sigma phi, beta, gamma rad | mean error vs truth: vertices px, rotation rad | lost frames |\n"
+     << "|---|---|---|---|---|---|---|---|---|---|\n";
+  auto row = [&](const std::string& name, const std::vector<Spread>& sp, double pixel_m) {
+    for (std::size_t b = 0; b < sp.size(); ++b) {
+      const Spread& s = sp[b];
+      md << "| " << name << " | " << (b == 0 ? "left" : "right") << " | " << s.samples << " | "
+         << Fmt("%.3f", pixel_m / kUm) << " | " << Fmt("%.4f", s.sx / kUm) << " ("
+         << Fmt("%.3f", s.sx / pixel_m) << ") | " << Fmt("%.4f", s.sy / kUm) << " ("
+         << Fmt("%.3f", s.sy / pixel_m) << ") | " << Fmt("%.4f", s.sz / kUm) << " | "
+         << Fmt("%.4f", s.rx) << ", " << Fmt("%.4f", s.ry) << ", " << Fmt("%.4f", s.rz) << " | "
+         << Fmt("%.3f", s.vertex_error_px) << ", " << Fmt("%.4f", s.rotation_error) << " | "
+         << s.lost_frames << " |\n";
+      if (s.sx >= pixel_m || s.sy >= pixel_m) {
+        doc->misses.push_back(name + ": sigma x/y not below the pixel size");
+      }
+      if (s.lost_frames > 0) doc->misses.push_back(name + ": false lost on a static sequence");
+    }
+  };
+  for (const char* mag : {"200x", "500x", "1000x"}) {
+    const std::string path = std::string("scenarios/gripper_static_") + mag + ".json";
+    const Session s = Open(path, {});
+    row(mag, StaticPrecision(path, ThesisSE3Options(), cfg), s.pixel_m);
+    std::cerr << "precision " << mag << " done\n";
+  }
+  for (int n : {120, 240, 480, 960}) {
+    TrackerOptions o = ThesisSE3Options();
+    o.sampling.target_samples_per_body = n;
+    const std::string path = "scenarios/gripper_static_1000x.json";
+    const Session s = Open(path, {});
+    row("1000x, ~" + std::to_string(n) + " samples", StaticPrecision(path, o, cfg), s.pixel_m);
+    std::cerr << "precision " << n << " samples done\n";
+  }
+  md << "\n";
+}
+
+// Largest image displacement (px) between two poses of the model's vertices that are in the
+// image and visible (nothing in front, visible_edges.h) at `reference`.
+double MaxVertexDisplacementPx(const Session& s, int body, const SE3& a, const SE3& reference) {
+  double m = 0;
+  const std::span<const EdgeModel> one(&s.models[body], 1);
+  const std::span<const SE3> pose(&reference, 1);
+  for (const Eigen::Vector3d& v : s.models[body].mesh.vertices) {
+    const Eigen::Vector3d p = reference * v;
+    const Eigen::Vector2d pr = Project(s.camera, p);
+    if (pr.x() < 0 || pr.y() < 0 || pr.x() > Width(s.camera) - 1 || pr.y() > Height(s.camera) - 1) continue;
+    if (!IsPointVisible(s.camera, one, pose, p)) continue;
+    m = std::max(m, (Project(s.camera, a * v) - pr).norm());
+  }
+  return m;
+}
+
+void CantileverSection(const Config& cfg, Doc* doc) {
+  std::ostringstream& md = doc->md;
+  const std::string path = "scenarios/cantilever_static_se2.json";
+  const TrackerOptions options = ThesisSE2Options();
+  const std::vector<Spread> sp = StaticPrecision(path, options, cfg);
+  Session s = Open(path, {});
+  const double px = s.pixel_m;
+  const Spread& p = sp[0];
+  md << "## SE(2) static AFM cantilever (sec. 4.7.2, Fig. 4.8)\n\n"
+     << "Parallel camera, 1000x, dwell 500 ns, search +-10 px, 2% rejected, "
+     << cfg.converge_frames << " frames to converge, then " << cfg.precision_frames
+     << " frames; " << p.samples << " samples.\n\n"
+     << "| pixel nm | sigma x nm (px) | sigma y nm (px) | sigma angle rad | bias x, y nm | lost frames |\n"
+     << "|---|---|---|---|---|---|\n"
+     << "| " << Fmt("%.1f", px / 1e-9) << " | " << Fmt("%.2f", p.sx / 1e-9) << " ("
+     << Fmt("%.4f", p.sx / px) << ") | " << Fmt("%.2f", p.sy / 1e-9) << " (" << Fmt("%.4f", p.sy / px)
+     << ") | " << Fmt("%.5f", p.rz) << " | " << Fmt("%.1f", p.bias_x / 1e-9) << ", "
+     << Fmt("%.1f", p.bias_y / 1e-9) << " | " << p.lost_frames << " |\n\n"
+     << "Goal: better than 1/20 px (0.05 px) in x and y: "
+     << (p.sx < 0.05 * px && p.sy < 0.05 * px ? "met" : "**missed**") << ".\n\n";
+  if (!(p.sx < 0.05 * px && p.sy < 0.05 * px)) doc->misses.push_back("SE(2) cantilever precision >= 1/20 px");
+
+  // Bias and convergence (Figs. 4.9, 4.10): one image, 20 starts uniform in +-3 um (x, y) and
+  // +-0.05 rad (angle), one iteration per Track call, 20 iterations each.
+  for (int f = 0; f < cfg.converge_frames; ++f) s.sem->Scan(s.request);
+  const ScanResult scan = s.sem->Scan(s.request);
+  const SE3 truth = Truth(s, scan.MidTime())[0];
+  TrackerOptions one = options;
+  one.max_iterations = 1;
+  one.min_iterations = 1;
+  // The starts are up to ~14 px off: the loss tests would reset them to the start pose.
+  one.loss.min_samples = 1;
+  one.loss.min_found_fraction = 0.0;
+  one.loss.collapse_ratio = 1e-9;
+  one.loss.max_rms_px = 1e9;
+  one.loss.rms_jump_ratio = 1e9;
+  one.loss.max_motion_px = 1e9;
+  std::mt19937_64 rng(4);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  constexpr int kStarts = 20, kIterations = 20;
+  std::vector<std::vector<SE3>> iterates(kStarts);
+  std::vector<double> fx, fy, fa;
+  for (int k = 0; k < kStarts; ++k) {
+    SE3::Tangent d = SE3::Tangent::Zero();
+    d << 3 * kUm * u(rng), 3 * kUm * u(rng), 0, 0, 0, 0.05 * u(rng);
+    // Perturb in the camera frame (in-plane motion and rotation about the beam).
+    const SE3 start = SE3::Exp(d) * truth;
+    Tracker tracker(s.camera, s.models, {start}, one);
+    for (int it = 0; it < kIterations; ++it) {
+      iterates[k].push_back(tracker.Track(scan.image.view()).bodies[0].camera_from_model);
+    }
+    const SE3& e = iterates[k].back();
+    fx.push_back(e.translation().x());
+    fy.push_back(e.translation().y());
+    fa.push_back((truth.so3().Inverse() * e.so3()).Log().z());
+  }
+  // Reference: the mean final pose (x, y; rotation from the first final pose).
+  SE3 reference = iterates[0].back();
+  Eigen::Vector3d t = reference.translation();
+  t.x() = Mean(fx), t.y() = Mean(fy);
+  reference = SE3(reference.so3(), t);
+  std::vector<double> needed;
+  int converged = 0;
+  const double tol_px = std::max(0.05, 2.0 * std::max(p.sx, p.sy) / px);
+  for (int k = 0; k < kStarts; ++k) {
+    int first_within_2 = -1, first_within_tol = -1;
+    for (int it = 0; it < kIterations; ++it) {
+      const double e = MaxVertexDisplacementPx(s, 0, iterates[k][it], reference);
+      if (first_within_2 < 0 && e <= 2.0) first_within_2 = it;
+      if (e <= tol_px) {
+        if (first_within_tol < 0) first_within_tol = it;
+      } else {
+        first_within_tol = -1;
+      }
+    }
+    if (first_within_tol >= 0) {
+      ++converged;
+      if (first_within_2 >= 0) needed.push_back(first_within_tol - first_within_2);
+    }
+  }
+  std::sort(needed.begin(), needed.end());
+  md << "### Bias and convergence (Figs. 4.9, 4.10)\n\n"
+     << "One image, " << kStarts << " starts uniform within +-3 um (camera x, y) and +-0.05 rad "
+     << "(about the beam), " << kIterations << " iterations each.\n\n"
+     << "| sigma of final x nm (px) | sigma of final y nm (px) | sigma angle rad | final mean - truth x, y nm | "
+        "converged (max vertex error <= " << Fmt("%.3f", tol_px) << " px) | iterations from <= 2 px to converged: median, max |\n"
+     << "|---|---|---|---|---|---|\n"
+     << "| " << Fmt("%.2f", StdDev(fx) / 1e-9) << " (" << Fmt("%.4f", StdDev(fx) / px) << ") | "
+     << Fmt("%.2f", StdDev(fy) / 1e-9) << " (" << Fmt("%.4f", StdDev(fy) / px) << ") | "
+     << Fmt("%.2e", StdDev(fa)) << " | " << Fmt("%.1f", (Mean(fx) - truth.translation().x()) / 1e-9)
+     << ", " << Fmt("%.1f", (Mean(fy) - truth.translation().y()) / 1e-9) << " | " << converged << "/"
+     << kStarts << " | "
+     << (needed.empty() ? std::string("-") : std::to_string(static_cast<int>(needed[needed.size() / 2])) +
+                                                ", " + std::to_string(static_cast<int>(needed.back())))
+     << " |\n\n"
+     << "The convergence tolerance is twice the larger static sigma (or 0.05 px if larger); the "
+        "error is the largest image displacement of the model's in-view vertices from the mean "
+        "final pose.\n\n";
+  if (converged < kStarts) doc->misses.push_back("not all 20 starts converged");
+  if (StdDev(fx) > 2 * std::max(p.sx, p.sy) || StdDev(fy) > 2 * std::max(p.sx, p.sy)) {
+    doc->misses.push_back("spread of converged starts above twice the precision figure");
+  }
+}
+
+struct RunStats {
+  bool tracked = false;
+  int lost_frames = 0;
+  int false_lost = 0;  // lost while the pose was within 2 px of the truth
+  std::vector<double> lateral_px, rot_deg;
+};
+
+RunStats TrackMoving(const std::string& path, double speed_m_s, std::uint64_t seed, int frames) {
+  ScenarioOverrides ov;
+  ov.speed_m_per_s = speed_m_s;
+  ov.seed = seed;
+  ov.frames = frames;
+  Session s = Open(path, ov);
+  const double t0 = s.sem->now_s() + 0.5 * s.sem->EstimateDuration(s.request);
+  TrackerOptions options = ThesisSE3Options();
+  options.search.half_length_px = 12;  // sec. 4.7.3: +-12 px
+  options.sampling.border_px = 14;
+  Tracker tracker(s.camera, s.models, Truth(s, t0), options);
+  RunStats out;
+  out.tracked = true;
+  for (int f = 0; f < frames; ++f) {
+    const ScanResult scan = s.sem->Scan(s.request);
+    const TrackResult r = tracker.Track(scan.image.view());
+    const std::vector<SE3> truth = Truth(s, scan.MidTime());
+    for (std::size_t b = 0; b < truth.size(); ++b) {
+      const SE3& est = r.bodies[b].camera_from_model;
+      const double e = MaxVertexDisplacementPx(s, static_cast<int>(b), est, truth[b]);
+      out.lateral_px.push_back(e);
+      out.rot_deg.push_back((truth[b].so3().Inverse() * est.so3()).Log().norm() * 180 / M_PI);
+      if (r.bodies[b].status != TrackStatus::kOk) {
+        ++out.lost_frames;
+        if (e < 2.0) ++out.false_lost;
+      }
+      if (f + 1 == frames && (r.bodies[b].status != TrackStatus::kOk || e > 3.0)) out.tracked = false;
+    }
+  }
+  return out;
+}
+
+void MovingSection(const Config& cfg, Doc* doc) {
+  std::ostringstream& md = doc->md;
+  const int frames = cfg.quick ? 10 : 40;
+  md << "## Accuracy on moving targets (Tables 4.6, 4.7)\n\n"
+     << "SE(3), perspective 200x, 500x500 full frames at 500 ns (0.151 s per frame), search +-12 px, "
+     << frames << " frames per run, " << cfg.moving_seeds
+     << " seeds per speed (simulator noise seed). Error: largest image displacement of the arm's "
+        "in-view model vertices from the ground truth at the frame's mid time (px; 1 px = "
+        "1.14 um), and rotation error. A run is tracked to the end when its last frame is `ok` "
+        "for both arms with an error <= 3 px. Mean/max over all frames and arms of all runs.\n\n"
+     << "| path | speed um/s | px per frame | tracked to the end | mean error px | max error px | "
+        "mean rot deg | max rot deg | lost frames | false lost |\n"
+     << "|---|---|---|---|---|---|---|---|---|---|\n";
+  for (const char* name : {"rectangle", "circle"}) {
+    const std::string path = std::string("scenarios/gripper_") + name + ".json";
+    for (double speed : {28.0, 36.0, 84.0, 135.0, 138.0}) {
+      int tracked = 0, lost = 0, false_lost = 0;
+      std::vector<double> err, rot;
+      for (int seed = 1; seed <= cfg.moving_seeds; ++seed) {
+        const RunStats r = TrackMoving(path, speed * kUm, seed, frames);
+        tracked += r.tracked;
+        lost += r.lost_frames;
+        false_lost += r.false_lost;
+        err.insert(err.end(), r.lateral_px.begin(), r.lateral_px.end());
+        rot.insert(rot.end(), r.rot_deg.begin(), r.rot_deg.end());
+      }
+      md << "| " << name << " | " << speed << " | " << Fmt("%.1f", speed * 0.1511 / 1.143) << " | "
+         << tracked << "/" << cfg.moving_seeds << " | " << Fmt("%.3f", Mean(err)) << " | "
+         << Fmt("%.3f", *std::max_element(err.begin(), err.end())) << " | " << Fmt("%.3f", Mean(rot))
+         << " | " << Fmt("%.3f", *std::max_element(rot.begin(), rot.end())) << " | " << lost << " | "
+         << false_lost << " |\n";
+      if (false_lost > 0) doc->misses.push_back(std::string(name) + ": false lost while on target");
+      std::cerr << "moving " << name << " " << speed << " done\n";
+    }
+  }
+  md << "\n";
+}
+
+// Loss detection: (a) the left arm leaves the field (the gripper moves -x at 20 um/s, 500x);
+// (b) a plate appears over the left arm between two frames. Lost must follow within 3 frames;
+// the right arm must stay ok.
+void LossSection(const Config& cfg, Doc* doc) {
+  std::ostringstream& md = doc->md;
+  md << "## Loss detection (sec. 6.3)\n\n"
+     << "| event | frame of the event | first lost frame (left arm) | delay frames | right arm lost frames |\n"
+     << "|---|---|---|---|---|\n";
+  const TrackerOptions options = ThesisSE3Options();
+  {
+    // (a) Leaving: waypoints move the whole gripper 160 um along -x over 8 s.
+    Session s = Open("scenarios/gripper_static_500x.json", {});
+    for (SceneBody& b : s.scenario.scene.bodies) {
+      WaypointMotion w;
+      w.waypoints.push_back({0.0, SE3()});
+      w.waypoints.push_back({8.0, SE3(SO3(), Eigen::Vector3d(-160 * kUm, 0, 0))});
+      b.trajectory.After(w);
+    }
+    s.sem = std::make_unique<SimulatedSem>(s.scenario.scene, s.scenario.sem);
+    const double t0 = s.sem->now_s() + 0.5 * s.sem->EstimateDuration(s.request);
+    Tracker tracker(s.camera, s.models, Truth(s, t0), options);
+    int event = -1, first_lost = -1, right_lost = 0;
+    std::string reason;
+    for (int f = 0; f < 60 && (event < 0 || f < event + 5); ++f) {
+      const ScanResult scan = s.sem->Scan(s.request);
+      const TrackResult r = tracker.Track(scan.image.view());
+      const std::vector<SE3> truth = Truth(s, scan.MidTime());
+      // Left the field: at the true pose fewer than min_samples samples remain in view.
+      std::vector<double> spacing;
+      std::vector<EdgeSample> samples;
+      SampleVisibleEdges(s.camera, std::span<const EdgeModel>(s.models.data(), 1),
+                         std::span<const SE3>(truth.data(), 1), options.sampling, &spacing, &samples);
+      if (event < 0 && static_cast<int>(samples.size()) < options.loss.min_samples) event = f;
+      if (std::getenv("SEMVIS_EVAL_TRACE")) {
+        std::fprintf(stderr, "leave %d truth samples %zu: left %s %d %.3f px %s, right %s %.3f px\n", f,
+                     samples.size(), TrackStatusName(r.bodies[0].status), r.bodies[0].samples,
+                     MaxVertexDisplacementPx(s, 0, r.bodies[0].camera_from_model, truth[0]),
+                     r.bodies[0].reason.c_str(), TrackStatusName(r.bodies[1].status),
+                     MaxVertexDisplacementPx(s, 1, r.bodies[1].camera_from_model, truth[1]));
+      }
+      if (first_lost < 0 && r.bodies[0].status == TrackStatus::kLost) {
+        first_lost = f;
+        reason = r.bodies[0].reason;
+      }
+      if (r.bodies[1].status == TrackStatus::kLost) ++right_lost;
+    }
+    const int delay = first_lost < 0 || event < 0 ? -1 : first_lost - event;
+    md << "| left arm leaves the field (-x, 20 um/s) | " << event << " | " << first_lost << " (" << reason
+       << ") | " << delay << " | " << right_lost << " |\n";
+    if (first_lost < 0 || event < 0 || delay > 3) doc->misses.push_back("loss when leaving the field not within 3 frames");
+    if (right_lost > 0) doc->misses.push_back("right arm falsely lost while the left arm left");
+  }
+  {
+    // (b) Occlusion: from frame 10 a 150 x 300 x 10 um plate 75 um nearer the beam than the
+    // gripper's top covers the left arm's part of the field; its edge runs down the middle of
+    // the 40 um gap, 20 um (44 px) from either arm's inner edge, beyond the search length.
+    Session clear = Open("scenarios/gripper_static_500x.json", {});
+    Scenario occluded = clear.scenario;
+    SceneBody plate;
+    plate.name = "occluder";
+    plate.mesh = std::make_shared<TriangleMesh>(testing::MakeBox(150 * kUm, 300 * kUm, 10 * kUm));
+    plate.yield = 0.6;
+    plate.trajectory = Trajectory(SE3(SO3(), Eigen::Vector3d(-150 * kUm, -150 * kUm, -125 * kUm)));
+    occluded.scene.bodies.push_back(plate);
+    SimulatedSem occluded_sem(occluded.scene, occluded.sem);
+    const double t0 = clear.sem->now_s() + 0.5 * clear.sem->EstimateDuration(clear.request);
+    Tracker tracker(clear.camera, clear.models, Truth(clear, t0), options);
+    constexpr int kEvent = 10;
+    int first_lost = -1, right_lost = 0, lost_before = 0;
+    std::string reason;
+    for (int f = 0; f < kEvent + 6; ++f) {
+      SimulatedSem& sem = f < kEvent ? *clear.sem : occluded_sem;
+      sem.AdvanceTo(std::max(clear.sem->now_s(), occluded_sem.now_s()));
+      const ScanResult scan = sem.Scan(clear.request);
+      const TrackResult r = tracker.Track(scan.image.view());
+      if (std::getenv("SEMVIS_EVAL_TRACE")) {
+        std::fprintf(stderr, "occl %d: left %s n %d used %d found %.2f rms %.3f it %d %s\n", f,
+                     TrackStatusName(r.bodies[0].status), r.bodies[0].samples, r.bodies[0].used,
+                     r.bodies[0].found_fraction, r.bodies[0].rms_px, r.bodies[0].iterations,
+                     r.bodies[0].reason.c_str());
+      }
+      if (r.bodies[0].status == TrackStatus::kLost) {
+        if (f < kEvent) ++lost_before;
+        else if (first_lost < 0) {
+          first_lost = f;
+          reason = r.bodies[0].reason;
+        }
+      }
+      if (r.bodies[1].status == TrackStatus::kLost) ++right_lost;
+    }
+    const int delay = first_lost < 0 ? -1 : first_lost - kEvent;
+    md << "| plate suddenly over the left arm (edge in the middle of the gap) | " << kEvent << " | " << first_lost << " (" << reason << ") | " << delay
+       << " | " << right_lost << " |\n\n";
+    if (first_lost < 0 || delay > 2) doc->misses.push_back("loss on sudden occlusion not within 3 frames");
+    if (lost_before > 0) doc->misses.push_back("false lost before the occlusion");
+    if (right_lost > 0) doc->misses.push_back("right arm falsely lost under the occlusion of the left");
+  }
+  (void)cfg;
+  md << "Delay counts frames after the event frame (0: lost in the event frame itself; "
+        "within 3 frames means delay <= 2). For leaving, the event frame is the first whose true "
+        "pose leaves fewer than `min_samples` edge samples in view.\n\n";
+}
+
+// --trace SCENARIO FRAMES [PRIOR]: per-frame error against the truth, for diagnosis.
+int Trace(const std::string& path, int frames, double prior) {
+  Session s = Open(path, {});
+  const double t0 = s.sem->now_s() + 0.5 * s.sem->EstimateDuration(s.request);
+  TrackerOptions options = ThesisSE3Options();
+  options.weak_direction_prior = prior;
+  Tracker tracker(s.camera, s.models, Truth(s, t0), options);
+  for (int f = 0; f < frames; ++f) {
+    const ScanResult scan = s.sem->Scan(s.request);
+    const TrackResult r = tracker.Track(scan.image.view());
+    const std::vector<SE3> truth = Truth(s, scan.MidTime());
+    for (std::size_t b = 0; b < truth.size(); ++b) {
+      const SE3& e = r.bodies[b].camera_from_model;
+      const Eigen::Vector3d w = (truth[b].so3().Inverse() * e.so3()).Log();
+      const Eigen::Vector3d t = (e.translation() - truth[b].translation()) / kUm;
+      std::printf("%d %zu err_px %.3f dt_um %.3f %.3f %.3f dw %.4f %.4f %.4f n %d used %d it %d rms %.3f %s\n", f, b,
+                  MaxVertexDisplacementPx(s, static_cast<int>(b), e, truth[b]), t.x(), t.y(), t.z(), w.x(),
+                  w.y(), w.z(), r.bodies[b].samples, r.bodies[b].used, r.bodies[b].iterations,
+                  r.bodies[b].rms_px, r.bodies[b].reason.c_str());
+    }
+  }
+  return 0;
+}
+
+int Main(int argc, char** argv) {
+  if (argc >= 4 && std::string(argv[1]) == "--trace") {
+    return Trace(argv[2], std::stoi(argv[3]), argc >= 5 ? std::stod(argv[4]) : 1e-2);
+  }
+  Config cfg;
+  std::string doc_path;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--quick") {
+      cfg.quick = true;
+      cfg.converge_frames = 5;
+      cfg.precision_frames = 20;
+      cfg.moving_seeds = 1;
+    } else if (a == "--doc" && i + 1 < argc) {
+      doc_path = argv[++i];
+    } else {
+      std::cerr << "usage: semvis_track_eval [--quick] [--doc PATH]\n";
+      return 2;
+    }
+  }
+  const auto start = std::chrono::steady_clock::now();
+  Doc doc;
+  doc.md << "# Tracking results (issue 4 acceptance, simulated SEM)\n\n"
+         << "Generated by `build/src/semvis/track/semvis_track_eval" << (cfg.quick ? " --quick" : "")
+         << " --doc docs/tracking_results.md` (Release, run from the repository root). "
+            "Everything runs in process: SimulatedSem renders each frame, the Tracker tracks it; "
+            "seeds are fixed, so the figures repeat exactly.\n\n";
+  const char* only = std::getenv("SEMVIS_EVAL_ONLY");  // a section name, for diagnosis
+  const auto run = [&](const char* name) { return !only || std::string(only) == name; };
+  if (run("precision")) PrecisionSection(cfg, &doc);
+  if (run("cantilever")) CantileverSection(cfg, &doc);
+  if (run("moving")) MovingSection(cfg, &doc);
+  if (run("loss")) LossSection(cfg, &doc);
+  doc.md << "## Goals missed\n\n";
+  if (doc.misses.empty()) doc.md << "None.\n";
+  for (const std::string& m : doc.misses) doc.md << "- " << m << "\n";
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  doc.md << "\nRun time of the whole evaluation: " << Fmt("%.0f", seconds) << " s.\n";
+  std::cout << doc.md.str();
+  if (!doc_path.empty()) WriteFileAtomic(doc_path, doc.md.str());
+  return 0;
+}
+
+}  // namespace
+}  // namespace semvis
+
+int main(int argc, char** argv) {
+  try {
+    return semvis::Main(argc, argv);
+  } catch (const std::exception& e) {
+    std::cerr << "semvis_track_eval: " << e.what() << "\n";
+    return 1;
+  }
+}
