@@ -15,9 +15,10 @@
 // Errors against the ground truth at each frame's middle scan time: the position error of the
 // centre (x-y and z, camera frame, um), the rotation angle of R_est R_gt^T and its component
 // about the optical axis (deg), and the mean image distance (px, our camera) between the model
-// points on the edges visible at the true pose, projected at the estimate and at the truth. A
-// tracker "holds" a frame when that distance is below --lost-px; error statistics are over the
-// frames before the first frame it does not hold. Times are wall-clock per Track call (image
+// points on the edges visible at the true pose, projected at the estimate and at the truth
+// (the truth is the pose at the frame's middle scan time, so on moving sequences the scan-time
+// shear adds to it). A frame is "off track" when that distance reaches --lost-px or the tracker
+// has no pose; error statistics are over all frames with a pose. Times are wall-clock per Track call (image
 // conversion to 8 bits excluded), on whatever core runs this: use taskset for one core.
 #include <CLI/CLI.hpp>
 #include <Eigen/Geometry>
@@ -60,11 +61,18 @@ struct Sequence {
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();  // mean of frame 0's check points, model frame
 };
 
-// Renders a scenario; `force_parallel` replaces its projection by the parallel model.
+// Renders a scenario; `force_parallel` replaces its projection by the parallel model, and
+// `rectangle_um_s` > 0 adds a 30 x 20 um rectangle path at that speed to every body.
 Sequence Render(const std::filesystem::path& path, const std::string& name, int frames,
-                bool force_parallel) {
+                bool force_parallel, double rectangle_um_s) {
   nlohmann::json j = nlohmann::json::parse(ReadFile(path, 1 << 20));
   if (force_parallel) j["microscope"]["projection"] = "parallel";
+  if (rectangle_um_s > 0) {
+    for (nlohmann::json& b : j["bodies"]) {
+      b["trajectory"] = {{{"type", "rectangle"}, {"width_um", 30}, {"height_um", 20}, {"speed_um_s", rectangle_um_s},
+                          {"axis_u", {1, 0, 0}}, {"axis_v", {0, 1, 0}}}};
+    }
+  }
   ScenarioOverrides overrides;
   overrides.frames = frames;
   const Scenario scenario = ParseScenario(j.dump(), path.string(), path.parent_path(), overrides);
@@ -137,19 +145,31 @@ FrameError Compare(const Sequence& seq, int frame, const SE3& estimate) {
 struct RunSummary {
   std::string tracker, sequence;
   int frames = 0;
-  int held = 0;               // frames before the first one with reprojection >= lost_px
-  int first_lost = -1;        // that frame, -1 if none
+  int held = 0;               // frames with a finite pose (statistics are over these)
+  int over = 0;               // frames with reprojection >= lost_px (or no pose)
+  int first_lost = -1;        // the first of them, -1 if none
   int self_lost = 0;          // frames the tracker itself flagged (semvis lost / ViSP exception)
   int first_self_lost = -1;
   std::string self_lost_reason;
-  double mean_ms = 0, median_ms = 0;
+  double mean_ms = 0, median_ms = 0, p10_ms = 0;  // p10: the fastest tenth, least disturbed by load
   double features = 0;        // mean samples / moving-edge sites used per frame
+  std::string per_frame;      // JSON lines, one per frame
   FrameError mean, max;
 };
 
-void Accumulate(const FrameError& e, int frame, double lost_px, RunSummary* s) {
-  if (s->first_lost < 0 && !(e.reprojection_px < lost_px)) s->first_lost = frame;
-  if (s->first_lost >= 0) return;
+void Accumulate(const FrameError& e, int frame, double lost_px, double ms, bool self_lost, RunSummary* s) {
+  nlohmann::json line = {{"sequence", s->sequence}, {"tracker", s->tracker}, {"frame", frame},
+                         {"ms", ms}, {"self_lost", self_lost}};
+  if (std::isfinite(e.reprojection_px)) {
+    line.update({{"reprojection_px", e.reprojection_px}, {"xy_um", e.xy_um}, {"z_um", e.z_um},
+                 {"rotation_deg", e.rotation_deg}, {"in_plane_deg", e.in_plane_deg}});
+  }
+  s->per_frame += line.dump() + "\n";
+  if (!(e.reprojection_px < lost_px)) {
+    ++s->over;
+    if (s->first_lost < 0) s->first_lost = frame;
+  }
+  if (!std::isfinite(e.reprojection_px)) return;
   ++s->held;
   s->mean.xy_um += e.xy_um;
   s->mean.z_um += e.z_um;
@@ -176,6 +196,7 @@ void Finish(std::vector<double> ms, RunSummary* s) {
   s->mean_ms = ms.empty() ? 0 : sum / static_cast<double>(ms.size());
   std::sort(ms.begin(), ms.end());
   s->median_ms = ms.empty() ? 0 : ms[ms.size() / 2];
+  s->p10_ms = ms.empty() ? 0 : ms[ms.size() / 10];
 }
 
 double Ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
@@ -205,7 +226,7 @@ RunSummary RunSemvis(const Sequence& seq, const SE3& init, double lost_px) {
       }
       ++s.self_lost;
     }
-    Accumulate(Compare(seq, k, b.camera_from_model), k, lost_px, &s);
+    Accumulate(Compare(seq, k, b.camera_from_model), k, lost_px, ms.back(), b.status == TrackStatus::kLost, &s);
   }
   Finish(std::move(ms), &s);
   return s;
@@ -289,7 +310,7 @@ RunSummary RunVisp(const Sequence& seq, const SE3& init, VispSettings settings, 
       } catch (const InvalidArgument&) {
       }
     }
-    Accumulate(e, k, lost_px, &s);
+    Accumulate(e, k, lost_px, ms.back(), !ok, &s);
   }
   Finish(std::move(ms), &s);
   return s;
@@ -312,11 +333,11 @@ double FakeParallelErrorPx(const Sequence& seq, double focal_px) {
 
 std::string Row(const RunSummary& s) {
   char buf[512];
-  std::string lost = s.first_lost < 0 ? "never" : "frame " + std::to_string(s.first_lost);
+  std::string lost = s.first_lost < 0 ? "0" : std::to_string(s.over) + " (first " + std::to_string(s.first_lost) + ")";
   std::string self = s.first_self_lost < 0 ? "-" : std::to_string(s.self_lost) + " (first " +
                                                         std::to_string(s.first_self_lost) + ")";
-  std::snprintf(buf, sizeof(buf), "| %s | %s | %.2f / %.2f | %.0f | %d/%d | %s | %s | %.3f / %.3f | %.2f | %.3f / %.3f | %.3f | %.3f / %.3f |",
-                s.sequence.c_str(), s.tracker.c_str(), s.mean_ms, s.median_ms, s.features, s.held, s.frames, lost.c_str(),
+  std::snprintf(buf, sizeof(buf), "| %s | %s | %.2f / %.2f / %.2f | %.0f | %s | %s | %.3f / %.3f | %.2f | %.3f / %.3f | %.3f | %.3f / %.3f |",
+                s.sequence.c_str(), s.tracker.c_str(), s.mean_ms, s.median_ms, s.p10_ms, s.features, lost.c_str(),
                 self.c_str(), s.mean.xy_um, s.max.xy_um, s.mean.z_um, s.mean.rotation_deg, s.max.rotation_deg, s.mean.in_plane_deg,
                 s.mean.reprojection_px, s.max.reprojection_px);
   return buf;
@@ -325,10 +346,11 @@ std::string Row(const RunSummary& s) {
 int Main(int argc, char** argv) {
   CLI::App app("ViSP vpMbGenericTracker (edges) vs semvis Tracker on simulated SEM sequences", "visp_compare");
   std::string scenarios = std::string(SEMVIS_SOURCE_DIR) + "/scenarios";
-  std::string markdown, work_dir = (std::filesystem::temp_directory_path() / "semvis_visp_compare").string();
-  int static_frames = 30, moving_frames = 40, parallel_frames = 30;
+  std::string markdown, per_frame_path, work_dir = (std::filesystem::temp_directory_path() / "semvis_visp_compare").string();
+  int static_frames = 30, moving_frames = 40, parallel_frames = 60;
+  double parallel_speed_um_s = 4;
   std::vector<double> focal_px = {1e5, 1e7, 1e9};
-  double lost_px = 2.0;
+  double lost_px = 3.0;
   std::vector<double> offset_um = {1.0, -0.8, 0.0};
   double offset_deg = 0.3;
   VispSettings visp;
@@ -336,8 +358,11 @@ int Main(int argc, char** argv) {
   app.add_option("--static-frames", static_frames, "frames of the static 500x sequence")->capture_default_str();
   app.add_option("--moving-frames", moving_frames, "frames of the rectangle sequence")->capture_default_str();
   app.add_option("--parallel-frames", parallel_frames, "frames of the parallel 1000x sequence")->capture_default_str();
+  app.add_option("--parallel-speed-um-s", parallel_speed_um_s, "speed of the 1000x parallel rectangle sequence")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
   app.add_option("--focal-px", focal_px, "focal lengths with which ViSP fakes the parallel camera")->capture_default_str();
-  app.add_option("--lost-px", lost_px, "mean reprojection error (px) at which a frame is not held")->capture_default_str();
+  app.add_option("--lost-px", lost_px, "mean image error (px) from which a frame counts as off track")->capture_default_str();
   app.add_option("--offset-um", offset_um, "initial translation offset, camera frame, um")->expected(3);
   app.add_option("--offset-deg", offset_deg, "initial rotation offset about the model centre (optical axis), deg")
       ->capture_default_str();
@@ -347,6 +372,7 @@ int Main(int argc, char** argv) {
   app.add_flag("--visp-scanline", visp.scanline, "ViSP scan-line visibility test");
   app.add_option("--work-dir", work_dir, "where the .cao models go")->capture_default_str();
   app.add_option("--markdown", markdown, "also write the table to this file");
+  app.add_option("--per-frame", per_frame_path, "write per-frame errors and times (JSON lines) to this file");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -354,32 +380,39 @@ int Main(int argc, char** argv) {
   }
   CreateDirectories(work_dir);
   const std::filesystem::path dir(scenarios);
+  char speed_buf[32];
+  std::snprintf(speed_buf, sizeof(speed_buf), "%g", parallel_speed_um_s);
+  const std::string speed_name = speed_buf;
 
   struct Case {
     std::string file, name;
     int frames;
     bool parallel;
+    double rectangle_um_s;
   };
   const std::vector<Case> cases = {
-      {"gripper_static_500x.json", "static 500x, perspective", static_frames, false},
-      {"gripper_rectangle.json", "rectangle 28 um/s 200x, perspective", moving_frames, false},
-      {"gripper_static_1000x.json", "static 1000x, parallel", parallel_frames, true},
+      {"gripper_static_500x.json", "static 500x, perspective", static_frames, false, 0},
+      {"gripper_rectangle.json", "rectangle 28 um/s 200x, perspective", moving_frames, false, 0},
+      {"gripper_static_1000x.json", "static 1000x, parallel", parallel_frames, true, 0},
+      {"gripper_static_1000x.json", "rectangle " + speed_name + " um/s 1000x, parallel", parallel_frames, true,
+       parallel_speed_um_s},
   };
   const Eigen::Vector3d offset_m = Eigen::Vector3d(offset_um[0], offset_um[1], offset_um[2]) * 1e-6;
   const Eigen::Vector3d rotation_rad(0, 0, offset_deg * M_PI / 180.0);
 
   std::ostringstream out;
-  out << "| sequence | tracker | ms/frame mean / median | features used | frames held | first frame not held | self-reported loss "
+  out << "| sequence | tracker | ms/frame mean / median / p10 | features used | frames off track | self-reported loss "
          "| centre x-y error um mean / max | z error um mean | rotation error deg mean / max "
          "| about optical axis deg mean "
          "| reprojection px mean / max |\n"
-      << "|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+      << "|---|---|---|---|---|---|---|---|---|---|---|\n";
   std::ostringstream notes;
+  std::string per_frame;
   for (const Case& c : cases) {
-    const Sequence seq = Render(dir / c.file, c.name, c.frames, c.parallel);
+    const Sequence seq = Render(dir / c.file, c.name, c.frames, c.parallel, c.rectangle_um_s);
     const SE3 init = Perturb(seq.frames[0].camera_from_model, seq.centre, offset_m, rotation_rad);
     const CaoModel cao = MeshToCao(seq.mesh);
-    const std::filesystem::path cao_path = std::filesystem::path(work_dir) / (c.file + ".cao");
+    const std::filesystem::path cao_path = std::filesystem::path(work_dir) / (c.file + std::to_string(&c - cases.data()) + ".cao");
     WriteFileAtomic(cao_path, CaoText(cao));
     visp.cao_path = cao_path.string();
     notes << "- " << c.name << ": " << seq.frames.size() << " frames, " << Width(seq.camera) << "x"
@@ -398,8 +431,10 @@ int Main(int argc, char** argv) {
       theirs.push_back(RunVisp(seq, init, visp, 0, lost_px));
     }
     out << Row(ours) << "\n";
+    per_frame += ours.per_frame;
     for (const RunSummary& s : theirs) {
       out << Row(s) << "\n";
+      per_frame += s.per_frame;
       if (!s.self_lost_reason.empty()) {
         std::string reason = s.self_lost_reason;
         std::replace(reason.begin(), reason.end(), '\n', ' ');
@@ -414,6 +449,7 @@ int Main(int argc, char** argv) {
   const std::string text = out.str() + "\n" + notes.str();
   std::printf("%s", text.c_str());
   if (!markdown.empty()) WriteFileAtomic(markdown, text);
+  if (!per_frame_path.empty()) WriteFileAtomic(per_frame_path, per_frame);
   return 0;
 }
 
