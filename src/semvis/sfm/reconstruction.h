@@ -11,9 +11,9 @@
 // triangulation with the metric cameras.
 //
 // Cameras are scaled orthographic: u_f = s_f R_f.topRows<2>() X + t_f (pixels). World frame:
-// frame 0's camera frame (R_0 = I), origin at the points' centroid as the factorization puts
-// it; scale fixed by mean(s_f) = 1, so a world unit is one pixel at the mean magnification,
-// or pixel_size_m metres when the pixel size is known. The depth-reversal (Necker) ambiguity
+// frame 0's camera frame (R_0 = I), origin where the factorization's translation gauge
+// leaves it (not the centroid); scale fixed by mean(s_f) = 1, so a world unit is one pixel at
+// the mean magnification, or pixel_size_m metres when the pixel size is known. The depth-reversal (Necker) ambiguity
 // of affine cameras remains: the mirrored cloud with mirrored rotations fits equally well.
 // Rotation axis: the principal direction of the consecutive relative rotation vectors
 // Log(R_f R_{f-1}^T), sign chosen so that the series turns positively; angles accumulate the

@@ -167,7 +167,8 @@ TEST(Reconstruct, SimulatedPollenRotationSeries) {
     worst = std::max(worst, std::abs(got - want));
     EXPECT_NEAR(std::abs(rec.frames[f].angle_rad), want, 1.0 * kDeg) << "frame " << f;
   }
-  std::printf("worst rotation error %.4f deg\n", worst / kDeg);
+  std::printf("worst rotation error %.4f deg, keypoints in frame 0: %d\n", worst / kDeg,
+              rec.keypoints_per_frame[0]);
   // Measured: 0.66 degree worst (angles ~1% short). The affine residual (0.28 px) is below the
   // metric one (0.43 px): SEM contrast changes with surface tilt, so features slide over the
   // surface as it turns; bundle adjustment (not yet here) is needed for the 0.1 degree target.
