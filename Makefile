@@ -3,6 +3,8 @@ BUILD_DIR ?= build
 MAKEFLAGS += --no-print-directory
 JOBS ?= $(shell nproc)
 CMAKE_FLAGS ?=
+# Paths below the checkout hash as relative, so every clone shares the compiler cache.
+export CCACHE_BASEDIR := $(CURDIR)
 
 .PHONY: setup configure build test demo clean
 
