@@ -12,6 +12,8 @@ semvis_add_test(MODULE microscope NAME replay SRCS replay_test.cc DEPS semvis::m
 semvis_add_test(MODULE microscope NAME simulated_sem
   SRCS trajectory_test.cc contrast_test.cc simulated_sem_test.cc
   DEPS semvis::microscope ${OpenCV_LIBS})
-target_include_directories(test_microscope_simulated_sem SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+if(TARGET test_microscope_simulated_sem)
+  target_include_directories(test_microscope_simulated_sem SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+endif()
 semvis_add_test(MODULE microscope NAME scenario SRCS scenario_test.cc DEPS semvis::microscope)
 semvis_add_benchmark(NAME simsem SRCS simulated_sem_bench.cc DEPS semvis::microscope)
