@@ -16,3 +16,9 @@ target_include_directories(bench_visp_compare PRIVATE ${CMAKE_CURRENT_SOURCE_DIR
 target_compile_definitions(bench_visp_compare PRIVATE SEMVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(bench_visp_compare PRIVATE semvis::microscope semvis::track
   nlohmann_json::nlohmann_json CLI11::CLI11 ${VISP_LIBRARIES})
+
+# The mesh -> .cao converter needs no ViSP to test.
+semvis_add_test(MODULE visp NAME cao_model SRCS cao_model_test.cc cao_model.cc DEPS semvis::mesh)
+if(TARGET test_visp_cao_model)
+  target_include_directories(test_visp_cao_model PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+endif()
