@@ -1,6 +1,7 @@
 #include "semvis/track/edge_search.h"
 
 #include <cmath>
+#include <cstddef>
 
 namespace semvis {
 
@@ -23,12 +24,42 @@ EdgeObservation SearchAlongNormal(const ImageView<float>& image, const Eigen::Ve
       !(last.y() >= 0 && last.y() <= vmax)) {
     return out;
   }
-  float samples[2 * EdgeSearchOptions::kMaxHalfLength + 3];
+  constexpr int kMaxSamples = 2 * EdgeSearchOptions::kMaxHalfLength + 3;
+  float samples[kMaxSamples];
   float gradient[2 * EdgeSearchOptions::kMaxHalfLength + 1];
   const int n = 2 * L + 3;
-  for (int i = 0; i < n; ++i) {
-    const Eigen::Vector2d q = first + i * normal;
-    samples[i] = Bilinear(image, q.x(), q.y());
+  // Bilinear() along the line, split into loops the compiler vectorises (positions and
+  // weights, then the four taps, then the blend); every element is computed with the same
+  // operations in the same order as Bilinear(), so the values are identical.
+  {
+    float fa[kMaxSamples], fb[kMaxSamples];
+    float c00[kMaxSamples], c01[kMaxSamples], c10[kMaxSamples], c11[kMaxSamples];
+    std::ptrdiff_t offset[kMaxSamples];
+    const int ulast = image.width() - 1, vlast = image.height() - 1;
+    const std::ptrdiff_t stride = image.stride();
+    for (int i = 0; i < n; ++i) {
+      const double u = first.x() + static_cast<double>(i) * normal.x();
+      const double v = first.y() + static_cast<double>(i) * normal.y();
+      int u0 = static_cast<int>(u);
+      int v0 = static_cast<int>(v);
+      if (u0 >= ulast) u0 = ulast - 1;
+      if (v0 >= vlast) v0 = vlast - 1;
+      fa[i] = static_cast<float>(u - u0);
+      fb[i] = static_cast<float>(v - v0);
+      offset[i] = v0 * stride + u0;
+    }
+    const float* data = image.row(0);
+    for (int i = 0; i < n; ++i) {
+      const float* r0 = data + offset[i];
+      c00[i] = r0[0];
+      c01[i] = r0[1];
+      c10[i] = r0[stride];
+      c11[i] = r0[stride + 1];
+    }
+    for (int i = 0; i < n; ++i) {
+      const float a = fa[i], b = fb[i];
+      samples[i] = (1 - b) * ((1 - a) * c00[i] + a * c01[i]) + b * ((1 - a) * c10[i] + a * c11[i]);
+    }
   }
   // gradient[j] is at offset k = j - L; the [-1 0 1] kernel spans samples j and j + 2.
   int best = -1;
@@ -48,11 +79,14 @@ EdgeObservation SearchAlongNormal(const ImageView<float>& image, const Eigen::Ve
                static_cast<float>(options.multiple_edge_ratio) * best_strength);
   int chosen = best;
   int nearest_offset = m;
+  int edge_count = 0;
   for (int j = 0; j < m; ++j) {
     const float g = gradient[j];
+    // Most of the line is below the level: test that first, the peak shape only then.
+    if (g < level) continue;
     const bool peak = (j == 0 || g >= gradient[j - 1]) && (j == m - 1 || g > gradient[j + 1]);
-    if (!peak || g < level) continue;
-    ++out.edge_count;
+    if (!peak) continue;
+    ++edge_count;
     const int offset = std::abs(j - L);
     if (options.selection == EdgeSelection::kNearestAboveThreshold && offset < nearest_offset) {
       nearest_offset = offset;
@@ -68,7 +102,7 @@ EdgeObservation SearchAlongNormal(const ImageView<float>& image, const Eigen::Ve
   out.distance_px = (chosen - L) + sub;
   out.strength = gradient[chosen];
   out.found = true;
-  if (out.edge_count == 0) out.edge_count = 1;
+  out.edge_count = edge_count == 0 ? 1 : edge_count;
   return out;
 }
 

@@ -6,19 +6,17 @@
 // so Eigen's dynamic matrices, which call std::malloc directly, are counted too (for code in
 // the static semvis libraries and this file; shared libraries call the real malloc).
 //
-// The documented per-frame budget, all from building the result or its per-frame summary:
+// The documented per-frame budget, all from building the result:
 //   1                 TrackResult::bodies
 //   2 per body        its covariance: PseudoInverse into a MatrixXd, then sigma^2 * inv
-//   1 + bit_width(used - 1)  Finish(): the median-strength scratch vector grows from empty
-//                     each frame (libstdc++ doubles: one allocation per power of two up to
-//                     `used`, the largest weighted-sample count of a body; 9 for 250)
 // None of these depends on the number of iterations: the same budget holds for 1 and for 8
-// iterations per image, which is what shows that an iteration allocates nothing.
+// iterations per image, which is what shows that an iteration allocates nothing. A frame with
+// more samples than any before may also grow the tracker's per-sample buffers
+// (kScratchGrowth below); most frames do not.
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <atomic>
-#include <bit>
 #include <cstdio>
 #include <cstdlib>
 #include <new>
@@ -126,6 +124,12 @@ struct Counted {
   long allocations = 0;
 };
 
+// The tracker's per-sample buffers (samples, observations, weights, rows, weight scratch)
+// grow, once each, when a frame has more samples than any before (the adaptive spacing makes
+// the count wobble by a few): at most this many extra allocations on such a frame.
+constexpr long kScratchGrowth = 5;
+constexpr int kCountedFrames = 5;
+
 Counted CountedTrack(Tracker* tracker, const ImageU16& image) {
   const ImageView<std::uint16_t> view = image.view();
   g_allocations = 0;
@@ -135,20 +139,10 @@ Counted CountedTrack(Tracker* tracker, const ImageU16& image) {
   return {std::move(r), g_allocations.load()};
 }
 
-long Budget(const TrackResult& r) {
-  long budget = 1;
-  int max_used = 0;
-  for (const BodyTrackResult& b : r.bodies) {
-    budget += 2;
-    max_used = std::max(max_used, b.used);
-  }
-  // push_back from empty allocates capacities 1, 2, 4, ... up to the first power of two >= n.
-  if (max_used > 0) budget += std::bit_width(static_cast<unsigned>(max_used - 1)) + 1;
-  return budget;
-}
+long Budget(const TrackResult& r) { return 1 + 2 * static_cast<long>(r.bodies.size()); }
 
-// Three warm-up frames, then the steady-state frame must stay within the budget, for one and
-// for eight iterations per image.
+// Three warm-up frames, then five counted ones: each within the budget plus the buffers'
+// growth, most of them within the budget itself, for one and for eight iterations per image.
 void ExpectSteadyStateBudget(const Camera& camera, const std::vector<TriangleMesh>& meshes,
                              const std::vector<SE3>& truth, const std::vector<SE3>& start,
                              bool se2) {
@@ -164,22 +158,26 @@ void ExpectSteadyStateBudget(const Camera& camera, const std::vector<TriangleMes
     for (const TriangleMesh& m : meshes) models.push_back(BuildEdgeModel(m));
     Tracker tracker(camera, std::move(models), start, options);
     for (int frame = 0; frame < 3; ++frame) tracker.Track(image.view());
-    const Counted c = CountedTrack(&tracker, image);
-    ASSERT_EQ(c.result.bodies.size(), meshes.size());
-    int samples = 0;
-    for (const BodyTrackResult& b : c.result.bodies) {
-      EXPECT_EQ(b.status, TrackStatus::kOk) << b.reason;
-      EXPECT_EQ(b.iterations, iterations);
-      EXPECT_GT(b.used, 100);
-      samples += b.samples;
+    int within_budget = 0;
+    for (int frame = 0; frame < kCountedFrames; ++frame) {
+      const Counted c = CountedTrack(&tracker, image);
+      ASSERT_EQ(c.result.bodies.size(), meshes.size());
+      int samples = 0;
+      for (const BodyTrackResult& b : c.result.bodies) {
+        EXPECT_EQ(b.status, TrackStatus::kOk) << b.reason;
+        EXPECT_EQ(b.iterations, iterations);
+        EXPECT_GT(b.used, 100);
+        samples += b.samples;
+      }
+      const long budget = Budget(c.result);
+      // An allocation per iteration would add at least `iterations - 1` on every frame.
+      EXPECT_LE(c.allocations, budget + kScratchGrowth)
+          << iterations << " iterations, frame " << frame << ", " << samples << " samples";
+      if (c.allocations <= budget) ++within_budget;
+      std::printf("%d iterations, frame %d: %d samples, %ld allocations (budget %ld)\n",
+                  iterations, frame, samples, c.allocations, budget);
     }
-    EXPECT_LE(c.allocations, Budget(c.result))
-        << iterations << " iterations, " << samples << " samples";
-    // Anything per sample or per iteration would be far above the budget; report the figure.
-    ::testing::Test::RecordProperty("allocations_" + std::to_string(iterations),
-                                    static_cast<int>(c.allocations));
-    std::printf("%d iterations: %d samples, %ld allocations (budget %ld)\n", iterations, samples,
-                c.allocations, Budget(c.result));
+    EXPECT_GE(within_budget, kCountedFrames - 2) << iterations << " iterations";
   }
 }
 

@@ -46,12 +46,62 @@ EdgeModel BuildEdgeModel(TriangleMesh mesh, const EdgeClassOptions& options) {
   model.centre_in_model = 0.5 * (box.min + box.max);
   model.radius_m = 0.5 * box.size().norm();
   model.bvh = Bvh(mesh);
+  model.closed = IsWatertight(mesh) && SignedVolume(mesh) > 0.0;
   model.mesh = std::move(mesh);
   return model;
 }
 
-bool IsPointVisible(const Camera& camera, std::span<const EdgeModel> models,
-                    std::span<const SE3> camera_from_model, const Eigen::Vector3d& p_in_camera) {
+namespace {
+
+// Pixel rectangle that contains the projection of a body's bounding box at a pose; `all` when
+// that cannot be bounded (a perspective corner at or behind the camera centre).
+struct PixelBounds {
+  double umin = -INFINITY, umax = INFINITY, vmin = -INFINITY, vmax = INFINITY;
+  bool Contains(const Eigen::Vector2d& px) const {
+    return px.x() >= umin && px.x() <= umax && px.y() >= vmin && px.y() <= vmax;
+  }
+};
+
+// Bodies whose bounds are kept on the stack per call; any further ones are always ray cast.
+constexpr int kMaxBoundedBodies = 16;
+// Widening of the projected box: covers the rounding of projecting a point on the viewing ray
+// instead of the sample itself, far below a pixel.
+constexpr double kBoundsMarginPx = 1e-3;
+
+PixelBounds ProjectedBounds(const Camera& camera, const EdgeModel& model, const SE3& pose) {
+  PixelBounds out;
+  if (model.bvh.empty()) {  // nothing to hit: an empty rectangle
+    out.umin = out.vmin = INFINITY;
+    out.umax = out.vmax = -INFINITY;
+    return out;
+  }
+  const Eigen::Vector3d& lo = model.bvh.bounds_min();
+  const Eigen::Vector3d& hi = model.bvh.bounds_max();
+  double umin = INFINITY, umax = -INFINITY, vmin = INFINITY, vmax = -INFINITY;
+  for (int i = 0; i < 8; ++i) {
+    const Eigen::Vector3d corner((i & 1) ? hi.x() : lo.x(), (i & 2) ? hi.y() : lo.y(),
+                                 (i & 4) ? hi.z() : lo.z());
+    const Eigen::Vector3d c = pose * corner;
+    if (!IsParallel(camera) && !(c.z() > 0.0)) return PixelBounds{};
+    const Eigen::Vector2d px = Project(camera, c);
+    if (!px.allFinite()) return PixelBounds{};
+    umin = std::min(umin, px.x());
+    umax = std::max(umax, px.x());
+    vmin = std::min(vmin, px.y());
+    vmax = std::max(vmax, px.y());
+  }
+  out.umin = umin - kBoundsMarginPx;
+  out.umax = umax + kBoundsMarginPx;
+  out.vmin = vmin - kBoundsMarginPx;
+  out.vmax = vmax + kBoundsMarginPx;
+  return out;
+}
+
+// IsPointVisible with the sample's pixel and the bodies' projected bounds (`bounds[b]` for
+// b < num_bounds; others unbounded).
+bool IsVisible(const Camera& camera, std::span<const EdgeModel> models,
+               std::span<const SE3> camera_from_model, const Eigen::Vector3d& p_in_camera,
+               const Eigen::Vector2d& pixel, const PixelBounds* bounds, int num_bounds) {
   // Ray from the source to the point, parametrised so that t = 1 at the point.
   Eigen::Vector3d origin_in_camera, dir_in_camera;
   if (IsParallel(camera)) {
@@ -63,6 +113,7 @@ bool IsPointVisible(const Camera& camera, std::span<const EdgeModel> models,
   }
   const double t_max = 1.0 - kOcclusionMargin_m / dir_in_camera.norm();
   for (std::size_t b = 0; b < models.size(); ++b) {
+    if (static_cast<int>(b) < num_bounds && !bounds[b].Contains(pixel)) continue;
     const SE3& pose = camera_from_model[b];
     const Eigen::Matrix3d rt = pose.rotation().transpose();
     const Eigen::Vector3d origin = rt * (origin_in_camera - pose.translation());
@@ -70,6 +121,25 @@ bool IsPointVisible(const Camera& camera, std::span<const EdgeModel> models,
     if (models[b].bvh.Occluded(origin, dir, 0.0, t_max)) return false;
   }
   return true;
+}
+
+// True when the beam source lies outside the body's bounding box, which the hidden-edge
+// shortcut needs (the ray must enter the solid from outside).
+bool SourceOutside(const Camera& camera, const EdgeModel& model, const SE3& pose) {
+  if (model.bvh.empty()) return false;
+  const Eigen::Vector3d& lo = model.bvh.bounds_min();
+  const Eigen::Vector3d& hi = model.bvh.bounds_max();
+  if (IsParallel(camera)) return (hi - lo).norm() < 0.5 * kParallelRayLength_m;
+  const Eigen::Vector3d c = pose.rotation().transpose() * -pose.translation();
+  return (c.array() < lo.array()).any() || (c.array() > hi.array()).any();
+}
+
+}  // namespace
+
+bool IsPointVisible(const Camera& camera, std::span<const EdgeModel> models,
+                    std::span<const SE3> camera_from_model, const Eigen::Vector3d& p_in_camera) {
+  return IsVisible(camera, models, camera_from_model, p_in_camera, Eigen::Vector2d::Zero(),
+                   nullptr, 0);
 }
 
 void SampleVisibleEdges(const Camera& camera, std::span<const EdgeModel> models,
@@ -82,12 +152,17 @@ void SampleVisibleEdges(const Camera& camera, std::span<const EdgeModel> models,
   const double umin = options.border_px, vmin = options.border_px;
   const double umax = Width(camera) - 1.0 - options.border_px;
   const double vmax = Height(camera) - 1.0 - options.border_px;
+  const bool parallel = IsParallel(camera);
+  PixelBounds bounds[kMaxBoundedBodies];
+  const int num_bounds = static_cast<int>(std::min<std::size_t>(models.size(), kMaxBoundedBodies));
+  for (int b = 0; b < num_bounds; ++b) bounds[b] = ProjectedBounds(camera, models[b], camera_from_model[b]);
 
   for (std::size_t b = 0; b < models.size(); ++b) {
     const EdgeModel& model = models[b];
     const SE3& pose = camera_from_model[b];
     const double spacing = std::max(options.min_spacing_px, (*spacing_per_body)[b]);
     const std::size_t first = samples->size();
+    const bool hidden_edges_known = model.closed && SourceOutside(camera, model, pose);
     for (const MeshEdge& edge : model.edges) {
       const Eigen::Vector3d& a_m = model.mesh.vertices[edge.v0];
       const Eigen::Vector3d& b_m = model.mesh.vertices[edge.v1];
@@ -106,6 +181,15 @@ void SampleVisibleEdges(const Camera& camera, std::span<const EdgeModel> models,
         const double f0 = (pose.rotation() * model.face_normals[edge.t0]).dot(beam);
         const double f1 = (pose.rotation() * model.face_normals[edge.t1]).dot(beam);
         if (f0 * f1 > 0) continue;
+      } else if (hidden_edges_known && edge.t0 >= 0 && edge.t1 >= 0) {
+        // Both faces turned away from the beam over the whole edge (n . p is linear along it
+        // under perspective, so its two ends decide): hidden by this body itself.
+        const Eigen::Vector3d n0 = pose.rotation() * model.face_normals[edge.t0];
+        const Eigen::Vector3d n1 = pose.rotation() * model.face_normals[edge.t1];
+        const bool away = parallel ? n0.z() > 0 && n1.z() > 0
+                                   : n0.dot(a_c) > 0 && n0.dot(b_c) > 0 && n1.dot(a_c) > 0 &&
+                                         n1.dot(b_c) > 0;
+        if (away) continue;
       }
       const Eigen::Vector2d normal(-along.y() / length_px, along.x() / length_px);
       const int n = std::max(1, static_cast<int>(length_px / spacing));
@@ -116,7 +200,7 @@ void SampleVisibleEdges(const Camera& camera, std::span<const EdgeModel> models,
         const Eigen::Vector3d p_c = (1.0 - s) * a_c + s * b_c;
         const Eigen::Vector2d px = Project(camera, p_c);
         if (!(px.x() >= umin && px.x() <= umax && px.y() >= vmin && px.y() <= vmax)) continue;
-        if (!IsPointVisible(camera, models, camera_from_model, p_c)) continue;
+        if (!IsVisible(camera, models, camera_from_model, p_c, px, bounds, num_bounds)) continue;
         samples->push_back({(1.0 - s) * a_m + s * b_m, px, normal, static_cast<int>(b)});
       }
     }

@@ -10,6 +10,12 @@
 //   body's BVH (faces double-sided, so open CAD surfaces occlude like closed ones).
 // Samples carry their model point, pixel and unit image normal. Allocation-free once the
 // output and scratch vectors have grown to their working size.
+// Cost: the ray cast is the expensive part, so two exact early-outs come first. An edge of a
+// closed, outward-wound body whose two faces both turn away from the beam along its whole
+// length is hidden by that body (just before the point the ray is inside the solid, and it
+// entered from outside), so it is dropped without casting. A ray is only cast against the
+// bodies whose projected bounding box contains the sample's pixel (every point of a viewing
+// ray projects to that pixel).
 #pragma once
 
 #include <Eigen/Core>
@@ -31,6 +37,8 @@ struct EdgeModel {
   Bvh bvh;
   double radius_m = 0.0;                     // bounding-sphere radius about the bbox centre
   Eigen::Vector3d centre_in_model = Eigen::Vector3d::Zero();
+  // Watertight with outward normals (positive signed volume): back-facing edges are hidden.
+  bool closed = false;
 };
 
 // Throws InvalidArgument for an empty mesh or one without trackable edges.
