@@ -59,11 +59,11 @@ int RunReconstruct(int argc, char** argv) {
   for (std::size_t i = 0; i < paths.size(); ++i) {
     const SemImage image = ReadSemImage(paths[i]);
     if (!images.empty()) {
-      SEMVIS_CHECK(image.pixels.width() == images[0].width() &&
-                       image.pixels.height() == images[0].height(),
-                   paths[i] << ": image is " << image.pixels.width() << "x" << image.pixels.height()
-                            << ", but " << paths[0] << " is " << images[0].width() << "x"
-                            << images[0].height());
+      SEMVIS_CHECK(
+          image.pixels.width() == images[0].width() && image.pixels.height() == images[0].height(),
+          paths[i] << ": image is " << image.pixels.width() << "x" << image.pixels.height()
+                   << ", but " << paths[0] << " is " << images[0].width() << "x"
+                   << images[0].height());
     }
     if (i == 0) metadata_pixel_size_m = image.metadata.pixel_size_m;
     images.push_back(StretchToU8(image.pixels));
@@ -95,7 +95,8 @@ int RunReconstruct(int argc, char** argv) {
 
   constexpr double kDeg = 180.0 / std::numbers::pi;
   nlohmann::json angles = nlohmann::json::array();
-  for (const ReconstructedFrame& f : rec.frames) angles.push_back(std::round(f.angle_rad * kDeg * 1e4) / 1e4);
+  for (const ReconstructedFrame& f : rec.frames)
+    angles.push_back(std::round(f.angle_rad * kDeg * 1e4) / 1e4);
   const nlohmann::ordered_json summary = {{"images", paths.size()},
                                           {"frames", rec.frames.size()},
                                           {"left_out", rec.left_out_frames},

@@ -34,7 +34,8 @@ void WritePointsPly(const std::filesystem::path& path, const Reconstruction& rec
   WriteFileAtomic(path, PointsPlyText(reconstruction));
 }
 
-std::string CamerasJsonText(const Reconstruction& rec, const std::vector<std::string>& image_names) {
+std::string CamerasJsonText(const Reconstruction& rec,
+                            const std::vector<std::string>& image_names) {
   constexpr double kDeg = 180.0 / std::numbers::pi;
   nlohmann::json j;
   j["units"] = rec.units;
@@ -55,7 +56,8 @@ std::string CamerasJsonText(const Reconstruction& rec, const std::vector<std::st
     }
     nlohmann::json r = nlohmann::json::array();
     for (int row = 0; row < 3; ++row) {
-      r.push_back({f.camera_from_world(row, 0), f.camera_from_world(row, 1), f.camera_from_world(row, 2)});
+      r.push_back(
+          {f.camera_from_world(row, 0), f.camera_from_world(row, 1), f.camera_from_world(row, 2)});
     }
     frame["rotation"] = r;
     frame["translation_px"] = {f.translation_px.x(), f.translation_px.y()};
@@ -77,8 +79,11 @@ std::string CamerasJsonText(const Reconstruction& rec, const std::vector<std::st
   j["outlier_rounds"] = rounds;
   nlohmann::json pairs = nlohmann::json::array();
   for (const PairMatches& p : rec.pairs) {
-    pairs.push_back({{"a", p.frame_a}, {"b", p.frame_b}, {"putative", p.putative},
-                     {"after_ransac", p.after_ransac}, {"after_distance", p.after_distance},
+    pairs.push_back({{"a", p.frame_a},
+                     {"b", p.frame_b},
+                     {"putative", p.putative},
+                     {"after_ransac", p.after_ransac},
+                     {"after_distance", p.after_distance},
                      {"ok", p.ok}});
   }
   j["pairs"] = pairs;

@@ -19,8 +19,9 @@ namespace {
 
 void KeepStrongest(std::vector<cv::KeyPoint>& keypoints, int max_count) {
   if (max_count <= 0 || static_cast<int>(keypoints.size()) <= max_count) return;
-  std::nth_element(keypoints.begin(), keypoints.begin() + max_count, keypoints.end(),
-                   [](const cv::KeyPoint& a, const cv::KeyPoint& b) { return a.response > b.response; });
+  std::nth_element(
+      keypoints.begin(), keypoints.begin() + max_count, keypoints.end(),
+      [](const cv::KeyPoint& a, const cv::KeyPoint& b) { return a.response > b.response; });
   keypoints.resize(max_count);
 }
 
@@ -62,7 +63,8 @@ FrameFeatures DetectFeatures(const ImageU8& image, const FeatureOptions& options
     for (int i = 0; i < features.num_sift; ++i) {
       const float* row = descriptors.ptr<float>(i);
       std::copy(row, row + FrameFeatures::kSiftDims,
-                features.sift_descriptors.begin() + static_cast<std::ptrdiff_t>(i) * FrameFeatures::kSiftDims);
+                features.sift_descriptors.begin() +
+                    static_cast<std::ptrdiff_t>(i) * FrameFeatures::kSiftDims);
     }
   }
   if (options.akaze) {
@@ -83,7 +85,8 @@ FrameFeatures DetectFeatures(const ImageU8& image, const FeatureOptions& options
     for (int i = 0; i < features.num_akaze; ++i) {
       const std::uint8_t* row = descriptors.ptr<std::uint8_t>(i);
       std::copy(row, row + FrameFeatures::kAkazeBytes,
-                features.akaze_descriptors.begin() + static_cast<std::ptrdiff_t>(i) * FrameFeatures::kAkazeBytes);
+                features.akaze_descriptors.begin() +
+                    static_cast<std::ptrdiff_t>(i) * FrameFeatures::kAkazeBytes);
     }
   }
   return features;

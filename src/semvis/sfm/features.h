@@ -21,16 +21,17 @@ enum class FeatureType : std::uint8_t { kSift = 0, kAkaze = 1 };
 struct FeatureOptions {
   bool sift = true;
   bool akaze = true;
-  int max_sift = 8000;                    // strongest kept; 0: all
-  double sift_contrast_threshold = 0.02;  // OpenCV's 0.04 misses much of the low-contrast SEM texture
-  double akaze_threshold = 0.0005;        // detector response threshold
-  int max_akaze = 8000;                   // strongest kept; 0: all
+  int max_sift = 8000;  // strongest kept; 0: all
+  double sift_contrast_threshold =
+      0.02;                         // OpenCV's 0.04 misses much of the low-contrast SEM texture
+  double akaze_threshold = 0.0005;  // detector response threshold
+  int max_akaze = 8000;             // strongest kept; 0: all
   bool Check() const;
 };
 
 struct Keypoint {
-  Eigen::Vector2d xy;   // pixels
-  float size = 0;       // diameter of the region, pixels
+  Eigen::Vector2d xy;  // pixels
+  float size = 0;      // diameter of the region, pixels
   float response = 0;
   FeatureType type = FeatureType::kSift;
 };
@@ -38,7 +39,7 @@ struct Keypoint {
 struct FrameFeatures {
   int width = 0;
   int height = 0;
-  std::vector<Keypoint> keypoints;   // SIFT first (indices [0, num_sift)), then AKAZE
+  std::vector<Keypoint> keypoints;  // SIFT first (indices [0, num_sift)), then AKAZE
   int num_sift = 0;
   int num_akaze = 0;
   std::vector<float> sift_descriptors;          // num_sift x 128, row-major

@@ -23,8 +23,8 @@ bool MatchOptions::Check() const {
 
 Eigen::Matrix3d FitAffineFundamental(const std::vector<Eigen::Vector2d>& x1,
                                      const std::vector<Eigen::Vector2d>& x2) {
-  SEMVIS_CHECK(x1.size() == x2.size(), "FitAffineFundamental: " << x1.size() << " and "
-                                                                 << x2.size() << " points");
+  SEMVIS_CHECK(x1.size() == x2.size(),
+               "FitAffineFundamental: " << x1.size() << " and " << x2.size() << " points");
   SEMVIS_CHECK(x1.size() >= 4, "FitAffineFundamental: needs >= 4 points, got " << x1.size());
   const int n = static_cast<int>(x1.size());
   Eigen::Vector4d mean = Eigen::Vector4d::Zero();
@@ -50,10 +50,11 @@ Eigen::Matrix3d FitAffineFundamental(const std::vector<Eigen::Vector2d>& x1,
 
 double AffineEpipolarDistance(const Eigen::Matrix3d& f, const Eigen::Vector2d& x1,
                               const Eigen::Vector2d& x2) {
-  const double norm = std::sqrt(f(0, 2) * f(0, 2) + f(1, 2) * f(1, 2) + f(2, 0) * f(2, 0) +
-                                f(2, 1) * f(2, 1));
+  const double norm =
+      std::sqrt(f(0, 2) * f(0, 2) + f(1, 2) * f(1, 2) + f(2, 0) * f(2, 0) + f(2, 1) * f(2, 1));
   if (!(norm > 0)) return std::numeric_limits<double>::infinity();
-  const double r = f(0, 2) * x2.x() + f(1, 2) * x2.y() + f(2, 0) * x1.x() + f(2, 1) * x1.y() + f(2, 2);
+  const double r =
+      f(0, 2) * x2.x() + f(1, 2) * x2.y() + f(2, 0) * x1.x() + f(2, 1) * x1.y() + f(2, 2);
   return std::abs(r) / norm;
 }
 
@@ -85,11 +86,10 @@ int RequiredIterations(int inliers, int total, int sample, double confidence, in
 }  // namespace
 
 RobustFitResult RansacAffineFundamental(const std::vector<Eigen::Vector2d>& x1,
-                                        const std::vector<Eigen::Vector2d>& x2,
-                                        double threshold_px, double confidence,
-                                        int max_iterations, std::uint64_t seed) {
-  SEMVIS_CHECK(x1.size() == x2.size(), "RansacAffineFundamental: " << x1.size() << " and "
-                                                                    << x2.size() << " points");
+                                        const std::vector<Eigen::Vector2d>& x2, double threshold_px,
+                                        double confidence, int max_iterations, std::uint64_t seed) {
+  SEMVIS_CHECK(x1.size() == x2.size(),
+               "RansacAffineFundamental: " << x1.size() << " and " << x2.size() << " points");
   SEMVIS_CHECK(threshold_px > 0 && confidence > 0 && confidence < 1 && max_iterations >= 1,
                "RansacAffineFundamental: invalid threshold, confidence or iterations");
   RobustFitResult result;
@@ -156,8 +156,8 @@ RobustFitResult RansacAffineFundamental(const std::vector<Eigen::Vector2d>& x1,
 RobustFitResult RansacFundamental(const std::vector<Eigen::Vector2d>& x1,
                                   const std::vector<Eigen::Vector2d>& x2, double threshold_px,
                                   double confidence, int max_iterations) {
-  SEMVIS_CHECK(x1.size() == x2.size(), "RansacFundamental: " << x1.size() << " and " << x2.size()
-                                                              << " points");
+  SEMVIS_CHECK(x1.size() == x2.size(),
+               "RansacFundamental: " << x1.size() << " and " << x2.size() << " points");
   RobustFitResult result;
   const int n = static_cast<int>(x1.size());
   if (n < 8) return result;
@@ -185,8 +185,8 @@ RobustFitResult RansacFundamental(const std::vector<Eigen::Vector2d>& x1,
 std::vector<char> DistanceFilter(const std::vector<Eigen::Vector2d>& x1,
                                  const std::vector<Eigen::Vector2d>& x2, double k,
                                  double min_sigma_px) {
-  SEMVIS_CHECK(x1.size() == x2.size(), "DistanceFilter: " << x1.size() << " and " << x2.size()
-                                                           << " points");
+  SEMVIS_CHECK(x1.size() == x2.size(),
+               "DistanceFilter: " << x1.size() << " and " << x2.size() << " points");
   SEMVIS_CHECK(k > 0 && min_sigma_px >= 0, "DistanceFilter: k must be > 0, got " << k);
   const std::size_t n = x1.size();
   std::vector<char> keep(n, 1);
@@ -297,7 +297,8 @@ PairMatches MatchPair(const FrameFeatures& a, const FrameFeatures& b, const Matc
   pair.after_ransac = static_cast<int>(matches.size());
   if (options.distance_filter_k > 0) {
     points(x1, x2);
-    keep_where(DistanceFilter(x1, x2, options.distance_filter_k, options.distance_filter_min_sigma_px));
+    keep_where(
+        DistanceFilter(x1, x2, options.distance_filter_k, options.distance_filter_min_sigma_px));
   }
   pair.after_distance = static_cast<int>(matches.size());
   pair.ok = pair.after_distance >= options.min_matches;

@@ -26,16 +26,16 @@ namespace semvis {
 enum class TwoViewModel { kAffine, kPerspective };
 
 struct MatchOptions {
-  int window = 3;                      // frame i is matched with frames i+1 .. i+window
-  double ratio = 0.8;                  // Lowe's ratio test: best < ratio * second best
-  bool mutual = true;                  // keep (i, j) only if i is also j's best match
+  int window = 3;      // frame i is matched with frames i+1 .. i+window
+  double ratio = 0.8;  // Lowe's ratio test: best < ratio * second best
+  bool mutual = true;  // keep (i, j) only if i is also j's best match
   TwoViewModel model = TwoViewModel::kAffine;
-  double ransac_threshold_px = 1.5;    // epipolar distance of an inlier
+  double ransac_threshold_px = 1.5;  // epipolar distance of an inlier
   double ransac_confidence = 0.999;
   int ransac_max_iterations = 5000;
-  double distance_filter_k = 2.5;      // 0: no distance filter
+  double distance_filter_k = 2.5;             // 0: no distance filter
   double distance_filter_min_sigma_px = 1.0;  // floor on the standard deviation
-  int min_matches = 12;                // a pair with fewer surviving matches is dropped
+  int min_matches = 12;                       // a pair with fewer surviving matches is dropped
   std::uint64_t seed = 1;
   bool Check() const;
 };
@@ -61,9 +61,8 @@ struct RobustFitResult {
 // RANSAC over minimal 4-point samples, adaptive iteration count, then a least-squares refit on
 // the inliers (and inliers recounted). ok = false with fewer than 4 points or no model.
 RobustFitResult RansacAffineFundamental(const std::vector<Eigen::Vector2d>& x1,
-                                        const std::vector<Eigen::Vector2d>& x2,
-                                        double threshold_px, double confidence,
-                                        int max_iterations, std::uint64_t seed);
+                                        const std::vector<Eigen::Vector2d>& x2, double threshold_px,
+                                        double confidence, int max_iterations, std::uint64_t seed);
 
 // The perspective fundamental matrix by OpenCV's USAC (Sampson distance threshold).
 RobustFitResult RansacFundamental(const std::vector<Eigen::Vector2d>& x1,
@@ -79,12 +78,12 @@ std::vector<char> DistanceFilter(const std::vector<Eigen::Vector2d>& x1,
 struct PairMatches {
   int frame_a = 0;
   int frame_b = 0;
-  std::vector<std::pair<int, int>> matches;  // keypoint indices (in a, in b), filtered
+  std::vector<std::pair<int, int>> matches;     // keypoint indices (in a, in b), filtered
   Eigen::Matrix3d f = Eigen::Matrix3d::Zero();  // x_b^T F x_a = 0
-  int putative = 0;        // after the ratio and mutual tests
+  int putative = 0;                             // after the ratio and mutual tests
   int after_ransac = 0;
   int after_distance = 0;
-  bool ok = false;         // at least min_matches survived
+  bool ok = false;  // at least min_matches survived
   std::string message;
 };
 

@@ -3,8 +3,8 @@
 #include <cmath>
 #include <random>
 
-#include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 
 #include "semvis/core/check.h"
 
@@ -19,8 +19,10 @@ struct AffinePair {
 AffinePair MakeAffinePair(int n, std::uint64_t seed) {
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> coord(-100.0, 100.0);
-  const Eigen::Matrix3d r1 = Eigen::AngleAxisd(0.05, Eigen::Vector3d(0.1, 1, 0).normalized()).toRotationMatrix();
-  const Eigen::Matrix3d r2 = Eigen::AngleAxisd(-0.12, Eigen::Vector3d(0.2, 1, 0.1).normalized()).toRotationMatrix();
+  const Eigen::Matrix3d r1 =
+      Eigen::AngleAxisd(0.05, Eigen::Vector3d(0.1, 1, 0).normalized()).toRotationMatrix();
+  const Eigen::Matrix3d r2 =
+      Eigen::AngleAxisd(-0.12, Eigen::Vector3d(0.2, 1, 0.1).normalized()).toRotationMatrix();
   AffinePair pair;
   for (int i = 0; i < n; ++i) {
     const Eigen::Vector3d x(coord(rng), coord(rng), coord(rng));
@@ -115,7 +117,7 @@ TEST(DistanceFilter, RejectsDisplacementsFarFromTheMedian) {
     x1.emplace_back(i, 2 * i);
     x2.push_back(x1.back() + Eigen::Vector2d(10 + noise(rng), -4 + noise(rng)));
   }
-  x2[17] = x1[17] + Eigen::Vector2d(40, -4);   // 30 px off the median displacement
+  x2[17] = x1[17] + Eigen::Vector2d(40, -4);  // 30 px off the median displacement
   x2[90] = x1[90] + Eigen::Vector2d(10, 25);
   const std::vector<char> keep = DistanceFilter(x1, x2, 2.5, 1.0);
   EXPECT_EQ(keep[17], 0);

@@ -21,8 +21,8 @@ bool ReconstructionOptions::Check() const {
   for (std::size_t k = 0; k < outlier_thresholds_px.size(); ++k) {
     if (!(outlier_thresholds_px[k] > 0)) return false;
   }
-  return min_point_frames >= 2 && min_frame_points >= 4 && metric_refinement_iterations >= 0 && pixel_size_m >= 0 &&
-         std::isfinite(pixel_size_m);
+  return min_point_frames >= 2 && min_frame_points >= 4 && metric_refinement_iterations >= 0 &&
+         pixel_size_m >= 0 && std::isfinite(pixel_size_m);
 }
 
 namespace {
@@ -33,7 +33,8 @@ Eigen::MatrixXd ObservationErrors(const MeasurementMatrix& data, const Eigen::Ma
   const Eigen::MatrixXd residual = data.w.cwiseProduct(data.m - a * b.transpose());
   Eigen::MatrixXd errors(data.Frames(), data.Cols());
   for (int f = 0; f < data.Frames(); ++f) {
-    errors.row(f) = (residual.row(2 * f).cwiseAbs2() + residual.row(2 * f + 1).cwiseAbs2()).cwiseSqrt();
+    errors.row(f) =
+        (residual.row(2 * f).cwiseAbs2() + residual.row(2 * f + 1).cwiseAbs2()).cwiseSqrt();
   }
   return errors;
 }
@@ -82,7 +83,8 @@ double RefineMetricCameras(const MeasurementMatrix& data, std::vector<Eigen::Mat
   const int frames = data.Frames();
   double cost = std::numeric_limits<double>::infinity();
   for (int it = 0; it < max_iterations; ++it) {
-    const Eigen::MatrixXd b = SolveStructure(data, MetricCameras(rotations, scales, translations), true);
+    const Eigen::MatrixXd b =
+        SolveStructure(data, MetricCameras(rotations, scales, translations), true);
     double new_cost = 0;
     for (int f = 0; f < frames; ++f) {
       for (int step = 0; step < 2; ++step) {
@@ -111,9 +113,10 @@ double RefineMetricCameras(const MeasurementMatrix& data, std::vector<Eigen::Mat
         if (step == 1) new_cost += frame_cost;
         const Eigen::Matrix<double, 6, 1> delta = -h.ldlt().solve(g);
         if (!delta.allFinite()) break;
-        rotations[f] = Eigen::AngleAxisd(delta.head<3>().norm(), delta.head<3>().norm() > 0
-                                                                      ? Eigen::Vector3d(delta.head<3>().normalized())
-                                                                      : Eigen::Vector3d::UnitX())
+        rotations[f] = Eigen::AngleAxisd(delta.head<3>().norm(),
+                                         delta.head<3>().norm() > 0
+                                             ? Eigen::Vector3d(delta.head<3>().normalized())
+                                             : Eigen::Vector3d::UnitX())
                            .toRotationMatrix() *
                        rotations[f];
         scales[f] *= std::exp(delta(3));
@@ -297,19 +300,21 @@ Reconstruction ReconstructFromMeasurements(const MeasurementMatrix& data,
   }
   FitRotationAxis(rec);
   rec.ok = true;
-  if (unit_m <= 0) rec.message = "no pixel size known: positions are in pixels at the mean magnification";
+  if (unit_m <= 0)
+    rec.message = "no pixel size known: positions are in pixels at the mean magnification";
   return rec;
 }
 
-Reconstruction Reconstruct(const std::vector<ImageU8>& images, const ReconstructionOptions& options) {
+Reconstruction Reconstruct(const std::vector<ImageU8>& images,
+                           const ReconstructionOptions& options) {
   SEMVIS_CHECK(options.Check(), "Reconstruct: invalid ReconstructionOptions");
   SEMVIS_CHECK(images.size() >= 3, "Reconstruct: needs at least 3 images, got " << images.size());
   for (std::size_t i = 0; i < images.size(); ++i) {
     SEMVIS_CHECK(!images[i].empty(), "Reconstruct: image " << i << " is empty");
     SEMVIS_CHECK(images[i].width() == images[0].width() && images[i].height() == images[0].height(),
                  "Reconstruct: image " << i << " is " << images[i].width() << "x"
-                                       << images[i].height() << ", image 0 is "
-                                       << images[0].width() << "x" << images[0].height());
+                                       << images[i].height() << ", image 0 is " << images[0].width()
+                                       << "x" << images[0].height());
   }
   const int n = static_cast<int>(images.size());
   std::vector<FrameFeatures> features(n);

@@ -13,9 +13,9 @@
 // Cameras are scaled orthographic: u_f = s_f R_f.topRows<2>() X + t_f (pixels). World frame:
 // frame 0's camera frame (R_0 = I), origin where the factorization's translation gauge
 // leaves it (not the centroid); scale fixed by mean(s_f) = 1, so a world unit is one pixel at
-// the mean magnification, or pixel_size_m metres when the pixel size is known. The depth-reversal (Necker) ambiguity
-// of affine cameras remains: the mirrored cloud with mirrored rotations fits equally well.
-// Rotation axis: the principal direction of the consecutive relative rotation vectors
+// the mean magnification, or pixel_size_m metres when the pixel size is known. The depth-reversal
+// (Necker) ambiguity of affine cameras remains: the mirrored cloud with mirrored rotations fits
+// equally well. Rotation axis: the principal direction of the consecutive relative rotation vectors
 // Log(R_f R_{f-1}^T), sign chosen so that the series turns positively; angles accumulate the
 // consecutive rotations' components along it, so series beyond 180 degrees unwrap.
 #pragma once
@@ -46,56 +46,56 @@ struct ReconstructionOptions {
   FactorizationOptions factorization;
   CameraChoice camera = CameraChoice::kParallel;
   std::vector<double> outlier_thresholds_px = {8.0, 4.0, 2.0, 1.0};  // sec. 5.3
-  int min_point_frames = 2;     // a point needs this many frames after filtering
-  int min_frame_points = 8;     // a frame needs this many points
-  double pixel_size_m = 0.0;    // > 0: output in metres; 0: in pixels
+  int min_point_frames = 2;                // a point needs this many frames after filtering
+  int min_frame_points = 8;                // a frame needs this many points
+  double pixel_size_m = 0.0;               // > 0: output in metres; 0: in pixels
   int metric_refinement_iterations = 200;  // points/cameras alternation after the upgrade; 0: off
   bool Check() const;
 };
 
 struct ReconstructedFrame {
-  int image_index = 0;                 // index into the input images
+  int image_index = 0;  // index into the input images
   Eigen::Matrix3d camera_from_world = Eigen::Matrix3d::Identity();
   Eigen::Vector2d translation_px = Eigen::Vector2d::Zero();
-  double scale = 1.0;                  // pixels per world unit (world units: see `units`)
-  double angle_rad = 0.0;              // about the fitted axis, relative to the first frame
+  double scale = 1.0;      // pixels per world unit (world units: see `units`)
+  double angle_rad = 0.0;  // about the fitted axis, relative to the first frame
   int observations = 0;
   double rms_px = 0.0;
 };
 
 struct ReconstructedPoint {
   Eigen::Vector3d position = Eigen::Vector3d::Zero();  // world units
-  Rgb8 colour;                          // mean grey value over the observations
-  double reprojection_error_px = 0.0;   // RMS over its observations
-  int track_length = 0;                 // frames
+  Rgb8 colour;                                         // mean grey value over the observations
+  double reprojection_error_px = 0.0;                  // RMS over its observations
+  int track_length = 0;                                // frames
 };
 
 struct OutlierRound {
   double threshold_px = 0.0;
   int observations_removed = 0;
   int points_removed = 0;
-  double rms_px = 0.0;                  // affine factorization after the round's refit
+  double rms_px = 0.0;  // affine factorization after the round's refit
 };
 
 struct Reconstruction {
   bool ok = false;
-  bool no_overlap = false;              // not ok because no 3 images are connected by matches
-  std::string message;                  // why not ok, or notes (frames left out, units)
-  std::string units = "px";             // "m" with a pixel size, else "px"
-  double world_unit_m = 0.0;            // metres per world unit (0: unknown)
+  bool no_overlap = false;    // not ok because no 3 images are connected by matches
+  std::string message;        // why not ok, or notes (frames left out, units)
+  std::string units = "px";   // "m" with a pixel size, else "px"
+  double world_unit_m = 0.0;  // metres per world unit (0: unknown)
   std::vector<ReconstructedFrame> frames;
   std::vector<ReconstructedPoint> points;
-  std::vector<int> left_out_frames;     // input images not connected to the largest part
-  std::vector<int> point_columns;       // column of the measurement matrix of every point
+  std::vector<int> left_out_frames;  // input images not connected to the largest part
+  std::vector<int> point_columns;    // column of the measurement matrix of every point
   Eigen::Vector3d axis = Eigen::Vector3d::UnitY();  // world frame (= first frame's camera)
-  double axis_rms_rad = 0.0;            // RMS of the relative rotations off the axis
-  double rms_px = 0.0;                  // final, metric cameras, all kept observations
-  double affine_rms_px = 0.0;           // rank-4 factorization after the outlier loop
-  double orthonormality_rms = 0.0;      // metric upgrade residual
+  double axis_rms_rad = 0.0;                        // RMS of the relative rotations off the axis
+  double rms_px = 0.0;                              // final, metric cameras, all kept observations
+  double affine_rms_px = 0.0;                       // rank-4 factorization after the outlier loop
+  double orthonormality_rms = 0.0;                  // metric upgrade residual
   std::vector<OutlierRound> rounds;
   // Stage statistics.
   std::vector<int> keypoints_per_frame;
-  std::vector<PairMatches> pairs;       // matches cleared to save memory; counts kept
+  std::vector<PairMatches> pairs;  // matches cleared to save memory; counts kept
   int tracks = 0;
   int tracks_rejected_conflicting = 0;
   double missing_fraction = 0.0;
@@ -111,7 +111,8 @@ Reconstruction ReconstructFromMeasurements(const MeasurementMatrix& data,
 // images, an empty image, different sizes or invalid options; a series that does not overlap
 // (no three frames connected by matches) comes back with ok = false. Frames not connected to
 // the largest connected part are left out and named in `left_out_frames` and `message`.
-Reconstruction Reconstruct(const std::vector<ImageU8>& images, const ReconstructionOptions& options);
+Reconstruction Reconstruct(const std::vector<ImageU8>& images,
+                           const ReconstructionOptions& options);
 
 // Fits the rotation axis to a series of camera_from_world rotations (see the file comment);
 // fills axis, axis_rms_rad and every frame's angle_rad.

@@ -66,8 +66,10 @@ TEST(ReconstructFromMeasurements, OutlierLoopRemovesPlantedOutliers) {
   // an in-plane rotation is fixed only by second-order foreshortening, so the angles are far
   // less certain than the image positions; measured worst 0.06 degree).
   for (int f = 1; f < series_options.frames; ++f) {
-    const double truth = RelativeRotationAngle(series.camera_from_world[f], series.camera_from_world[0]);
-    const double got = RelativeRotationAngle(rec.frames[f].camera_from_world, rec.frames[0].camera_from_world);
+    const double truth =
+        RelativeRotationAngle(series.camera_from_world[f], series.camera_from_world[0]);
+    const double got =
+        RelativeRotationAngle(rec.frames[f].camera_from_world, rec.frames[0].camera_from_world);
     EXPECT_NEAR(got, truth, 0.15 * kDeg) << "frame " << f;
   }
   // The fitted axis turns the series by the true total angle.
@@ -94,8 +96,10 @@ TEST(ReconstructFromMeasurements, PixelSizeGivesMetres) {
   EXPECT_NEAR((m.points[0].position - 40e-9 * px.points[0].position).norm(), 0.0, 1e-15);
   // Distances are true ones (scale 1 px per unit, 40 nm per px), mirror or not.
   for (int k = 1; k < 20; ++k) {
-    const Eigen::Vector3d want = (series.b_true.row(m.point_columns[k]) -
-                                  series.b_true.row(m.point_columns[0])).head<3>().transpose();
+    const Eigen::Vector3d want =
+        (series.b_true.row(m.point_columns[k]) - series.b_true.row(m.point_columns[0]))
+            .head<3>()
+            .transpose();
     EXPECT_NEAR((m.points[k].position - m.points[0].position).norm(), 40e-9 * want.norm(), 1e-12);
   }
   EXPECT_NEAR(m.frames[0].scale, 1.0 / 40e-9, 0.01 / 40e-9);
@@ -155,13 +159,16 @@ TEST(Reconstruct, SimulatedPollenRotationSeries) {
   ASSERT_EQ(rec.frames.size(), 12u);
   EXPECT_TRUE(rec.left_out_frames.empty());
   EXPECT_EQ(rec.units, "m");
-  std::printf("orthonormality %.2e, scale0 %.6g, scale11 %.6g\n", rec.orthonormality_rms, rec.frames[0].scale, rec.frames[11].scale);
+  std::printf("orthonormality %.2e, scale0 %.6g, scale11 %.6g\n", rec.orthonormality_rms,
+              rec.frames[0].scale, rec.frames[11].scale);
   std::printf("points %zu, tracks %d, rms %.3f px, affine rms %.3f px, axis rms %.4f deg\n",
-              rec.points.size(), rec.tracks, rec.rms_px, rec.affine_rms_px, rec.axis_rms_rad / kDeg);
+              rec.points.size(), rec.tracks, rec.rms_px, rec.affine_rms_px,
+              rec.axis_rms_rad / kDeg);
   double worst = 0;
   for (int f = 1; f < 12; ++f) {
     const double want = RelativeRotationAngle(truth[f], truth[0]);
-    const double got = RelativeRotationAngle(rec.frames[f].camera_from_world, rec.frames[0].camera_from_world);
+    const double got =
+        RelativeRotationAngle(rec.frames[f].camera_from_world, rec.frames[0].camera_from_world);
     std::printf("frame %d: true %.3f deg, got %.3f deg, about axis %.3f deg\n", f, want / kDeg,
                 got / kDeg, rec.frames[f].angle_rad / kDeg);
     worst = std::max(worst, std::abs(got - want));

@@ -38,7 +38,8 @@ TrackSet BuildTracks(const std::vector<int>& keypoints_per_frame,
   const int frames = static_cast<int>(keypoints_per_frame.size());
   std::vector<int> offset(frames + 1, 0);
   for (int f = 0; f < frames; ++f) {
-    SEMVIS_CHECK(keypoints_per_frame[f] >= 0, "BuildTracks: frame " << f << " has a negative count");
+    SEMVIS_CHECK(keypoints_per_frame[f] >= 0,
+                 "BuildTracks: frame " << f << " has a negative count");
     offset[f + 1] = offset[f] + keypoints_per_frame[f];
   }
   UnionFind sets(offset[frames]);

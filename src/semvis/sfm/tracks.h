@@ -43,7 +43,7 @@ struct Track {
 };
 
 struct TrackSet {
-  std::vector<Track> tracks;    // ordered by first frame, then first keypoint
+  std::vector<Track> tracks;     // ordered by first frame, then first keypoint
   int rejected_conflicting = 0;  // tracks with two keypoints in one frame
   int rejected_short = 0;
 };
