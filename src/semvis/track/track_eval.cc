@@ -535,7 +535,7 @@ int Trace(const std::string& path, int frames, double prior) {
       const SE3& e = r.bodies[b].camera_from_model;
       const Eigen::Vector3d w = (truth[b].so3().Inverse() * e.so3()).Log();
       const Eigen::Vector3d t = (e.translation() - truth[b].translation()) / kUm;
-      std::printf("%d %zu err_px %.3f dt_um %.3f %.3f %.3f dw %.4f %.4f %.4f n %d used %d it %d rms %.3f %s\n", f, b,
+      std::printf("%d %zu found %.2f err_px %.3f dt_um %.3f %.3f %.3f dw %.4f %.4f %.4f n %d used %d it %d rms %.3f %s\n", f, b, r.bodies[b].found_fraction,
                   MaxVertexDisplacementPx(s, static_cast<int>(b), e, truth[b]), t.x(), t.y(), t.z(), w.x(),
                   w.y(), w.z(), r.bodies[b].samples, r.bodies[b].used, r.bodies[b].iterations,
                   r.bodies[b].rms_px, r.bodies[b].reason.c_str());
