@@ -3,9 +3,12 @@
 // Prints markdown on stdout; with --doc PATH also writes it there (atomically).
 //
 //   semvis_track_eval [--quick] [--doc docs/tracking_results.md]
+//   semvis_track_eval --trace SCENARIO FRAMES [PRIOR]   (per-frame error against the truth)
 //
 // Run from the repository root (scenarios/*.json are read relative to it). --quick uses
-// fewer frames and seeds, for a smoke test.
+// fewer frames and seeds, for a smoke test. For diagnosis: SEMVIS_EVAL_ONLY=precision|
+// cantilever|moving|loss runs one section, SEMVIS_EVAL_PRIOR overrides weak_direction_prior,
+// SEMVIS_EVAL_TRACE=1 prints the loss sections frame by frame on stderr.
 #include <Eigen/Core>
 #include <algorithm>
 #include <chrono>
