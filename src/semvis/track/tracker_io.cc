@@ -77,6 +77,7 @@ TrackerOptions TrackerOptionsFromJson(std::string_view text, std::string_view so
   Reader r(root, "", source);
   r.Bool("se2", &o.se2);
   r.Bool("optical_axis_constraint", &o.optical_axis_constraint);
+  r.Number("weak_direction_prior", &o.weak_direction_prior);
   r.Integer("max_iterations", &o.max_iterations);
   r.Integer("min_iterations", &o.min_iterations);
   r.Number("convergence_px", &o.convergence_px);

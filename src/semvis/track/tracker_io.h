@@ -2,7 +2,8 @@
 // JSON line per frame and body for POSES.jsonl.
 //
 // Options JSON mirrors TrackerOptions; every key is optional, unknown keys are errors:
-// {"se2": false, "optical_axis_constraint": true, "max_iterations": 10, "min_iterations": 1, "convergence_px": 0.02,
+// {"se2": false, "optical_axis_constraint": true, "weak_direction_prior": 0.01,
+//  "max_iterations": 10, "min_iterations": 1, "convergence_px": 0.02,
 //  "smoothing_sigma_px": 1.0,
 //  "search": {"half_length_px": 12, "selection": "max_gradient"|"nearest_above_threshold",
 //             "threshold": 0.0, "multiple_edge_ratio": 0.5},
