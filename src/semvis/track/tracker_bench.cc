@@ -10,10 +10,13 @@
 // Each Track() call runs exactly `iterations` iterations (min = max) from the ground-truth
 // pose, so the time per call is smoothing + iterations x iteration + result. Counters:
 // us_per_iteration (the call divided by its iterations), samples (per iteration, all bodies),
-// ns_per_sample. The marginal cost of one iteration (without the per-image smoothing) is the
-// difference of the /10 and /1 runs divided by 9.
+// ns_per_sample. SE3Iteration/SE2Iteration give the marginal cost of one iteration (without
+// the per-image smoothing and result), iterations_per_s and ns_per_sample: the figure of the
+// Speed goal.
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
+#include <chrono>
 #include <filesystem>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -88,8 +91,56 @@ void Run(benchmark::State& state, const std::string& scenario, bool se2) {
       benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
 }
 
+// The marginal cost of one iteration, without the per-image smoothing and result: each
+// benchmark iteration times a 1-iteration and an 11-iteration Track() of the same image back
+// to back and reports (t11 - t1) / 10 as its manual time (pairing cancels slow drifts of a
+// shared machine).
+void RunMarginal(benchmark::State& state, const std::string& scenario, bool se2) {
+  const Fixture& f = LoadFixture(scenario);
+  const int total_samples = static_cast<int>(state.range(0));
+  constexpr int kLong = 11;
+  TrackerOptions options;
+  options.se2 = se2;
+  options.sampling.target_samples_per_body = total_samples / static_cast<int>(f.models.size());
+  options.max_iterations = options.min_iterations = 1;
+  Tracker one(f.camera, f.models, f.truth, options);
+  options.max_iterations = options.min_iterations = kLong;
+  Tracker many(f.camera, f.models, f.truth, options);
+  const ImageView<std::uint16_t> image = f.image.view();
+  for (int i = 0; i < 3; ++i) {
+    one.Track(image);
+    many.Track(image);
+  }
+  long sample_sum = 0, calls = 0;
+  for (auto _ : state) {
+    for (int b = 0; b < static_cast<int>(f.truth.size()); ++b) {
+      one.ResetPose(b, f.truth[b]);
+      many.ResetPose(b, f.truth[b]);
+    }
+    const auto t0 = std::chrono::steady_clock::now();
+    TrackResult r1 = one.Track(image);
+    const auto t1 = std::chrono::steady_clock::now();
+    TrackResult r2 = many.Track(image);
+    const auto t2 = std::chrono::steady_clock::now();
+    benchmark::DoNotOptimize(r1.bodies.data());
+    benchmark::DoNotOptimize(r2.bodies.data());
+    const double seconds = std::chrono::duration<double>((t2 - t1) - (t1 - t0)).count() / (kLong - 1);
+    state.SetIterationTime(std::max(seconds, 0.0));
+    for (const BodyTrackResult& body : r2.bodies) sample_sum += body.samples;
+    ++calls;
+  }
+  const double samples = calls > 0 ? static_cast<double>(sample_sum) / calls : 0.0;
+  state.counters["samples"] = samples;
+  state.counters["iterations_per_s"] =
+      benchmark::Counter(1.0, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["ns_per_sample"] = benchmark::Counter(
+      1e-9 * samples, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+}
+
 void BM_SE3(benchmark::State& s) { Run(s, "gripper_static_500x.json", false); }
 void BM_SE2(benchmark::State& s) { Run(s, "cantilever_static_se2.json", true); }
+void BM_SE3Iteration(benchmark::State& s) { RunMarginal(s, "gripper_static_500x.json", false); }
+void BM_SE2Iteration(benchmark::State& s) { RunMarginal(s, "cantilever_static_se2.json", true); }
 
 void Args(benchmark::internal::Benchmark* b) {
   for (int samples : {170, 500, 1000}) {
@@ -99,6 +150,8 @@ void Args(benchmark::internal::Benchmark* b) {
 }
 BENCHMARK(BM_SE3)->Apply(Args);
 BENCHMARK(BM_SE2)->Apply(Args);
+BENCHMARK(BM_SE3Iteration)->ArgName("samples")->Arg(170)->Arg(500)->Arg(1000)->UseManualTime()->MinTime(0.05)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_SE2Iteration)->ArgName("samples")->Arg(170)->Arg(500)->Arg(1000)->UseManualTime()->MinTime(0.05)->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 }  // namespace semvis
