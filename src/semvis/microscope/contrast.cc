@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "semvis/core/check.h"
+#include "semvis/core/hash.h"
 
 namespace semvis {
 namespace {
@@ -14,11 +15,6 @@ constexpr double kPi = 3.14159265358979323846;
 
 bool Finite(double x) { return std::isfinite(x); }
 
-std::uint64_t Mix(std::uint64_t z) {
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
 
 }  // namespace
 
@@ -68,16 +64,16 @@ double RoseRatio(double delta_body, double delta_substrate, double dwell_s,
 }
 
 std::uint64_t PixelRng::Key(std::uint64_t seed, std::uint64_t scan_index, int u, int v) {
-  std::uint64_t k = Mix(seed + 0x9E3779B97F4A7C15ull);
-  k = Mix(k ^ (scan_index * 0xD1B54A32D192ED03ull));
+  std::uint64_t k = SplitMix64(seed + 0x9E3779B97F4A7C15ull);
+  k = SplitMix64(k ^ (scan_index * 0xD1B54A32D192ED03ull));
   const std::uint64_t pixel = (static_cast<std::uint64_t>(static_cast<std::uint32_t>(v)) << 32) |
                               static_cast<std::uint32_t>(u);
-  return Mix(k ^ Mix(pixel + 0x632BE59BD9B4E019ull));
+  return SplitMix64(k ^ SplitMix64(pixel + 0x632BE59BD9B4E019ull));
 }
 
 std::uint64_t PixelRng::Next() {
   state_ += 0x9E3779B97F4A7C15ull;
-  return Mix(state_);
+  return SplitMix64(state_);
 }
 
 double PixelRng::Uniform() {

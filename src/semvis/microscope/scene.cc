@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "semvis/core/check.h"
+#include "semvis/core/hash.h"
 
 namespace semvis {
 namespace {
@@ -11,15 +12,10 @@ constexpr double kPi = 3.14159265358979323846;
 
 bool Finite(double x) { return std::isfinite(x); }
 
-std::uint64_t Mix(std::uint64_t z) {
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
 
 // Lattice value in [-1, 1] for integer cell (i, j): one SplitMix64 finaliser.
 double LatticeValue(std::int64_t i, std::int64_t j, std::uint64_t seed) {
-  const std::uint64_t h = Mix(seed + static_cast<std::uint64_t>(i) * 0x9E3779B97F4A7C15ull +
+  const std::uint64_t h = SplitMix64(seed + static_cast<std::uint64_t>(i) * 0x9E3779B97F4A7C15ull +
                               static_cast<std::uint64_t>(j) * 0xC2B2AE3D27D4EB4Full);
   return static_cast<double>(h >> 11) * (2.0 / 9007199254740992.0) - 1.0;
 }
@@ -40,8 +36,8 @@ double ValueNoise(double x, double y, std::uint64_t seed) {
 double SlowProcess(double t, double time_scale, std::uint64_t seed) {
   double sum = 0;
   for (int k = 0; k < 4; ++k) {
-    const double r1 = static_cast<double>(Mix(seed * 8 + 2 * k) >> 11) / 9007199254740992.0;
-    const double r2 = static_cast<double>(Mix(seed * 8 + 2 * k + 1) >> 11) / 9007199254740992.0;
+    const double r1 = static_cast<double>(SplitMix64(seed * 8 + 2 * k) >> 11) / 9007199254740992.0;
+    const double r2 = static_cast<double>(SplitMix64(seed * 8 + 2 * k + 1) >> 11) / 9007199254740992.0;
     const double period = time_scale * (1.0 + 3.0 * r1);
     sum += std::sin(2.0 * kPi * t / period + 2.0 * kPi * r2);
   }
@@ -60,7 +56,7 @@ double Substrate::Texture(double x_m, double y_m) const {
   if (texture_amplitude == 0) return 1.0;
   const double x = x_m / grain_size_m, y = y_m / grain_size_m;
   return 1.0 + texture_amplitude *
-                   (0.6 * ValueNoise(x, y, seed) + 0.4 * ValueNoise(x / 3.0, y / 3.0, Mix(seed + 1)));
+                   (0.6 * ValueNoise(x, y, seed) + 0.4 * ValueNoise(x / 3.0, y / 3.0, SplitMix64(seed + 1)));
 }
 
 bool DriftModel::Check() const {
