@@ -38,6 +38,16 @@ std::vector<HalfEdge> SortedHalfEdges(const TriangleMesh& mesh) {
   return half_edges;
 }
 
+// One past the last half-edge of the undirected edge that starts at `i` (sorted input).
+std::size_t EdgeGroupEnd(const std::vector<HalfEdge>& half_edges, std::size_t i) {
+  std::size_t j = i;
+  while (j < half_edges.size() && half_edges[j].lo == half_edges[i].lo &&
+         half_edges[j].hi == half_edges[i].hi) {
+    ++j;
+  }
+  return j;
+}
+
 void CheckIndices(const TriangleMesh& mesh) {
   const int n = static_cast<int>(mesh.vertices.size());
   for (std::size_t t = 0; t < mesh.triangles.size(); ++t) {
@@ -229,11 +239,7 @@ std::vector<std::array<int, 3>> TriangleNeighbours(const TriangleMesh& mesh) {
   std::vector<std::array<int, 3>> neighbours(mesh.triangles.size(), {-1, -1, -1});
   const std::vector<HalfEdge> half_edges = SortedHalfEdges(mesh);
   for (std::size_t i = 0; i < half_edges.size();) {
-    std::size_t j = i;
-    while (j < half_edges.size() && half_edges[j].lo == half_edges[i].lo &&
-           half_edges[j].hi == half_edges[i].hi) {
-      ++j;
-    }
+    const std::size_t j = EdgeGroupEnd(half_edges, i);
     if (j - i == 2) {
       const int ta = half_edges[i].triangle, tb = half_edges[i + 1].triangle;
       const int lo = half_edges[i].lo, hi = half_edges[i].hi;
@@ -283,11 +289,7 @@ std::vector<MeshEdge> ClassifyEdges(const TriangleMesh& mesh, const EdgeClassOpt
   std::vector<MeshEdge> edges;
   edges.reserve(half_edges.size() / 2 + 1);
   for (std::size_t i = 0; i < half_edges.size();) {
-    std::size_t j = i;
-    while (j < half_edges.size() && half_edges[j].lo == half_edges[i].lo &&
-           half_edges[j].hi == half_edges[i].hi) {
-      ++j;
-    }
+    const std::size_t j = EdgeGroupEnd(half_edges, i);
     MeshEdge edge;
     edge.v0 = half_edges[i].lo;
     edge.v1 = half_edges[i].hi;
@@ -341,11 +343,7 @@ bool IsWatertight(const TriangleMesh& mesh) {
   CheckIndices(mesh);
   const std::vector<HalfEdge> half_edges = SortedHalfEdges(mesh);
   for (std::size_t i = 0; i < half_edges.size();) {
-    std::size_t j = i;
-    while (j < half_edges.size() && half_edges[j].lo == half_edges[i].lo &&
-           half_edges[j].hi == half_edges[i].hi) {
-      ++j;
-    }
+    const std::size_t j = EdgeGroupEnd(half_edges, i);
     if (j - i != 2 || half_edges[i].forward == half_edges[i + 1].forward) return false;
     if (half_edges[i].lo == half_edges[i].hi) return false;  // a repeated vertex
     i = j;
