@@ -1,0 +1,367 @@
+#include "semvis/sfm/bundle_adjustment.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <cmath>
+#include <random>
+
+#include "semvis/core/check.h"
+
+namespace semvis {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+constexpr double kDeg = kPi / 180.0;
+
+struct Scene {
+  std::vector<BaObservation> observations;
+  std::vector<BaCamera> cameras;  // truth
+  std::vector<Eigen::Vector3d> points;
+  double noise_px = 0;
+};
+
+// 36 frames over 360 degrees about an axis tilted 0.3 rad, points on a 100 px sphere, 80%
+// missing in the band pattern.
+SyntheticSeriesOptions SeriesOptions(int points, double noise_px, std::uint64_t seed) {
+  SyntheticSeriesOptions o;
+  o.frames = 36;
+  o.points = points;
+  o.total_angle_rad = 2 * kPi * 35.0 / 36.0;
+  o.axis_tilt_rad = 0.3;
+  o.missing_fraction = 0.8;
+  o.noise_px = noise_px;
+  o.seed = seed;
+  return o;
+}
+
+Scene OrthographicScene(const SyntheticSeriesOptions& o) {
+  const SyntheticSeries series = MakeSyntheticRotationSeries(o);
+  Scene scene;
+  scene.noise_px = o.noise_px;
+  for (int f = 0; f < o.frames; ++f) {
+    BaCamera cam;
+    cam.camera_from_world = series.camera_from_world[f];
+    cam.translation.head<2>() = series.a_true.block<2, 1>(2 * f, 3);
+    cam.scale = series.scales[f];
+    scene.cameras.push_back(cam);
+  }
+  for (int p = 0; p < o.points; ++p) {
+    scene.points.push_back(series.b_true.row(p).head<3>().transpose());
+    for (int f = 0; f < o.frames; ++f) {
+      if (series.data.w(2 * f, p) == 0) continue;
+      scene.observations.push_back(
+          {f, p, Eigen::Vector2d(series.data.m(2 * f, p), series.data.m(2 * f + 1, p))});
+    }
+  }
+  return scene;
+}
+
+Eigen::Vector3d RandomUnit(std::mt19937_64& rng) {
+  std::normal_distribution<double> normal;
+  return Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+}
+
+// Every camera but the first (the gauge) turned by angle_rad about a random axis and shifted by
+// shift (pixels for the parallel model, world units for perspective) in a random direction;
+// parallel scales by 1% (std), points by point_shift in a random direction.
+void Perturb(double angle_rad, double shift, double point_shift, std::uint64_t seed,
+             std::vector<BaCamera>& cameras, std::vector<Eigen::Vector3d>& points) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> normal;
+  for (std::size_t c = 1; c < cameras.size(); ++c) {
+    cameras[c].camera_from_world =
+        Eigen::AngleAxisd(angle_rad, RandomUnit(rng)).toRotationMatrix() *
+        cameras[c].camera_from_world;
+    Eigen::Vector3d d = RandomUnit(rng);
+    if (cameras[c].fx == 0) d = Eigen::Vector3d(d.x(), d.y(), 0).normalized();
+    cameras[c].translation += shift * d;
+    cameras[c].scale *= 1.0 + 0.01 * normal(rng);
+  }
+  for (Eigen::Vector3d& x : points) x += point_shift * RandomUnit(rng);
+}
+
+double RotationErrorRad(const Eigen::Matrix3d& estimate, const Eigen::Matrix3d& truth) {
+  return Eigen::AngleAxisd(estimate * truth.transpose()).angle();
+}
+
+// Absolute errors (against the truth, gauge frame = camera 0) accumulate along the series like
+// a random walk; the errors of consecutive relative rotations R_c R_{c-1}^T do not.
+struct RotationErrors {
+  double rms_deg = 0, max_deg = 0;            // absolute
+  double step_rms_deg = 0, step_max_deg = 0;  // consecutive relative rotations
+};
+
+RotationErrors CompareRotations(const std::vector<BaCamera>& estimate,
+                                const std::vector<BaCamera>& truth) {
+  RotationErrors e;
+  for (std::size_t c = 0; c < truth.size(); ++c) {
+    const double a =
+        RotationErrorRad(estimate[c].camera_from_world, truth[c].camera_from_world) / kDeg;
+    e.rms_deg += a * a;
+    e.max_deg = std::max(e.max_deg, a);
+    if (c == 0) continue;
+    const double b = RotationErrorRad(
+                         estimate[c].camera_from_world * estimate[c - 1].camera_from_world.transpose(),
+                         truth[c].camera_from_world * truth[c - 1].camera_from_world.transpose()) /
+                     kDeg;
+    e.step_rms_deg += b * b;
+    e.step_max_deg = std::max(e.step_max_deg, b);
+  }
+  e.rms_deg = std::sqrt(e.rms_deg / truth.size());
+  e.step_rms_deg = std::sqrt(e.step_rms_deg / (truth.size() - 1));
+  return e;
+}
+
+// E|e|^2 per observation at the least-squares optimum: 2 sigma^2 (1 - n / N), N = 2 * number
+// of observations, n = free parameters.
+double ExpectedRmsPx(const Scene& scene, int params_per_camera) {
+  const double big_n = 2.0 * scene.observations.size();
+  const double n = 3.0 * scene.points.size() - 1 + params_per_camera * (scene.cameras.size() - 1);
+  return scene.noise_px * std::sqrt(2.0 * (1.0 - n / big_n));
+}
+
+// Tolerances on the rotation errors at 0.3 px noise. An in-plane rotation of a frame that
+// sees n = 400 points at RMS image radius r = 82 px (sphere of 100 px) has std
+// sigma / (r sqrt(n)) = 0.0105 degree; the two out-of-plane angles rest on the points' depths,
+// which come from the same 70-degree tracks, and are about 2-3x worse (measured at this seed:
+// step RMS 0.036-0.043 degree, max 0.10). Absolute errors add up from the gauge frame like a
+// random walk over 35 frames (measured RMS 0.06-0.10, max 0.18). The tolerances are about 1.5x
+// those; the 1-degree start and a solution that ignores the outliers differ by 10x and more.
+constexpr double kStepRmsTolDeg = 0.06;
+constexpr double kStepMaxTolDeg = 0.15;
+constexpr double kRotationRmsTolDeg = 0.15;
+constexpr double kRotationMaxTolDeg = 0.3;
+
+void ExpectWithinTolerance(const RotationErrors& e, double factor = 1.0) {
+  EXPECT_LT(e.step_rms_deg, factor * kStepRmsTolDeg);
+  EXPECT_LT(e.step_max_deg, factor * kStepMaxTolDeg);
+  EXPECT_LT(e.rms_deg, factor * kRotationRmsTolDeg);
+  EXPECT_LT(e.max_deg, factor * kRotationMaxTolDeg);
+}
+
+TEST(BundleAdjustment, OrthographicRecoversRotationsAtTheNoiseLevel) {
+  const Scene scene = OrthographicScene(SeriesOptions(2000, 0.3, 11));
+  std::vector<BaCamera> cameras = scene.cameras;
+  std::vector<Eigen::Vector3d> points = scene.points;
+  Perturb(1.0 * kDeg, 2.0, 2.0, 5, cameras, points);
+  const RotationErrors before = CompareRotations(cameras, scene.cameras);
+  EXPECT_GT(before.rms_deg, 0.9);
+
+  BundleAdjustmentOptions options;
+  const BundleAdjustmentResult result = BundleAdjust(scene.observations, options, cameras, points);
+  const RotationErrors after = CompareRotations(cameras, scene.cameras);
+  EXPECT_TRUE(result.converged) << result.message;
+  ExpectWithinTolerance(after);
+  // The same minimum as from the true cameras and points (the maximum-likelihood estimate):
+  // the error left is the noise's, not the start's.
+  std::vector<BaCamera> from_truth = scene.cameras;
+  std::vector<Eigen::Vector3d> points_from_truth = scene.points;
+  BundleAdjust(scene.observations, options, from_truth, points_from_truth);
+  for (std::size_t c = 0; c < cameras.size(); ++c) {
+    EXPECT_LT(RotationErrorRad(cameras[c].camera_from_world, from_truth[c].camera_from_world),
+              1e-3 * kDeg)
+        << "camera " << c;
+  }
+  EXPECT_GT(result.initial_rms_px, 5 * result.final_rms_px);
+  EXPECT_NEAR(result.final_rms_px / ExpectedRmsPx(scene, 6), 1.0, 0.05);
+  EXPECT_EQ(result.observations_used, static_cast<int>(scene.observations.size()));
+  // Gauge: the first camera is untouched, scales relative to it are recovered.
+  EXPECT_TRUE(cameras[0].camera_from_world.isApprox(scene.cameras[0].camera_from_world, 1e-12));
+  EXPECT_EQ(cameras[0].scale, scene.cameras[0].scale);
+  for (std::size_t c = 0; c < cameras.size(); ++c) {
+    EXPECT_NEAR(cameras[c].scale / scene.cameras[c].scale, 1.0, 2.5e-3) << "camera " << c;
+  }
+}
+
+TEST(BundleAdjustment, OrthographicStatisticsMatchObservations) {
+  const Scene scene = OrthographicScene(SeriesOptions(300, 0.3, 12));
+  std::vector<BaCamera> cameras = scene.cameras;
+  std::vector<Eigen::Vector3d> points = scene.points;
+  points.push_back(Eigen::Vector3d(1, 2, 3));  // unobserved: left as it is
+  const BundleAdjustmentResult result =
+      BundleAdjust(scene.observations, BundleAdjustmentOptions(), cameras, points);
+  EXPECT_EQ(points.back(), Eigen::Vector3d(1, 2, 3));
+  ASSERT_EQ(result.point_observations.size(), points.size());
+  EXPECT_EQ(result.point_observations.back(), 0);
+  long total = 0;
+  double sq = 0;
+  for (std::size_t c = 0; c < cameras.size(); ++c) {
+    total += result.camera_observations[c];
+    sq += result.camera_observations[c] * result.camera_rms_px[c] * result.camera_rms_px[c];
+  }
+  EXPECT_EQ(total, static_cast<long>(scene.observations.size()));
+  EXPECT_NEAR(std::sqrt(sq / total), result.final_rms_px, 1e-9);
+}
+
+// 5% of the observations moved by 20 px in a random direction.
+std::vector<BaObservation> PlantOutliers(std::vector<BaObservation> observations,
+                                         std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  for (BaObservation& o : observations) {
+    if (uniform(rng) >= 0.05) continue;
+    const double phi = 2 * kPi * uniform(rng);
+    o.pixel += 20.0 * Eigen::Vector2d(std::cos(phi), std::sin(phi));
+  }
+  return observations;
+}
+
+RotationErrors SolveWithLoss(const Scene& scene, const std::vector<BaObservation>& observations,
+                             BundleAdjustmentOptions::Loss loss) {
+  std::vector<BaCamera> cameras = scene.cameras;
+  std::vector<Eigen::Vector3d> points = scene.points;
+  Perturb(1.0 * kDeg, 2.0, 2.0, 6, cameras, points);
+  BundleAdjustmentOptions options;
+  options.loss = loss;
+  options.loss_scale_px = 1.0;
+  const BundleAdjustmentResult result = BundleAdjust(observations, options, cameras, points);
+  EXPECT_TRUE(result.converged) << result.message;
+  return CompareRotations(cameras, scene.cameras);
+}
+
+TEST(BundleAdjustment, RobustLossIgnoresGrossOutliers) {
+  const Scene scene = OrthographicScene(SeriesOptions(2000, 0.3, 13));
+  const std::vector<BaObservation> observations = PlantOutliers(scene.observations, 21);
+  using Loss = BundleAdjustmentOptions::Loss;
+  const RotationErrors cauchy = SolveWithLoss(scene, observations, Loss::kCauchy);
+  const RotationErrors huber = SolveWithLoss(scene, observations, Loss::kHuber);
+  const RotationErrors trivial = SolveWithLoss(scene, observations, Loss::kTrivial);
+  ExpectWithinTolerance(cauchy);
+  ExpectWithinTolerance(huber);
+  EXPECT_GT(trivial.step_rms_deg, 5 * kStepRmsTolDeg);
+  EXPECT_GT(trivial.rms_deg, 5 * kRotationRmsTolDeg);
+}
+
+TEST(BundleAdjustment, MaxInitialErrorLeavesOutliersOut) {
+  const Scene scene = OrthographicScene(SeriesOptions(500, 0.3, 14));
+  const std::vector<BaObservation> observations = PlantOutliers(scene.observations, 22);
+  std::vector<BaCamera> cameras = scene.cameras;
+  std::vector<Eigen::Vector3d> points = scene.points;
+  BundleAdjustmentOptions options;
+  options.loss = BundleAdjustmentOptions::Loss::kTrivial;
+  options.max_initial_error_px = 5.0;
+  const BundleAdjustmentResult result = BundleAdjust(observations, options, cameras, points);
+  int planted = 0;
+  for (std::size_t i = 0; i < observations.size(); ++i) {
+    const bool moved = (observations[i].pixel - scene.observations[i].pixel).norm() > 1;
+    planted += moved;
+    EXPECT_EQ(result.observation_used[i] != 0, !moved) << "observation " << i;
+  }
+  EXPECT_EQ(result.observations_left_out, planted);
+  EXPECT_GT(planted, 0);
+  // 500 points: n = 100 per frame, errors 2x those of 2000 points.
+  ExpectWithinTolerance(CompareRotations(cameras, scene.cameras), 2.0);
+}
+
+std::string InvalidArgumentMessage(const std::vector<BaObservation>& observations,
+                                   std::vector<BaCamera> cameras,
+                                   std::vector<Eigen::Vector3d> points,
+                                   const BundleAdjustmentOptions& options = {}) {
+  try {
+    BundleAdjust(observations, options, cameras, points);
+  } catch (const InvalidArgument& e) {
+    return e.what();
+  }
+  return "no InvalidArgument";
+}
+
+TEST(BundleAdjustment, BadInputThrowsNamingIt) {
+  using testing::HasSubstr;
+  const Scene scene = OrthographicScene(SeriesOptions(50, 0.0, 15));
+  std::vector<BaObservation> obs = scene.observations;
+  EXPECT_THAT(InvalidArgumentMessage({}, scene.cameras, scene.points),
+              HasSubstr("no observations"));
+  obs[3].camera = 36;
+  EXPECT_THAT(InvalidArgumentMessage(obs, scene.cameras, scene.points),
+              HasSubstr("observation 3: camera index 36 out of range [0, 36)"));
+  obs = scene.observations;
+  obs[4].point = -1;
+  EXPECT_THAT(InvalidArgumentMessage(obs, scene.cameras, scene.points),
+              HasSubstr("observation 4: point index -1 out of range"));
+  obs = scene.observations;
+  obs[5].pixel.y() = std::nan("");
+  EXPECT_THAT(InvalidArgumentMessage(obs, scene.cameras, scene.points),
+              HasSubstr("observation 5: pixel"));
+  std::vector<BaCamera> cameras = scene.cameras;
+  cameras[2].scale = 0;
+  EXPECT_THAT(InvalidArgumentMessage(scene.observations, cameras, scene.points),
+              HasSubstr("camera 2: scale 0 must be > 0"));
+  cameras = scene.cameras;
+  cameras[1].camera_from_world(0, 0) = 2;
+  EXPECT_THAT(InvalidArgumentMessage(scene.observations, cameras, scene.points),
+              HasSubstr("camera 1: camera_from_world is not a rotation"));
+  std::vector<Eigen::Vector3d> points = scene.points;
+  points[7].x() = std::numeric_limits<double>::infinity();
+  EXPECT_THAT(InvalidArgumentMessage(scene.observations, scene.cameras, points),
+              HasSubstr("point 7 is not finite"));
+  BundleAdjustmentOptions options;
+  options.loss_scale_px = -1;
+  EXPECT_FALSE(options.Check());
+  EXPECT_THAT(InvalidArgumentMessage(scene.observations, scene.cameras, scene.points, options),
+              HasSubstr("invalid BundleAdjustmentOptions"));
+  options = {};
+  options.model = BundleAdjustmentOptions::Model::kPerspective;
+  EXPECT_THAT(InvalidArgumentMessage(scene.observations, scene.cameras, scene.points, options),
+              HasSubstr("camera 0: intrinsics"));
+}
+
+// Reconstruction as the pipeline leaves it, here in metres (1 um per world unit at scale 1):
+// exercises the internal normalisation and the adapter's bookkeeping.
+TEST(BundleAdjustment, ReconstructionAdapterRefinesInPlace) {
+  const SyntheticSeriesOptions series_options = SeriesOptions(600, 0.3, 16);
+  const SyntheticSeries series = MakeSyntheticRotationSeries(series_options);
+  const Scene scene = OrthographicScene(series_options);
+  std::vector<BaCamera> cameras = scene.cameras;
+  std::vector<Eigen::Vector3d> points = scene.points;
+  Perturb(1.0 * kDeg, 2.0, 2.0, 7, cameras, points);
+  constexpr double kUnitM = 1e-6;
+  Reconstruction rec;
+  for (std::size_t f = 0; f < cameras.size(); ++f) {
+    ReconstructedFrame frame;
+    frame.camera_from_world = cameras[f].camera_from_world;
+    frame.translation_px = cameras[f].translation.head<2>();
+    frame.scale = cameras[f].scale / kUnitM;
+    rec.frames.push_back(frame);
+  }
+  // Points in reverse column order, every other column dropped.
+  for (int p = series_options.points - 1; p >= 0; p -= 2) {
+    ReconstructedPoint point;
+    point.position = points[p] * kUnitM;
+    rec.points.push_back(point);
+    rec.point_columns.push_back(p);
+  }
+  double mean_scale = 0;
+  for (const ReconstructedFrame& f : rec.frames) mean_scale += f.scale / rec.frames.size();
+
+  const BundleAdjustmentResult result =
+      BundleAdjustReconstruction(series.data, BundleAdjustmentOptions(), rec);
+  EXPECT_TRUE(result.converged) << result.message;
+  double mean_after = 0;
+  for (std::size_t f = 0; f < rec.frames.size(); ++f) {
+    mean_after += rec.frames[f].scale / rec.frames.size();
+    cameras[f].camera_from_world = rec.frames[f].camera_from_world;
+    EXPECT_GT(rec.frames[f].observations, 0);
+  }
+  EXPECT_NEAR(mean_after / mean_scale, 1.0, 1e-12);
+  // 300 points: n = 60 per frame, errors ~2.6x those of 2000 points.
+  ExpectWithinTolerance(CompareRotations(cameras, scene.cameras), 2.6);
+  EXPECT_NEAR(rec.rms_px, result.final_rms_px, 0.0);
+  EXPECT_LT(rec.rms_px, 0.45);
+  for (std::size_t k = 0; k < rec.points.size(); ++k) {
+    const int column = rec.point_columns[k];
+    EXPECT_EQ(rec.points[k].track_length, static_cast<int>(series.data.w.col(column).sum() / 2));
+  }
+  // The axis fit is redone on the refined rotations: the true axis, tilted 0.3 rad about u.
+  const Eigen::Vector3d axis =
+      Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitX()) * Eigen::Vector3d::UnitY();
+  EXPECT_GT(std::abs(rec.axis.dot(axis)), std::cos(0.1 * kDeg));
+
+  rec.point_columns.pop_back();
+  EXPECT_THROW(BundleAdjustReconstruction(series.data, BundleAdjustmentOptions(), rec),
+               InvalidArgument);
+}
+
+}  // namespace
+}  // namespace semvis
