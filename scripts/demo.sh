@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The main job on the built-in simulated microscope (`make demo`): model generation, the SEM
 # camera at several magnifications, a simulated gripper sequence with a contact sheet, and
-# (as later stages land) tracking and reconstruction. Results go to demo-out/.
+# tracking of the gripper arms with a one-paragraph summary, and 3D reconstruction of a simulated
+# pollen rotation series and of the real brassica series. Results go to demo-out/.
 set -euo pipefail
 build=${1:-build}
 semvis="$build/src/semvis/apps/semvis"
@@ -28,8 +29,23 @@ echo "== tracking the gripper arms (SE(3), perspective, from the first frame's t
 "$semvis" track --camera "$seq/camera.json" \
   --model "$out.tmp/models/gripper_left.stl" --model "$out.tmp/models/gripper_right.stl" \
   --ground-truth "$seq/ground_truth.jsonl" --overlay "$out.tmp/track_overlay" \
-  -o "$out.tmp/track_poses.jsonl" "$seq"/frame_*.tif | tee "$out.tmp/track_summary.json"
+  --summary "$out.tmp/track_summary.txt" \
+  -o "$out.tmp/track_poses.jsonl" "$seq"/frame_*.tif > "$out.tmp/track_summary.json"
 "$semvis" plot "$out.tmp/track_poses.jsonl" -o "$out.tmp/track_poses.png"
+cat "$out.tmp/track_summary.txt"
+
+echo "== 3D reconstruction: simulated pollen grain on a nanohelix, 36 frames over 360 degrees =="
+pollen="$out.tmp/pollen_nanohelix"
+"$semvis" simulate scenarios/pollen_nanohelix.json -o "$pollen"
+"$semvis" reconstruct -o "$out.tmp/reconstruction_pollen" "$pollen"/frame_*.tif
+
+real=../shared/data/real/brassica
+if compgen -G "$real/*.jpg" > /dev/null; then
+  echo "== 3D reconstruction: real SEM images, brassica pollen, 4 views =="
+  "$semvis" reconstruct -o "$out.tmp/reconstruction_brassica" "$real"/*.jpg
+else
+  echo "(skipping the real brassica series: $real not found next to this checkout)"
+fi
 
 rm -rf "$out"
 mv "$out.tmp" "$out"

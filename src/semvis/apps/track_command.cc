@@ -1,10 +1,13 @@
 // `semvis track`: model-based edge tracking of one or more rigid bodies through an image
 // sequence (thesis ch. 4). Poses stream to a JSON-lines file, flushed per frame.
 #include <algorithm>
+#include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -86,13 +89,88 @@ struct ErrorStats {
   }
 };
 
+// Metres per pixel at the body's depth (perspective: z / f; parallel: 1 / k).
+double PixelSizeM(const Camera& camera, const SE3& camera_from_model) {
+  if (const auto* parallel = std::get_if<ParallelCamera>(&camera)) return 1.0 / parallel->k;
+  const auto& perspective = std::get<PerspectiveCamera>(camera);
+  return std::abs(camera_from_model.translation().z()) / perspective.fu;
+}
+
+// What the one-paragraph summary reports per body: frames ok, the tracker's own precision
+// (sigma of x and y from the pose covariance, averaged over ok frames) and the sample counts.
+struct BodyStats {
+  int ok_frames = 0;
+  double sigma_x_m = 0, sigma_y_m = 0, pixel_m = 0;
+  long samples = 0, used = 0, iterations = 0;
+  void Add(const BodyTrackResult& r, const Camera& camera) {
+    iterations += r.iterations;
+    if (r.status != TrackStatus::kOk) return;
+    ++ok_frames;
+    // The covariance is of the body-frame twist (H <- H Exp(xi)): to first order the camera-frame
+    // translation moves by R v, so its covariance is R S_vv R^T (S_vv: 3x3, or 2x2 in SE(2)).
+    const Eigen::Matrix3d rotation = r.camera_from_model.so3().matrix();
+    const int n = r.covariance.rows() == 6 ? 3 : 2;
+    const Eigen::MatrixXd lateral = rotation.topLeftCorner(n, n) *
+                                    r.covariance.topLeftCorner(n, n) *
+                                    rotation.topLeftCorner(n, n).transpose();
+    sigma_x_m += std::sqrt(std::max(0.0, lateral(0, 0)));
+    sigma_y_m += std::sqrt(std::max(0.0, lateral(1, 1)));
+    pixel_m += PixelSizeM(camera, r.camera_from_model);
+    samples += r.samples;
+    used += r.used;
+  }
+};
+
+std::string Fixed(double value, int digits) {
+  std::ostringstream s;
+  s.setf(std::ios::fixed);
+  s.precision(digits);
+  s << value;
+  return s.str();
+}
+
+// One paragraph of plain text for a person: frames tracked, precision, error against the
+// ground truth when known, and the speed measured around Tracker::Track.
+std::string SummaryParagraph(std::size_t frames, const std::vector<BodyStats>& stats,
+                             const std::vector<ErrorStats>& errors, double track_seconds,
+                             bool se2) {
+  std::ostringstream p;
+  long iterations = 0;
+  p << "Tracked " << stats.size() << " bod" << (stats.size() == 1 ? "y" : "ies") << " through "
+    << frames << " frames in " << (se2 ? "SE(2)" : "SE(3)") << ".";
+  for (std::size_t b = 0; b < stats.size(); ++b) {
+    const BodyStats& s = stats[b];
+    iterations += s.iterations;
+    p << " Body " << b << ": " << s.ok_frames << "/" << frames << " frames ok";
+    if (s.ok_frames > 0) {
+      const double n = s.ok_frames, pixel_m = s.pixel_m / n;
+      p << ", " << s.samples / s.ok_frames << " samples (" << s.used / s.ok_frames
+        << " used) per frame, precision sigma x " << Fixed(s.sigma_x_m / n * 1e9, 1) << " nm ("
+        << Fixed(s.sigma_x_m / n / pixel_m, 3) << " px), sigma y " << Fixed(s.sigma_y_m / n * 1e9, 1)
+        << " nm (" << Fixed(s.sigma_y_m / n / pixel_m, 3) << " px) from the pose covariance";
+    }
+    if (b < errors.size() && errors[b].count > 0) {
+      const ErrorStats& e = errors[b];
+      p << ", lateral error against the ground truth mean " << Fixed(e.sum_um / e.count, 2)
+        << " um, max " << Fixed(e.max_um, 2) << " um, rotation mean "
+        << Fixed(e.sum_deg / e.count, 3) << " deg";
+    }
+    p << ".";
+  }
+  const double per_frame_ms = frames > 0 ? track_seconds * 1e3 / frames : 0.0;
+  p << " Speed: " << Fixed(per_frame_ms, 2) << " ms per frame for all bodies ("
+    << Fixed(iterations > 0 ? track_seconds * 1e3 / iterations : 0.0, 3)
+    << " ms per body-iteration, " << iterations << " body-iterations), excluding file reading.";
+  return p.str();
+}
+
 }  // namespace
 
 int RunTrack(int argc, char** argv) {
   CLI::App app("Track rigid bodies (STL models) through SEM images by model-based edge "
                "tracking (thesis ch. 4). Writes one JSON line per frame and body.",
                "semvis track");
-  std::string camera_file, options_file, overlay_dir, output, ground_truth_file;
+  std::string camera_file, options_file, overlay_dir, output, ground_truth_file, summary_file;
   std::vector<std::string> models, inits, images;
   bool se2 = false;
   SemOptics optics;
@@ -108,6 +186,9 @@ int RunTrack(int argc, char** argv) {
   app.add_flag("--se2", se2, "track in SE(2) with the parallel camera (planar objects, sec. 4.5)");
   app.add_option("--options", options_file, "tracker options JSON (see semvis/track/tracker_io.h)");
   app.add_option("--overlay", overlay_dir, "write each frame with model edges and samples to this folder");
+  app.add_option("--summary", summary_file,
+                 "write a one-paragraph text summary (frames tracked, precision, error against "
+                 "--ground-truth, speed) to this file");
   app.add_option("-o,--output", output, "POSES.jsonl to write")->required();
   app.add_option("images", images, "image files in order (TIFF/PNG/PGM, 8 or 16 bit)")->required();
   if (auto code = Parse(app, argc, argv)) return *code;
@@ -163,15 +244,20 @@ int RunTrack(int argc, char** argv) {
   SEMVIS_CHECK_IO(out.good(), output << ": cannot open for writing");
   int lost_frames = 0;
   std::vector<ErrorStats> errors(models.size());
+  std::vector<BodyStats> stats(models.size());
+  double track_seconds = 0;
   for (std::size_t f = 0; f < images.size(); ++f) {
     const SemImage image = f == 0 ? std::move(first) : ReadSemImage(images[f]);
     SEMVIS_CHECK(image.pixels.width() == Width(camera) && image.pixels.height() == Height(camera),
                  images[f] << ": image size differs from the camera's");
+    const auto start = std::chrono::steady_clock::now();
     const TrackResult result = tracker.Track(image.pixels.view());
+    track_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     for (std::size_t b = 0; b < result.bodies.size(); ++b) {
       out << TrackLineJson(static_cast<int>(f), static_cast<int>(b), result.bodies[b]) << '\n';
       auto gt = truth.poses.find({static_cast<int>(f), static_cast<int>(b)});
       if (gt != truth.poses.end()) errors[b].Add(result.bodies[b].camera_from_model, gt->second);
+      stats[b].Add(result.bodies[b], camera);
       if (result.bodies[b].status == TrackStatus::kLost) {
         LogWarning("frame " + std::to_string(f) + " body " + std::to_string(b) + ": lost: " +
                    result.bodies[b].reason);
@@ -201,6 +287,10 @@ int RunTrack(int argc, char** argv) {
                           {"max_rotation_error_deg", e.max_deg}});
     }
     summary["error_vs_ground_truth"] = per_body;
+  }
+  if (!summary_file.empty()) {
+    WriteFileAtomic(summary_file,
+                    SummaryParagraph(images.size(), stats, errors, track_seconds, options.se2) + "\n");
   }
   std::printf("%s\n", summary.dump().c_str());
   return kExitOk;
