@@ -104,10 +104,9 @@ void CheckInputs(const std::vector<BaObservation>& observations,
     SEMVIS_CHECK(o.point >= 0 && o.point < num_points,
                  "BundleAdjust: observation " << i << ": point index " << o.point
                                               << " out of range [0, " << num_points << ")");
-    SEMVIS_CHECK(o.pixel.allFinite(), "BundleAdjust: observation " << i << ": pixel ("
-                                                                   << o.pixel.x() << ", "
-                                                                   << o.pixel.y()
-                                                                   << ") is not finite");
+    SEMVIS_CHECK(o.pixel.allFinite(), "BundleAdjust: observation "
+                                          << i << ": pixel (" << o.pixel.x() << ", " << o.pixel.y()
+                                          << ") is not finite");
   }
   const bool perspective = options.model == Model::kPerspective;
   for (int c = 0; c < num_cameras; ++c) {
@@ -205,8 +204,8 @@ double ReprojectionRms(const std::vector<BaObservation>& observations, Model mod
   for (std::size_t i = 0; i < observations.size(); ++i) {
     if (!used[i]) continue;
     const BaObservation& o = observations[i];
-    const double e = ObservationError(model, cams[o.camera], intrinsics[o.camera], pts[o.point],
-                                      o.pixel);
+    const double e =
+        ObservationError(model, cams[o.camera], intrinsics[o.camera], pts[o.point], o.pixel);
     total_sq += e * e;
     ++total;
     if (stats != nullptr) {
@@ -239,8 +238,8 @@ void CheckSharedIntrinsics(const std::vector<BaCamera>& cameras, const std::vect
     const bool same = std::abs(o.fx - r.fx) <= tolerance && std::abs(o.fy - r.fy) <= tolerance &&
                       std::abs(o.u0 - r.u0) <= tolerance && std::abs(o.v0 - r.v0) <= tolerance;
     SEMVIS_CHECK(same, "BundleAdjust: shared_intrinsics: camera "
-                           << c << " (fx " << o.fx << ", fy " << o.fy << ", u0 " << o.u0
-                           << ", v0 " << o.v0 << ") differs from camera " << reference);
+                           << c << " (fx " << o.fx << ", fy " << o.fy << ", u0 " << o.u0 << ", v0 "
+                           << o.v0 << ") differs from camera " << reference);
   }
 }
 
@@ -292,19 +291,19 @@ BundleAdjustmentResult BundleAdjust(const std::vector<BaObservation>& observatio
     const BaObservation& o = observations[i];
     const double e =
         ObservationError(model, cams[o.camera], cams[o.camera].k, pts[o.point], o.pixel);
-    SEMVIS_CHECK(!perspective || std::isfinite(e),
-                 "BundleAdjust: observation " << i << ": point " << o.point
-                                              << " is behind camera " << o.camera);
+    SEMVIS_CHECK(!perspective || std::isfinite(e), "BundleAdjust: observation "
+                                                       << i << ": point " << o.point
+                                                       << " is behind camera " << o.camera);
     if (!(e <= options.max_initial_error_px)) {
       result.observation_used[i] = 0;
       ++result.observations_left_out;
     }
   }
   result.observations_used = static_cast<int>(observations.size()) - result.observations_left_out;
-  SEMVIS_CHECK(result.observations_used > 0,
-               "BundleAdjust: all " << observations.size()
-                                    << " observations exceed max_initial_error_px "
-                                    << options.max_initial_error_px);
+  SEMVIS_CHECK(result.observations_used > 0, "BundleAdjust: all "
+                                                 << observations.size()
+                                                 << " observations exceed max_initial_error_px "
+                                                 << options.max_initial_error_px);
   std::vector<int> camera_count(num_cameras, 0), point_count(num_points, 0);
   for (std::size_t i = 0; i < observations.size(); ++i) {
     if (!result.observation_used[i]) continue;
@@ -319,8 +318,8 @@ BundleAdjustmentResult BundleAdjust(const std::vector<BaObservation>& observatio
     CheckSharedIntrinsics(cameras, camera_count, gauge_camera);
     for (int c = 0; c < num_cameras; ++c) intrinsics[c] = cams[gauge_camera].k;
   }
-  result.initial_rms_px = ReprojectionRms(observations, model, cams, intrinsics, pts,
-                                          result.observation_used, nullptr);
+  result.initial_rms_px =
+      ReprojectionRms(observations, model, cams, intrinsics, pts, result.observation_used, nullptr);
 
   ceres::Problem::Options problem_options;
   problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
@@ -332,8 +331,7 @@ BundleAdjustmentResult BundleAdjust(const std::vector<BaObservation>& observatio
     CameraBlocks& cam = cams[o.camera];
     if (perspective) {
       problem.AddResidualBlock(PerspectiveResidual::Create(o.pixel, cam.skew), loss.get(), cam.q,
-                               cam.t, intrinsics[o.camera],
-                               pts[o.point].data());
+                               cam.t, intrinsics[o.camera], pts[o.point].data());
     } else {
       problem.AddResidualBlock(OrthographicResidual::Create(o.pixel), loss.get(), cam.q, cam.t,
                                cam.s, pts[o.point].data());
@@ -352,8 +350,13 @@ BundleAdjustmentResult BundleAdjust(const std::vector<BaObservation>& observatio
     ordering->AddElementToGroup(cam.t, 1);
     if (perspective) {
       double* k = intrinsics[c];
-      if (!ordering->IsMember(k)) ordering->AddElementToGroup(k, 1);
-      if (!options.refine_intrinsics) problem.SetParameterBlockConstant(k);
+      if (ordering->IsMember(k)) continue;  // the shared block, already set up
+      ordering->AddElementToGroup(k, 1);
+      if (!options.refine_intrinsics) {
+        problem.SetParameterBlockConstant(k);
+      } else if (!options.refine_principal_point) {
+        problem.SetManifold(k, new ceres::SubsetManifold(4, {2, 3}));
+      }
     } else {
       ordering->AddElementToGroup(cam.s, 1);
     }
@@ -390,8 +393,8 @@ BundleAdjustmentResult BundleAdjust(const std::vector<BaObservation>& observatio
   result.camera_observations.assign(num_cameras, 0);
   result.point_rms_px.assign(num_points, 0.0);
   result.point_observations.assign(num_points, 0);
-  result.final_rms_px = ReprojectionRms(observations, model, cams, intrinsics, pts,
-                                        result.observation_used, &result);
+  result.final_rms_px =
+      ReprojectionRms(observations, model, cams, intrinsics, pts, result.observation_used, &result);
 
   for (int c = 0; c < num_cameras; ++c) {
     if (camera_count[c] == 0) continue;
@@ -425,9 +428,9 @@ BundleAdjustmentResult BundleAdjustReconstruction(const MeasurementMatrix& data,
   CheckMeasurementMatrix(data, true);
   const int frames = static_cast<int>(rec.frames.size());
   const int num_points = static_cast<int>(rec.points.size());
-  SEMVIS_CHECK(frames == data.Frames(), "BundleAdjustReconstruction: " << frames
-                                            << " frames but the measurement matrix has "
-                                            << data.Frames());
+  SEMVIS_CHECK(frames == data.Frames(),
+               "BundleAdjustReconstruction: " << frames << " frames but the measurement matrix has "
+                                              << data.Frames());
   SEMVIS_CHECK(rec.point_columns.size() == rec.points.size(),
                "BundleAdjustReconstruction: " << num_points << " points but "
                                               << rec.point_columns.size() << " point_columns");
@@ -435,13 +438,12 @@ BundleAdjustmentResult BundleAdjustReconstruction(const MeasurementMatrix& data,
   for (int k = 0; k < num_points; ++k) {
     const int column = rec.point_columns[k];
     SEMVIS_CHECK(column >= 0 && column < data.Cols(),
-                 "BundleAdjustReconstruction: point " << k << ": column " << column
-                                                      << " out of range [0, " << data.Cols()
-                                                      << ")");
+                 "BundleAdjustReconstruction: point "
+                     << k << ": column " << column << " out of range [0, " << data.Cols() << ")");
     for (int f = 0; f < frames; ++f) {
       if (data.w(2 * f, column) == 0) continue;
-      observations.push_back({f, k, Eigen::Vector2d(data.m(2 * f, column),
-                                                    data.m(2 * f + 1, column))});
+      observations.push_back(
+          {f, k, Eigen::Vector2d(data.m(2 * f, column), data.m(2 * f + 1, column))});
     }
   }
   std::vector<BaCamera> cameras(frames);

@@ -27,6 +27,10 @@
 // camera, and intrinsics are gauge invariant. Without fix_first_camera nothing is held and
 // only the Levenberg-Marquardt damping regularises the 7 null directions.
 //
+// Focal lengths (refine_intrinsics) need views about two axes: about a single axis, a stretch
+// of the world along the axis trades against the focal length of the image direction along it
+// (a critical motion, Sturm 2002; the thesis calibrates with eucentric tilts, sec. 3.4.1).
+//
 // Ambiguities bundle adjustment does not resolve: with parallel cameras the depth reversal
 // (Necker): X' = diag(1, 1, -1) X, R_c' = diag(1, 1, -1) R_c diag(1, 1, -1) gives the same
 // residuals; since diag(1, 1, -1) = Rz(pi) (-I), the reversed cloud is the point-reflected
@@ -58,6 +62,10 @@ struct BundleAdjustmentOptions {
   // Perspective: fx, fy, u0, v0 become parameters (skew stays fixed). Parallel: nothing extra
   // (the scale is always a parameter).
   bool refine_intrinsics = false;
+  // With refine_intrinsics: also u0, v0. At SEM fields of view (a few degrees) a principal
+  // point shift du moves the image like a rotation by du / f and is only weakly determined;
+  // false keeps the given one (SemOptics puts it at the image centre).
+  bool refine_principal_point = true;
   // Perspective with refine_intrinsics: one intrinsics block for all cameras (a series at one
   // magnification and working distance; they must agree at the start), else one per camera.
   bool shared_intrinsics = true;
@@ -95,13 +103,13 @@ struct BundleAdjustmentResult {
   double initial_cost = 0;  // robustified, Ceres' 1/2 sum rho
   double final_cost = 0;
   int observations_used = 0;
-  int observations_left_out = 0;  // by max_initial_error_px
-  std::vector<double> camera_rms_px;        // per camera over its used observations (0: none)
-  std::vector<int> camera_observations;     // used observations per camera
-  std::vector<double> point_rms_px;         // per point
-  std::vector<int> point_observations;      // used observations per point
-  std::vector<char> observation_used;       // per input observation
-  std::string message;  // Ceres' brief report
+  int observations_left_out = 0;         // by max_initial_error_px
+  std::vector<double> camera_rms_px;     // per camera over its used observations (0: none)
+  std::vector<int> camera_observations;  // used observations per camera
+  std::vector<double> point_rms_px;      // per point
+  std::vector<int> point_observations;   // used observations per point
+  std::vector<char> observation_used;    // per input observation
+  std::string message;                   // Ceres' brief report
 };
 
 // Refines cameras and points in place. Throws InvalidArgument naming the problem for invalid

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <random>
 
+#include "semvis/camera/sem_optics.h"
 #include "semvis/core/check.h"
 
 namespace semvis {
@@ -102,10 +103,11 @@ RotationErrors CompareRotations(const std::vector<BaCamera>& estimate,
     e.rms_deg += a * a;
     e.max_deg = std::max(e.max_deg, a);
     if (c == 0) continue;
-    const double b = RotationErrorRad(
-                         estimate[c].camera_from_world * estimate[c - 1].camera_from_world.transpose(),
-                         truth[c].camera_from_world * truth[c - 1].camera_from_world.transpose()) /
-                     kDeg;
+    const double b =
+        RotationErrorRad(
+            estimate[c].camera_from_world * estimate[c - 1].camera_from_world.transpose(),
+            truth[c].camera_from_world * truth[c - 1].camera_from_world.transpose()) /
+        kDeg;
     e.step_rms_deg += b * b;
     e.step_max_deg = std::max(e.step_max_deg, b);
   }
@@ -116,9 +118,10 @@ RotationErrors CompareRotations(const std::vector<BaCamera>& estimate,
 
 // E|e|^2 per observation at the least-squares optimum: 2 sigma^2 (1 - n / N), N = 2 * number
 // of observations, n = free parameters.
-double ExpectedRmsPx(const Scene& scene, int params_per_camera) {
+double ExpectedRmsPx(const Scene& scene, int params_per_camera, int shared_params = 0) {
   const double big_n = 2.0 * scene.observations.size();
-  const double n = 3.0 * scene.points.size() - 1 + params_per_camera * (scene.cameras.size() - 1);
+  const double n = 3.0 * scene.points.size() - 1 +
+                   params_per_camera * (scene.cameras.size() - 1.0) + shared_params;
   return scene.noise_px * std::sqrt(2.0 * (1.0 - n / big_n));
 }
 
@@ -361,6 +364,234 @@ TEST(BundleAdjustment, ReconstructionAdapterRefinesInPlace) {
   rec.point_columns.pop_back();
   EXPECT_THROW(BundleAdjustReconstruction(series.data, BundleAdjustmentOptions(), rec),
                InvalidArgument);
+}
+
+// Perspective series with SemOptics (eq. 3.7) at working distance 10 mm, 1024 x 768 (50x:
+// f = 22,398 px, z0 = d_w + d_o = 50 mm, 2.23 um per pixel at the working plane); cameras look
+// at the world origin from z0 and drift by 2 um (std) sideways; noisy projections.
+struct PerspectiveSeries {
+  Scene scene;
+  double pixel_m = 0;
+  double z0_m = 0;
+};
+
+class PerspectiveSeriesBuilder {
+ public:
+  PerspectiveSeriesBuilder(double magnification, double noise_px, std::uint64_t seed) : rng_(seed) {
+    const SemOptics optics;
+    constexpr double kWd = 0.010;
+    k_ = optics.Perspective(magnification, kWd, 1024, 768);
+    series_.pixel_m = optics.PixelSizeM(magnification, 1024);
+    series_.z0_m = kWd + optics.offset_m;
+    series_.scene.noise_px = noise_px;
+  }
+
+  std::mt19937_64& rng() { return rng_; }
+
+  void AddCamera(const Eigen::Matrix3d& camera_from_world) {
+    BaCamera cam;
+    cam.camera_from_world = camera_from_world;
+    cam.translation = Eigen::Vector3d(2e-6 * normal_(rng_), 2e-6 * normal_(rng_), series_.z0_m);
+    cam.fx = k_.fu;
+    cam.fy = k_.fv;
+    cam.skew = k_.s;
+    cam.u0 = k_.u0;
+    cam.v0 = k_.v0;
+    series_.scene.cameras.push_back(cam);
+  }
+
+  // A point seen by the cameras c with visible(c).
+  template <typename Visible>
+  void AddPoint(const Eigen::Vector3d& x, Visible visible) {
+    Scene& scene = series_.scene;
+    const int p = static_cast<int>(scene.points.size());
+    scene.points.push_back(x);
+    for (int c = 0; c < static_cast<int>(scene.cameras.size()); ++c) {
+      if (!visible(c)) continue;
+      const BaCamera& cam = scene.cameras[c];
+      const Eigen::Vector3d q = cam.camera_from_world * x + cam.translation;
+      const Eigen::Vector2d pixel(cam.fx * q.x() / q.z() + cam.skew * q.y() / q.z() + cam.u0,
+                                  cam.fy * q.y() / q.z() + cam.v0);
+      const Eigen::Vector2d noise(normal_(rng_), normal_(rng_));
+      scene.observations.push_back({c, p, pixel + scene.noise_px * noise});
+    }
+  }
+
+  const PerspectiveSeries& series() const { return series_; }
+
+ private:
+  std::mt19937_64 rng_;
+  std::normal_distribution<double> normal_;
+  PerspectiveCamera k_;
+  PerspectiveSeries series_;
+};
+
+// Points on a sphere of radius_m about the rotation centre, the band pattern and rotations of
+// the parallel series (36 frames over 360 degrees).
+PerspectiveSeries MakePerspectiveSeries(int points, double radius_m, double magnification,
+                                        double noise_px, std::uint64_t seed) {
+  SyntheticSeriesOptions o = SeriesOptions(points, 0.0, seed);
+  o.extent_px = 1.0;
+  const SyntheticSeries synthetic = MakeSyntheticRotationSeries(o);
+  PerspectiveSeriesBuilder builder(magnification, noise_px, seed + 100);
+  for (const Eigen::Matrix3d& r : synthetic.camera_from_world) builder.AddCamera(r);
+  for (int p = 0; p < points; ++p) {
+    builder.AddPoint(radius_m * synthetic.b_true.row(p).head<3>().transpose(),
+                     [&](int f) { return synthetic.data.w(2 * f, p) != 0; });
+  }
+  return builder.series();
+}
+
+TEST(BundleAdjustment, PerspectiveRecoversRotationsAtTheNoiseLevel) {
+  const PerspectiveSeries series = MakePerspectiveSeries(2000, 0.8e-3, 50, 0.3, 31);
+  const Scene& scene = series.scene;
+  std::vector<BaCamera> cameras = scene.cameras;
+  std::vector<Eigen::Vector3d> points = scene.points;
+  Perturb(1.0 * kDeg, 2 * series.pixel_m, 2 * series.pixel_m, 8, cameras, points);
+  BundleAdjustmentOptions options;
+  options.model = BundleAdjustmentOptions::Model::kPerspective;
+  const BundleAdjustmentResult result = BundleAdjust(scene.observations, options, cameras, points);
+  EXPECT_TRUE(result.converged) << result.message;
+  const RotationErrors e = CompareRotations(cameras, scene.cameras);
+  ExpectWithinTolerance(e);
+  EXPECT_NEAR(result.final_rms_px / ExpectedRmsPx(scene, 6), 1.0, 0.05);
+
+  // Perspective matters here (sec. 3.3): SemOptics says the parallel model is off by more than
+  // a pixel over the sphere's depth, and the best parallel fit (k = f / z0 at the start) leaves
+  // twice the noise (measured 0.76 px against 0.38).
+  const SemOptics optics;
+  EXPECT_FALSE(optics.Regime(50, 0.010, 1024, 768, 1.6e-3, 1.0).parallel_ok);
+  std::vector<BaCamera> parallel = scene.cameras;
+  for (BaCamera& cam : parallel) {
+    cam.scale = cam.fx / cam.translation.z();
+    cam.translation.head<2>() =
+        cam.scale * cam.translation.head<2>() + Eigen::Vector2d(cam.u0, cam.v0);
+  }
+  std::vector<Eigen::Vector3d> parallel_points = scene.points;
+  const BundleAdjustmentResult affine =
+      BundleAdjust(scene.observations, BundleAdjustmentOptions(), parallel, parallel_points);
+  EXPECT_GT(affine.final_rms_px, 1.6 * result.final_rms_px);
+}
+
+// Calibration series (thesis sec. 3.4.1, Fig. 3.8): a nearly planar specimen (points in a box
+// half_width x half_width x depth_half_m about the eucentric point) tilted eucentrically from
+// -30 to +30 degrees in 5-degree steps about the image u axis, then, after a 90-degree stage
+// rotation, about the v axis; every point seen in every frame. Tilts about two axes are needed:
+// about one axis only, a stretch of the world along it trades against the focal length of the
+// image direction along it (a critical motion, Sturm 2002).
+PerspectiveSeries MakeCalibrationSeries(int points, double half_width_m, double depth_half_m,
+                                        double magnification, double noise_px, std::uint64_t seed) {
+  PerspectiveSeriesBuilder builder(magnification, noise_px, seed);
+  const Eigen::Matrix3d stage_turn =
+      Eigen::AngleAxisd(kPi / 2, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  for (int step = -6; step <= 6; ++step) {
+    builder.AddCamera(
+        Eigen::AngleAxisd(5.0 * kDeg * step, Eigen::Vector3d::UnitX()).toRotationMatrix());
+  }
+  for (int step = -6; step <= 6; ++step) {
+    builder.AddCamera(
+        Eigen::AngleAxisd(5.0 * kDeg * step, Eigen::Vector3d::UnitY()).toRotationMatrix() *
+        stage_turn);
+  }
+  std::uniform_real_distribution<double> uniform(-1.0, 1.0);
+  for (int p = 0; p < points; ++p) {
+    const Eigen::Vector3d x(half_width_m * uniform(builder.rng()),
+                            half_width_m * uniform(builder.rng()),
+                            depth_half_m * uniform(builder.rng()));
+    builder.AddPoint(x, [](int) { return true; });
+  }
+  return builder.series();
+}
+
+struct IntrinsicsRun {
+  BundleAdjustmentResult result;
+  std::vector<BaCamera> cameras;
+};
+
+// From a 1-degree / 2 px start with fx, fy 3% too long and (with the principal point refined)
+// the principal point 5 px off in u and v.
+IntrinsicsRun RefineIntrinsics(const PerspectiveSeries& series, bool principal_point) {
+  IntrinsicsRun run;
+  run.cameras = series.scene.cameras;
+  std::vector<Eigen::Vector3d> points = series.scene.points;
+  Perturb(1.0 * kDeg, 2 * series.pixel_m, 2 * series.pixel_m, 9, run.cameras, points);
+  for (BaCamera& cam : run.cameras) {
+    cam.fx *= 1.03;
+    cam.fy *= 1.03;
+    if (principal_point) {
+      cam.u0 += 5;
+      cam.v0 -= 5;
+    }
+  }
+  BundleAdjustmentOptions options;
+  options.model = BundleAdjustmentOptions::Model::kPerspective;
+  options.refine_intrinsics = true;
+  options.refine_principal_point = principal_point;
+  run.result = BundleAdjust(series.scene.observations, options, run.cameras, points);
+  return run;
+}
+
+// Tolerance on the focal length: the focal length rests on the perspective foreshortening, a
+// relative change of image size of depth / z0 (0.4 mm / 50 mm here) over the image; measured
+// error 0.10% at 0.3 px noise for this specimen, the tolerance 0.5%. The aspect fy / fx is fixed
+// by the two tilt axes much better (measured 1e-5, tolerance 5e-4).
+TEST(BundleAdjustment, PerspectiveRefinesIntrinsics) {
+  // 50x: f = 22,398 px; a 1.2 x 1.2 x 0.4 mm specimen, 500 points, 26 views.
+  const PerspectiveSeries series = MakeCalibrationSeries(500, 0.6e-3, 0.2e-3, 50, 0.3, 32);
+  const Scene& scene = series.scene;
+  const BaCamera& truth = scene.cameras[0];
+  for (bool principal_point : {true, false}) {
+    SCOPED_TRACE(principal_point ? "fx, fy, u0, v0" : "fx, fy");
+    const IntrinsicsRun run = RefineIntrinsics(series, principal_point);
+    EXPECT_TRUE(run.result.converged) << run.result.message;
+    EXPECT_NEAR(run.result.final_rms_px / ExpectedRmsPx(scene, 6, principal_point ? 4 : 2), 1.0,
+                0.05);
+    for (const BaCamera& cam : run.cameras) {  // one shared block
+      EXPECT_EQ(cam.fx, run.cameras[0].fx);
+      EXPECT_EQ(cam.v0, run.cameras[0].v0);
+    }
+    const BaCamera& cam = run.cameras[0];
+    EXPECT_NEAR(cam.fx / truth.fx, 1.0, 0.005);
+    EXPECT_NEAR(cam.fy / cam.fx, truth.fy / truth.fx, 5e-4);
+    if (principal_point) {
+      // A principal point shift du is nearly a rotation by du / f: the principal point is off
+      // by tens of pixels (measured 27, 57 px) and the rotations by up to ~(57 / f) rad.
+      EXPECT_LT(
+          CompareRotations(run.cameras, scene.cameras).max_deg,
+          kRotationMaxTolDeg + std::hypot(cam.u0 - truth.u0, cam.v0 - truth.v0) / cam.fx / kDeg);
+    } else {
+      EXPECT_EQ(cam.u0, truth.u0);
+      ExpectWithinTolerance(CompareRotations(run.cameras, scene.cameras));
+    }
+  }
+  // Without noise the intrinsics come back exactly: no bias in the model.
+  const PerspectiveSeries exact = MakeCalibrationSeries(500, 0.6e-3, 0.2e-3, 50, 0.0, 32);
+  const IntrinsicsRun run = RefineIntrinsics(exact, true);
+  EXPECT_NEAR(run.cameras[0].fx / truth.fx, 1.0, 1e-6) << run.result.message;
+  EXPECT_NEAR(run.cameras[0].fy / truth.fy, 1.0, 1e-6);
+  EXPECT_NEAR(run.cameras[0].u0, truth.u0, 1e-2);
+  EXPECT_NEAR(run.cameras[0].v0, truth.v0, 1e-2);
+}
+
+TEST(BundleAdjustment, PerspectiveBadInput) {
+  const PerspectiveSeries series = MakeCalibrationSeries(20, 0.6e-3, 0.2e-3, 50, 0.0, 33);
+  BundleAdjustmentOptions options;
+  options.model = BundleAdjustmentOptions::Model::kPerspective;
+  std::vector<BaCamera> cameras = series.scene.cameras;
+  cameras[3].translation.z() = -0.05;
+  EXPECT_THAT(
+      InvalidArgumentMessage(series.scene.observations, cameras, series.scene.points, options),
+      testing::HasSubstr("is behind camera 3"));
+  cameras = series.scene.cameras;
+  cameras[4].fx *= 1.01;
+  options.refine_intrinsics = true;
+  EXPECT_THAT(
+      InvalidArgumentMessage(series.scene.observations, cameras, series.scene.points, options),
+      testing::HasSubstr("shared_intrinsics: camera 4"));
+  options.shared_intrinsics = false;  // one block per camera: allowed
+  EXPECT_EQ(
+      InvalidArgumentMessage(series.scene.observations, cameras, series.scene.points, options),
+      "no InvalidArgument");
 }
 
 }  // namespace
