@@ -1,8 +1,14 @@
-// `semvis reconstruct [--camera parallel|auto] [--pixel-size M] [--window W] -o DIR IMAGES...`:
-// affine structure from motion of an SEM series (thesis secs. 5.1, 5.3; sfm/reconstruction.h),
-// writing DIR/points.ply and DIR/cameras.json atomically and one JSON summary line to stdout.
+// `semvis reconstruct [--camera parallel|auto] [--pixel-size M] [--window W] [--no-mesh]
+// [--no-report] [--ascii-mesh] -o DIR IMAGES...`: affine structure from motion of an SEM series
+// (thesis secs. 5.1, 5.3; sfm/reconstruction.h). Writes, each file atomically:
+//   DIR/points.ply, DIR/cameras.json         (sfm/export.h)
+//   DIR/colmap/{cameras,images,points3D}.txt  COLMAP text model (sfm/export.h)
+//   DIR/mesh.ply                              Poisson surface (sfm/surface_mesh.h), unless --no-mesh
+//   DIR/report/*.png, DIR/report/report.md    figures and summary (sfm/report.h), unless --no-report
+// and one JSON summary line to stdout; progress and notes go to stderr.
 // Scale: --pixel-size, else the pixel size in the first image's SEM metadata, else pixels.
-// Bundle adjustment, meshing and the report are not part of this command yet.
+// Bad input (fewer than 3 images, unreadable file, different sizes, bad option): one line,
+// exit 2; a reconstruction that fails at run time: exit 1. A failed mesh is a warning.
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -20,19 +26,51 @@
 #include "semvis/sfm/export.h"
 #include "semvis/sfm/features.h"
 #include "semvis/sfm/reconstruction.h"
+#include "semvis/sfm/report.h"
+#include "semvis/sfm/surface_mesh.h"
 
 namespace semvis::apps {
+
+namespace {
+
+// Poisson surface of the cloud, oriented by propagation (the pipeline does not hand out its
+// observations, so the view directions of TowardViewerDirections are not available here).
+SurfaceMeshResult MeshCloud(const Reconstruction& rec, const std::filesystem::path& path,
+                            PlyFormat format) {
+  std::vector<Eigen::Vector3d> positions;
+  for (const ReconstructedPoint& p : rec.points) positions.push_back(p.position);
+  SurfaceMeshResult mesh;
+  try {
+    mesh = ReconstructSurfaceMesh(positions, {}, SurfaceMeshOptions{});
+  } catch (const InvalidArgument& e) {
+    mesh.message = e.what();
+  } catch (const RuntimeError& e) {
+    mesh.message = e.what();
+  }
+  if (mesh.ok) {
+    WriteMeshPly(path, mesh.mesh, format);
+    LogInfo("mesh: " + std::to_string(mesh.triangles) + " triangles" +
+            (mesh.watertight ? ", closed" : ", not closed") + " -> " + path.string());
+  } else {
+    LogWarning("no mesh: " + mesh.message);
+  }
+  return mesh;
+}
+
+}  // namespace
 
 int RunReconstruct(int argc, char** argv) {
   CLI::App app(
       "3D reconstruction from an SEM tilt or rotation series (affine cameras): SIFT + AKAZE "
       "features, windowed matching, RANSAC on the (affine) fundamental matrix, distance filter, "
       "tracks, CBC factorization with the 8 -> 1 px outlier loop, metric upgrade. Writes "
-      "DIR/points.ply and DIR/cameras.json; prints one JSON summary line.",
+      "DIR/points.ply, DIR/cameras.json, DIR/colmap/ (COLMAP text model), DIR/mesh.ply "
+      "(Poisson surface) and DIR/report/ (figures, report.md); prints one JSON summary line.",
       "semvis reconstruct");
   std::string camera = "parallel";
   double pixel_size_m = 0;
   int window = 3;
+  bool no_mesh = false, no_report = false, ascii_mesh = false;
   std::string out_dir;
   std::vector<std::string> paths;
   app.add_option("--camera", camera,
@@ -45,6 +83,9 @@ int RunReconstruct(int argc, char** argv) {
                  "the result is in pixels)");
   app.add_option("--window", window, "match each image with the next W images")
       ->capture_default_str();
+  app.add_flag("--no-mesh", no_mesh, "do not compute DIR/mesh.ply");
+  app.add_flag("--no-report", no_report, "do not write DIR/report/");
+  app.add_flag("--ascii-mesh", ascii_mesh, "write mesh.ply as ASCII (default: binary)");
   app.add_option("-o,--output", out_dir, "output folder")->required();
   app.add_option("images", paths, "image files of the series, in order")->required();
   if (const auto exit_code = Parse(app, argc, argv)) return *exit_code;
@@ -92,21 +133,48 @@ int RunReconstruct(int argc, char** argv) {
   CreateDirectories(dir);
   WritePointsPly(dir / "points.ply", rec);
   WriteCamerasJson(dir / "cameras.json", rec, paths);
+  ColmapExportOptions colmap_options;
+  colmap_options.image_width = images[0].width();
+  colmap_options.image_height = images[0].height();
+  const ColmapModel colmap = MakeColmapModel(rec, nullptr, paths, colmap_options);
+  WriteColmapModel(dir / "colmap", colmap);
+  LogInfo("wrote points.ply, cameras.json, colmap/ to " + dir.string());
+
+  SurfaceMeshResult mesh;
+  if (!no_mesh) {
+    LogInfo("meshing " + std::to_string(rec.points.size()) + " points (Poisson)");
+    mesh = MeshCloud(rec, dir / "mesh.ply", ascii_mesh ? PlyFormat::kAscii : PlyFormat::kBinary);
+  }
+  if (!no_report) {
+    LogInfo("drawing the report");
+    ReportExtras extras;
+    extras.image_names = paths;
+    if (!no_mesh) extras.mesh = &mesh;
+    WriteReport(dir / "report", rec, ReportOptions{}, extras);
+  }
 
   constexpr double kDeg = 180.0 / std::numbers::pi;
   nlohmann::json angles = nlohmann::json::array();
   for (const ReconstructedFrame& f : rec.frames)
     angles.push_back(std::round(f.angle_rad * kDeg * 1e4) / 1e4);
-  const nlohmann::ordered_json summary = {{"images", paths.size()},
-                                          {"frames", rec.frames.size()},
-                                          {"left_out", rec.left_out_frames},
-                                          {"points", rec.points.size()},
-                                          {"rms_px", rec.rms_px},
-                                          {"affine_rms_px", rec.affine_rms_px},
-                                          {"units", rec.units},
-                                          {"angles_deg", angles},
-                                          {"axis_rms_deg", rec.axis_rms_rad * kDeg},
-                                          {"output", dir.string()}};
+  nlohmann::ordered_json summary = {{"images", paths.size()},
+                                    {"frames", rec.frames.size()},
+                                    {"left_out", rec.left_out_frames},
+                                    {"points", rec.points.size()},
+                                    {"rms_px", rec.rms_px},
+                                    {"affine_rms_px", rec.affine_rms_px},
+                                    {"units", rec.units},
+                                    {"angles_deg", angles},
+                                    {"axis_rms_deg", rec.axis_rms_rad * kDeg},
+                                    {"output", dir.string()}};
+  if (!no_mesh) {
+    summary["mesh"] = {{"ok", mesh.ok},
+                       {"triangles", mesh.triangles},
+                       {"closed", mesh.watertight},
+                       {"area", mesh.area},
+                       {"message", mesh.message}};
+  }
+  summary["report"] = !no_report;
   std::printf("%s\n", summary.dump().c_str());
   return kExitOk;
 }

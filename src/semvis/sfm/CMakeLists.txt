@@ -4,12 +4,22 @@ if(TARGET semvis_camera)
   list(APPEND semvis_sfm_deps semvis::camera)
 endif()
 
+# CGAL (surface_mesh.cc only) compiles as its own object library, so that its -frounding-math
+# stays off the rest of sfm and no CGAL target enters the exported link interface.
+add_library(semvis_sfm_cgal OBJECT surface_mesh.cc)
+target_compile_options(semvis_sfm_cgal PRIVATE ${SEMVIS_WARNINGS})
+target_compile_definitions(semvis_sfm_cgal PRIVATE CGAL_EIGEN3_ENABLED)
+target_include_directories(semvis_sfm_cgal PRIVATE ${PROJECT_SOURCE_DIR}/src)
+target_link_libraries(semvis_sfm_cgal PRIVATE CGAL::CGAL semvis::core semvis::lie semvis::mesh
+  Eigen3::Eigen)
+
 semvis_add_library(NAME sfm
   SRCS measurement_matrix.cc factorization.cc metric_upgrade.cc
-       features.cc matching.cc tracks.cc reconstruction.cc export.cc
-       bundle_adjustment.cc
-  DEPS ${semvis_sfm_deps} Eigen3::Eigen
-  PRIVATE_DEPS ${OpenCV_LIBS} nlohmann_json::nlohmann_json Ceres::ceres)
+       features.cc matching.cc tracks.cc reconstruction.cc export.cc report.cc
+       bundle_adjustment.cc $<TARGET_OBJECTS:semvis_sfm_cgal>
+  DEPS ${semvis_sfm_deps} semvis::mesh Eigen3::Eigen
+  PRIVATE_DEPS ${OpenCV_LIBS} nlohmann_json::nlohmann_json Ceres::ceres
+               ${GMPXX_LIBRARIES} ${MPFR_LIBRARIES} ${GMP_LIBRARIES})
 target_include_directories(semvis_sfm SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 
 semvis_add_test(MODULE sfm NAME measurement_matrix SRCS measurement_matrix_test.cc DEPS semvis::sfm)
@@ -18,6 +28,8 @@ semvis_add_test(MODULE sfm NAME metric_upgrade SRCS metric_upgrade_test.cc DEPS 
 semvis_add_test(MODULE sfm NAME matching SRCS matching_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME tracks SRCS tracks_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME bundle_adjustment SRCS bundle_adjustment_test.cc DEPS semvis::sfm)
+semvis_add_test(MODULE sfm NAME surface_mesh SRCS surface_mesh_test.cc DEPS semvis::sfm)
+semvis_add_test(MODULE sfm NAME report SRCS report_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME export SRCS export_test.cc DEPS semvis::sfm nlohmann_json::nlohmann_json)
 if(TARGET semvis_microscope)
   semvis_add_test(MODULE sfm NAME reconstruction SRCS reconstruction_test.cc

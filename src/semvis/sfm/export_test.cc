@@ -1,11 +1,17 @@
 #include "semvis/sfm/export.h"
 
+#include <Eigen/Geometry>
+#include <cstring>
 #include <filesystem>
+#include <map>
+#include <random>
 #include <sstream>
 
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "semvis/core/check.h"
 #include "semvis/core/file.h"
 
 namespace semvis {
@@ -81,6 +87,237 @@ TEST(Export, CamerasJsonRoundTrips) {
   EXPECT_DOUBLE_EQ(j["frames"][2]["translation_px"][1].get<double>(), -2.0);
   EXPECT_EQ(ReadFile(dir / "points.ply"), PointsPlyText(rec));
   std::filesystem::remove_all(dir);
+}
+
+TriangleMesh Tetrahedron() {
+  TriangleMesh mesh;
+  mesh.vertices = {{0, 0, 0}, {1e-6, 0, 0}, {0, 1e-6, 0}, {0, 0, 1e-6}};
+  mesh.triangles = {{0, 2, 1}, {0, 1, 3}, {0, 3, 2}, {1, 2, 3}};
+  return mesh;
+}
+
+TEST(Export, MeshPlyAsciiAndBinaryCarryTheSameMesh) {
+  const TriangleMesh mesh = Tetrahedron();
+  const std::string ascii = MeshPlyBytes(mesh, PlyFormat::kAscii);
+  EXPECT_NE(ascii.find("format ascii 1.0\n"), std::string::npos);
+  EXPECT_NE(ascii.find("element vertex 4\n"), std::string::npos);
+  EXPECT_NE(ascii.find("end_header\n0 0 0\n1e-06 0 0\n0 1e-06 0\n0 0 1e-06\n3 0 2 1\n"),
+            std::string::npos);
+  const std::string binary = MeshPlyBytes(mesh, PlyFormat::kBinary);
+  const std::size_t body = binary.find("end_header\n") + 11;
+  ASSERT_EQ(binary.size() - body, 4 * 3 * sizeof(double) + 4 * (1 + 3 * sizeof(std::int32_t)));
+  double y1;
+  std::memcpy(&y1, binary.data() + body + 3 * sizeof(double) + sizeof(double), sizeof(double));
+  EXPECT_EQ(y1, 0.0);
+  double x1;
+  std::memcpy(&x1, binary.data() + body + 3 * sizeof(double), sizeof(double));
+  EXPECT_EQ(x1, 1e-6);
+  const char* faces = binary.data() + body + 12 * sizeof(double);
+  std::int32_t last[3];
+  EXPECT_EQ(faces[3 * 13], 3);
+  std::memcpy(last, faces + 3 * 13 + 1, sizeof(last));
+  EXPECT_EQ(last[0], 1);
+  EXPECT_EQ(last[1], 2);
+  EXPECT_EQ(last[2], 3);
+}
+
+// A parallel-projection series: rotations about a tilted axis, per-frame scales and
+// translations, points in a ball of radius 150 (world units = pixels) off the origin.
+struct Series {
+  Reconstruction rec;
+  MeasurementMatrix observations;
+};
+
+Series MakeSeries() {
+  Series series;
+  Reconstruction& rec = series.rec;
+  std::mt19937 rng(5);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  const Eigen::Vector3d axis = Eigen::Vector3d(0.1, 1.0, 0.05).normalized();
+  const int frames = 5, points = 300;
+  for (int f = 0; f < frames; ++f) {
+    ReconstructedFrame frame;
+    frame.image_index = f;
+    frame.camera_from_world = Eigen::AngleAxisd(0.2 * f, axis).toRotationMatrix();
+    frame.scale = 1.0 + 0.01 * f;
+    frame.translation_px = Eigen::Vector2d(512 + 3 * f, 500 - 2 * f);
+    rec.frames.push_back(frame);
+  }
+  for (int p = 0; p < points; ++p) {
+    ReconstructedPoint point;
+    point.position = Eigen::Vector3d(40, -25, 60) +
+                     150 * Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+    point.colour = Rgb8{static_cast<std::uint8_t>(p % 256), 0, 0};
+    point.reprojection_error_px = 0.25;
+    rec.points.push_back(point);
+  }
+  series.observations.m = Eigen::MatrixXd::Zero(2 * frames, points);
+  series.observations.w = Eigen::MatrixXd::Zero(2 * frames, points);
+  for (int f = 0; f < frames; ++f) {
+    for (int p = 0; p < points; ++p) {
+      if ((p + f) % 3 == 0) continue;  // a third missing
+      const ReconstructedFrame& frame = rec.frames[f];
+      const Eigen::Vector2d uv = frame.scale * frame.camera_from_world.topRows<2>() *
+                                     rec.points[p].position + frame.translation_px;
+      series.observations.m.block<2, 1>(2 * f, p) =
+          uv + 0.3 * Eigen::Vector2d(normal(rng), normal(rng));
+      series.observations.w.block<2, 1>(2 * f, p).setOnes();
+    }
+  }
+  return series;
+}
+
+struct ColmapCamera {
+  double fx, fy, cx, cy;
+};
+struct ColmapImage {
+  Eigen::Quaterniond q;
+  Eigen::Vector3d t;
+  int camera;
+  std::string name;
+  std::vector<Eigen::Vector3d> points2d;  // x, y, point id
+};
+
+std::vector<std::string> DataLines(const std::string& text) {
+  std::vector<std::string> lines;
+  std::istringstream in(text);
+  std::string line;
+  while (std::getline(in, line)) {
+    if (!line.empty() && line[0] == '#') continue;
+    lines.push_back(line);
+  }
+  return lines;
+}
+
+std::map<int, ColmapCamera> ParseCameras(const std::string& text) {
+  std::map<int, ColmapCamera> cameras;
+  for (const std::string& line : DataLines(text)) {
+    std::istringstream in(line);
+    int id, width, height;
+    std::string model;
+    ColmapCamera c;
+    in >> id >> model >> width >> height >> c.fx >> c.fy >> c.cx >> c.cy;
+    EXPECT_EQ(model, "PINHOLE");
+    EXPECT_EQ(width, 1024);
+    EXPECT_EQ(height, 1000);
+    cameras[id] = c;
+  }
+  return cameras;
+}
+
+std::map<int, ColmapImage> ParseImages(const std::string& text) {
+  std::map<int, ColmapImage> images;
+  const std::vector<std::string> lines = DataLines(text);
+  for (std::size_t i = 0; i + 1 < lines.size(); i += 2) {
+    std::istringstream in(lines[i]);
+    int id;
+    ColmapImage image;
+    double qw, qx, qy, qz;
+    in >> id >> qw >> qx >> qy >> qz >> image.t.x() >> image.t.y() >> image.t.z() >>
+        image.camera >> image.name;
+    image.q = Eigen::Quaterniond(qw, qx, qy, qz);
+    std::istringstream points(lines[i + 1]);
+    Eigen::Vector3d xy_id;
+    while (points >> xy_id.x() >> xy_id.y() >> xy_id.z()) image.points2d.push_back(xy_id);
+    images[id] = image;
+  }
+  return images;
+}
+
+// COLMAP's PINHOLE projection of a world point, in COLMAP pixels.
+Eigen::Vector2d ColmapProject(const ColmapCamera& c, const ColmapImage& image,
+                              const Eigen::Vector3d& x) {
+  const Eigen::Vector3d p = image.q.normalized().toRotationMatrix() * x + image.t;
+  return Eigen::Vector2d(c.fx * p.x() / p.z() + c.cx, c.fy * p.y() / p.z() + c.cy);
+}
+
+// Largest |COLMAP projection - (our projection + 0.5)| over all frames and points.
+double WorstDifference(const Series& series, const ColmapModel& model) {
+  const std::map<int, ColmapCamera> cameras = ParseCameras(model.cameras_txt);
+  const std::map<int, ColmapImage> images = ParseImages(model.images_txt);
+  EXPECT_EQ(images.size(), series.rec.frames.size());
+  double worst = 0;
+  for (std::size_t f = 0; f < series.rec.frames.size(); ++f) {
+    const ReconstructedFrame& frame = series.rec.frames[f];
+    const ColmapImage& image = images.at(static_cast<int>(f) + 1);
+    for (const ReconstructedPoint& point : series.rec.points) {
+      const Eigen::Vector2d ours = frame.scale * frame.camera_from_world.topRows<2>() *
+                                       point.position + frame.translation_px;
+      const Eigen::Vector2d theirs = ColmapProject(cameras.at(image.camera), image, point.position);
+      worst = std::max(worst, (theirs - ours - Eigen::Vector2d(0.5, 0.5)).norm());
+    }
+  }
+  return worst;
+}
+
+TEST(Export, ColmapPinholeReprojectsLikeOurParallelCameras) {
+  const Series series = MakeSeries();
+  ColmapExportOptions options;
+  options.image_width = 1024;
+  options.image_height = 1000;
+  const ColmapModel model = MakeColmapModel(series.rec, &series.observations,
+                                            {"a/v0.tif", "a/v1.tif", "a/v2.tif"}, options);
+  EXPECT_LE(model.max_error_bound_px, 0.001 + 1e-12);
+  EXPECT_LT(WorstDifference(series, model), 0.01);
+  EXPECT_LT(WorstDifference(series, model), model.max_error_bound_px + 1e-6);
+
+  // The bound is real: a camera allowed 2 px of perspective error shows it.
+  ColmapExportOptions loose = options;
+  loose.max_perspective_error_px = 2.0;
+  const ColmapModel near = MakeColmapModel(series.rec, &series.observations, {}, loose);
+  const double near_worst = WorstDifference(series, near);
+  EXPECT_GT(near_worst, 0.2);
+  EXPECT_LT(near_worst, 2.0);
+}
+
+TEST(Export, ColmapObservationsAndTracksAgree) {
+  const Series series = MakeSeries();
+  ColmapExportOptions options;
+  options.image_width = 1024;
+  options.image_height = 1000;
+  const ColmapModel model =
+      MakeColmapModel(series.rec, &series.observations, {"a/v0.tif", "a/v1.tif"}, options);
+  const std::map<int, ColmapImage> images = ParseImages(model.images_txt);
+  EXPECT_EQ(images.at(1).name, "v0.tif");
+  EXPECT_EQ(images.at(3).name, "frame_2");
+  EXPECT_EQ(images.at(2).points2d.size(), static_cast<std::size_t>((series.observations.w.row(2).array() != 0).count()));
+  const std::vector<std::string> lines = DataLines(model.points3d_txt);
+  ASSERT_EQ(lines.size(), series.rec.points.size());
+  for (const std::string& line : lines) {
+    std::istringstream in(line);
+    int id, r, g, b;
+    double x, y, z, error;
+    in >> id >> x >> y >> z >> r >> g >> b >> error;
+    EXPECT_NEAR(x, series.rec.points[id - 1].position.x(), 1e-9);
+    EXPECT_EQ(r, (id - 1) % 256);
+    EXPECT_DOUBLE_EQ(error, 0.25);
+    int image_id, index, length = 0;
+    while (in >> image_id >> index) {
+      const Eigen::Vector3d& xy_id = images.at(image_id).points2d.at(index);
+      EXPECT_EQ(static_cast<int>(xy_id.z()), id);
+      const int f = image_id - 1;
+      EXPECT_DOUBLE_EQ(xy_id.x(), series.observations.m(2 * f, id - 1) + 0.5);
+      ++length;
+    }
+    EXPECT_EQ(length, (series.observations.w.col(id - 1).array() != 0).count() / 2);
+  }
+}
+
+TEST(Export, ColmapBadInputIsAnError) {
+  Series series = MakeSeries();
+  ColmapExportOptions options;
+  EXPECT_THROW(MakeColmapModel(series.rec, nullptr, {}, options), InvalidArgument);  // no size
+  options.image_width = options.image_height = 100;
+  MeasurementMatrix wrong;
+  wrong.m = wrong.w = Eigen::MatrixXd::Zero(4, 3);
+  EXPECT_THROW(MakeColmapModel(series.rec, &wrong, {}, options), InvalidArgument);
+  series.rec.frames[1].camera_from_world.row(2) *= -1;  // a reflection
+  try {
+    MakeColmapModel(series.rec, nullptr, {}, options);
+    ADD_FAILURE() << "no error";
+  } catch (const InvalidArgument& e) {
+    EXPECT_THAT(e.what(), ::testing::HasSubstr("frame 1 has no proper rotation"));
+  }
 }
 
 }  // namespace

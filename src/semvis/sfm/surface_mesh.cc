@@ -1,0 +1,232 @@
+// The only translation unit that includes CGAL (its headers are heavy to compile).
+//
+// Why Poisson and not an interpolating method (advancing front, ball pivoting, scale space):
+// a pollen cloud from SEM structure from motion is noisy (0.3-1 px), has stray mismatches and
+// uneven density (more points where the texture is rich). Interpolating methods keep every
+// noisy point on the surface, leave holes wherever the density drops, and give a non-manifold
+// soup near outliers. Poisson fits a smooth indicator function to oriented normals, so noise
+// is averaged out, sparse regions are bridged and the result is one closed, manifold surface.
+// Its one need, consistently oriented normals, is met by the cameras: a point is seen from
+// its outer side, so the direction to the viewers fixes the sign of every normal.
+#include "semvis/sfm/surface_mesh.h"
+
+#include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
+#include <CGAL/Surface_mesh.h>
+#include <CGAL/compute_average_spacing.h>
+#include <CGAL/jet_estimate_normals.h>
+#include <CGAL/mst_orient_normals.h>
+#include <CGAL/poisson_surface_reconstruction.h>
+#include <CGAL/property_map.h>
+#include <CGAL/remove_outliers.h>
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <utility>
+
+#include "semvis/core/check.h"
+#include "semvis/core/log.h"
+
+namespace semvis {
+namespace {
+
+using Kernel = CGAL::Exact_predicates_inexact_constructions_kernel;
+using Point = Kernel::Point_3;
+using Vector = Kernel::Vector_3;
+using PointNormal = std::pair<Point, Vector>;
+using Mesh = CGAL::Surface_mesh<Point>;
+
+// Below this ratio of the smallest to the largest principal standard deviation the cloud is
+// flat (or a line): Poisson would close a sheet into a pancake with no meaning.
+constexpr double kMinFlatness = 1e-3;
+
+struct Normalisation {
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  double scale = 1.0;  // world units per normalised unit
+};
+
+// Checks the input and returns the centring and scaling to unit RMS radius.
+Normalisation CheckCloud(const std::vector<Eigen::Vector3d>& points,
+                         const std::vector<Eigen::Vector3d>& toward_viewer,
+                         const SurfaceMeshOptions& options) {
+  SEMVIS_CHECK(options.Check(), "ReconstructSurfaceMesh: invalid SurfaceMeshOptions");
+  SEMVIS_CHECK(static_cast<int>(points.size()) >= options.min_points,
+               "surface mesh: needs at least " << options.min_points << " points, got "
+                                               << points.size());
+  SEMVIS_CHECK(toward_viewer.empty() || toward_viewer.size() == points.size(),
+               "surface mesh: " << toward_viewer.size() << " view directions for "
+                                << points.size() << " points");
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    SEMVIS_CHECK(points[i].allFinite(), "surface mesh: point " << i << " is not finite");
+  }
+  Normalisation n;
+  for (const Eigen::Vector3d& p : points) n.centre += p;
+  n.centre /= static_cast<double>(points.size());
+  Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
+  for (const Eigen::Vector3d& p : points) scatter += (p - n.centre) * (p - n.centre).transpose();
+  scatter /= static_cast<double>(points.size());
+  const Eigen::Vector3d variances = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(scatter)
+                                        .eigenvalues()
+                                        .cwiseMax(0.0);  // ascending
+  SEMVIS_CHECK(variances(2) > 0, "surface mesh: all " << points.size() << " points coincide");
+  SEMVIS_CHECK(std::sqrt(variances(1) / variances(2)) > kMinFlatness,
+               "surface mesh: the points lie on a line (no surface to mesh)");
+  SEMVIS_CHECK(std::sqrt(variances(0) / variances(2)) > kMinFlatness,
+               "surface mesh: the points lie in a plane (no closed surface to mesh)");
+  n.scale = std::sqrt(variances.sum());
+  return n;
+}
+
+// Drops at most outlier_percent of the points, those whose mean distance to their k nearest
+// neighbours exceeds outlier_spacing x the cloud's average (CGAL::remove_outliers).
+int RemoveOutliers(std::vector<PointNormal>& cloud, const SurfaceMeshOptions& options) {
+  const double spacing = CGAL::compute_average_spacing<CGAL::Sequential_tag>(
+      cloud, options.outlier_neighbours,
+      CGAL::parameters::point_map(CGAL::First_of_pair_property_map<PointNormal>()));
+  const auto first_removed = CGAL::remove_outliers<CGAL::Sequential_tag>(
+      cloud, options.outlier_neighbours,
+      CGAL::parameters::point_map(CGAL::First_of_pair_property_map<PointNormal>())
+          .threshold_percent(options.outlier_percent)
+          .threshold_distance(options.outlier_spacing * spacing));
+  const int removed = static_cast<int>(cloud.end() - first_removed);
+  cloud.erase(first_removed, cloud.end());
+  return removed;
+}
+
+// Jet normals, then their sign: toward the viewers where known, else by MST propagation.
+// Returns how many points were dropped because no orientation reached them.
+int EstimateOrientedNormals(std::vector<PointNormal>& cloud,
+                            const std::vector<Eigen::Vector3d>& toward_viewer_of,
+                            const SurfaceMeshOptions& options) {
+  const auto point_map = CGAL::First_of_pair_property_map<PointNormal>();
+  const auto normal_map = CGAL::Second_of_pair_property_map<PointNormal>();
+  CGAL::jet_estimate_normals<CGAL::Sequential_tag>(
+      cloud, options.normal_neighbours,
+      CGAL::parameters::point_map(point_map).normal_map(normal_map));
+  if (toward_viewer_of.empty()) {
+    const auto unoriented = CGAL::mst_orient_normals(
+        cloud, options.normal_neighbours,
+        CGAL::parameters::point_map(point_map).normal_map(normal_map));
+    const int removed = static_cast<int>(cloud.end() - unoriented);
+    cloud.erase(unoriented, cloud.end());
+    return removed;
+  }
+  std::vector<PointNormal> oriented;
+  oriented.reserve(cloud.size());
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    const Eigen::Vector3d& d = toward_viewer_of[i];
+    const Vector& n = cloud[i].second;
+    const double dot = n.x() * d.x() + n.y() * d.y() + n.z() * d.z();
+    if (d.squaredNorm() == 0) continue;
+    oriented.push_back({cloud[i].first, dot < 0 ? -n : n});
+  }
+  const int removed = static_cast<int>(cloud.size() - oriented.size());
+  cloud = std::move(oriented);
+  return removed;
+}
+
+TriangleMesh ToTriangleMesh(const Mesh& mesh, const Normalisation& n) {
+  TriangleMesh out;
+  std::vector<int> index(mesh.number_of_vertices() + mesh.number_of_removed_vertices(), -1);
+  for (const Mesh::Vertex_index v : mesh.vertices()) {
+    const Point& p = mesh.point(v);
+    index[v.idx()] = static_cast<int>(out.vertices.size());
+    out.vertices.push_back(n.centre + n.scale * Eigen::Vector3d(p.x(), p.y(), p.z()));
+  }
+  for (const Mesh::Face_index f : mesh.faces()) {
+    Eigen::Vector3i tri;
+    int k = 0;
+    for (const Mesh::Vertex_index v : CGAL::vertices_around_face(mesh.halfedge(f), mesh)) {
+      if (k < 3) tri[k] = index[v.idx()];
+      ++k;
+    }
+    if (k == 3) out.triangles.push_back(tri);
+  }
+  // Poisson's level set is wound consistently, but its sign follows the normals' convention.
+  if (SignedVolume(out) < 0) {
+    for (Eigen::Vector3i& t : out.triangles) std::swap(t[1], t[2]);
+  }
+  return out;
+}
+
+}  // namespace
+
+bool SurfaceMeshOptions::Check() const {
+  return min_points >= 10 && outlier_neighbours >= 3 && outlier_percent >= 0 &&
+         outlier_percent < 100 && outlier_spacing > 0 && normal_neighbours >= 6 &&
+         mesh_angle_deg > 0 && mesh_angle_deg <= 30 && mesh_radius_spacing > 0 &&
+         mesh_distance_spacing > 0;
+}
+
+SurfaceMeshResult ReconstructSurfaceMesh(const std::vector<Eigen::Vector3d>& points,
+                                         const std::vector<Eigen::Vector3d>& toward_viewer,
+                                         const SurfaceMeshOptions& options) {
+  const Normalisation n = CheckCloud(points, toward_viewer, options);
+  SurfaceMeshResult result;
+  result.input_points = static_cast<int>(points.size());
+
+  // The view direction travels with its point through outlier removal via the index in the
+  // normal slot (normals are estimated afterwards).
+  std::vector<PointNormal> cloud(points.size());
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    const Eigen::Vector3d q = (points[i] - n.centre) / n.scale;
+    cloud[i] = {Point(q.x(), q.y(), q.z()), Vector(static_cast<double>(i), 0, 0)};
+  }
+  result.outliers_removed = RemoveOutliers(cloud, options);
+  std::vector<Eigen::Vector3d> toward_viewer_of;
+  if (!toward_viewer.empty()) {
+    for (const PointNormal& pn : cloud) {
+      toward_viewer_of.push_back(toward_viewer[static_cast<std::size_t>(pn.second.x())]);
+    }
+  }
+  result.unoriented_removed = EstimateOrientedNormals(cloud, toward_viewer_of, options);
+  SEMVIS_CHECK_RUNTIME(static_cast<int>(cloud.size()) >= options.min_points / 2,
+                       "surface mesh: only " << cloud.size() << " of " << points.size()
+                                             << " points left after outlier removal");
+
+  const double spacing = CGAL::compute_average_spacing<CGAL::Sequential_tag>(
+      cloud, 6, CGAL::parameters::point_map(CGAL::First_of_pair_property_map<PointNormal>()));
+  result.average_spacing = spacing * n.scale;
+  LogInfo("surface mesh: Poisson on " + std::to_string(cloud.size()) + " points (" +
+          std::to_string(result.outliers_removed) + " outliers removed)");
+  Mesh mesh;
+  const bool solved = CGAL::poisson_surface_reconstruction_delaunay(
+      cloud.begin(), cloud.end(), CGAL::First_of_pair_property_map<PointNormal>(),
+      CGAL::Second_of_pair_property_map<PointNormal>(), mesh, spacing, options.mesh_angle_deg,
+      options.mesh_radius_spacing, options.mesh_distance_spacing);
+  if (!solved || mesh.number_of_faces() == 0) {
+    result.message = solved ? "the Poisson level set is empty" : "the Poisson solve failed";
+    return result;
+  }
+  result.mesh = ToTriangleMesh(mesh, n);
+  result.vertices = static_cast<int>(result.mesh.vertices.size());
+  result.triangles = static_cast<int>(result.mesh.triangles.size());
+  result.watertight = IsWatertight(result.mesh);
+  result.area = SurfaceArea(result.mesh);
+  result.volume = SignedVolume(result.mesh);
+  result.ok = true;
+  if (!result.watertight) result.message = "the mesh is not closed (boundary or non-manifold edges)";
+  return result;
+}
+
+std::vector<Eigen::Vector3d> TowardViewerDirections(const Reconstruction& reconstruction,
+                                                    const MeasurementMatrix& observations) {
+  const int frames = static_cast<int>(reconstruction.frames.size());
+  const int points = static_cast<int>(reconstruction.points.size());
+  SEMVIS_CHECK(observations.w.rows() == 2 * frames && observations.w.cols() == points,
+               "view directions: the observation mask is " << observations.w.rows() << "x"
+                   << observations.w.cols() << ", the reconstruction has " << frames
+                   << " frames and " << points << " points (needs " << 2 * frames << "x"
+                   << points << ")");
+  std::vector<Eigen::Vector3d> toward(points, Eigen::Vector3d::Zero());
+  for (int f = 0; f < frames; ++f) {
+    // Camera z points into the scene (x right, y down), so the viewer is at -z.
+    const Eigen::Vector3d to_camera = -reconstruction.frames[f].camera_from_world.row(2).transpose();
+    for (int p = 0; p < points; ++p) {
+      if (observations.w(2 * f, p) != 0) toward[p] += to_camera;
+    }
+  }
+  return toward;
+}
+
+}  // namespace semvis

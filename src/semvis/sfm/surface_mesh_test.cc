@@ -1,0 +1,165 @@
+#include "semvis/sfm/surface_mesh.h"
+
+#include <cmath>
+#include <cstdio>
+#include <numbers>
+#include <random>
+
+#include <Eigen/Geometry>
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "semvis/core/check.h"
+
+namespace semvis {
+namespace {
+
+using ::testing::HasSubstr;
+
+constexpr double kRadius = 50.0;  // pixels, as an unscaled reconstruction would be
+
+// Uniform points on a sphere with radial Gaussian noise (noise_fraction x radius) and
+// `outliers` points uniform in the cube of side 3 r (most of them far off the surface).
+std::vector<Eigen::Vector3d> NoisySphere(int points, double noise_fraction, int outliers,
+                                         unsigned seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  std::uniform_real_distribution<double> uniform(-1.5 * kRadius, 1.5 * kRadius);
+  std::vector<Eigen::Vector3d> cloud;
+  for (int i = 0; i < points; ++i) {
+    const Eigen::Vector3d dir =
+        Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+    cloud.push_back(dir * kRadius * (1.0 + noise_fraction * normal(rng)));
+  }
+  for (int i = 0; i < outliers; ++i) cloud.emplace_back(uniform(rng), uniform(rng), uniform(rng));
+  return cloud;
+}
+
+// A 36-frame rotation series about the world y axis; a point is observed in a frame when its
+// outward radial direction faces that camera (as a real opaque grain would be).
+void SeriesAround(const std::vector<Eigen::Vector3d>& cloud, Reconstruction* rec,
+                  MeasurementMatrix* observations) {
+  const int frames = 36;
+  const int points = static_cast<int>(cloud.size());
+  rec->frames.resize(frames);
+  observations->m = Eigen::MatrixXd::Zero(2 * frames, points);
+  observations->w = Eigen::MatrixXd::Zero(2 * frames, points);
+  for (int f = 0; f < frames; ++f) {
+    const double angle = 2 * std::numbers::pi * f / frames;
+    const Eigen::Matrix3d r = Eigen::AngleAxisd(angle, Eigen::Vector3d::UnitY()).toRotationMatrix();
+    rec->frames[f].camera_from_world = r;
+    const Eigen::Vector3d to_camera = -r.row(2).transpose();
+    for (int p = 0; p < points; ++p) {
+      if (cloud[p].normalized().dot(to_camera) > 0.2) {
+        observations->w(2 * f, p) = observations->w(2 * f + 1, p) = 1;
+      }
+    }
+  }
+  rec->points.resize(points);
+  for (int p = 0; p < points; ++p) rec->points[p].position = cloud[p];
+}
+
+void ExpectSphereMesh(const SurfaceMeshResult& result) {
+  ASSERT_TRUE(result.ok) << result.message;
+  EXPECT_TRUE(result.watertight) << result.message;
+  EXPECT_GT(result.triangles, 1000);
+  double worst = 0, sum = 0;
+  for (const Eigen::Vector3d& v : result.mesh.vertices) {
+    const double off = std::abs(v.norm() - kRadius);
+    worst = std::max(worst, off);
+    sum += off;
+  }
+  // Noise is 1% of r per point (sigma); Poisson averages it: the mean offset stays under 1%
+  // and no vertex strays beyond 4 sigma.
+  EXPECT_LT(worst, 0.04 * kRadius);
+  EXPECT_LT(sum / result.mesh.vertices.size(), 0.01 * kRadius);
+  const double area = 4 * std::numbers::pi * kRadius * kRadius;
+  std::printf("mesh: %d triangles, closed %d, max |d - r| %.4f r, mean %.4f r, area %+.2f%%\n",
+              result.triangles, result.watertight, worst / kRadius,
+              sum / result.mesh.vertices.size() / kRadius, 100 * (result.area / area - 1));
+  EXPECT_NEAR(result.area, area, 0.03 * area);
+  const double volume = 4.0 / 3.0 * std::numbers::pi * std::pow(kRadius, 3);
+  EXPECT_NEAR(result.volume, volume, 0.05 * volume);  // positive: wound outward
+}
+
+TEST(SurfaceMesh, NoisySphereOrientedByCamerasIsClosedAndOnTheSphere) {
+  const std::vector<Eigen::Vector3d> cloud = NoisySphere(5000, 0.01, 50, 7);
+  Reconstruction rec;
+  MeasurementMatrix observations;
+  SeriesAround(cloud, &rec, &observations);
+  const std::vector<Eigen::Vector3d> toward = TowardViewerDirections(rec, observations);
+  // Every surface point lies in the y = const circle the cameras sweep, so it is seen.
+  int unseen = 0;
+  for (int p = 0; p < 5000; ++p) unseen += toward[p].squaredNorm() == 0;
+  EXPECT_LT(unseen, 250);  // only near the poles (|y| > 0.98 r)
+  const SurfaceMeshResult result = ReconstructSurfaceMesh(cloud, toward, SurfaceMeshOptions{});
+  EXPECT_GE(result.outliers_removed, 30);   // most of the 50 planted ones
+  EXPECT_LE(result.outliers_removed, 101);  // 2% cap
+  ExpectSphereMesh(result);
+}
+
+TEST(SurfaceMesh, NoisySphereOrientedByPropagation) {
+  const SurfaceMeshResult result =
+      ReconstructSurfaceMesh(NoisySphere(5000, 0.01, 0, 11), {}, SurfaceMeshOptions{});
+  EXPECT_LT(result.unoriented_removed, 50);
+  ExpectSphereMesh(result);
+}
+
+TEST(SurfaceMesh, ScaleDoesNotMatter) {
+  std::vector<Eigen::Vector3d> cloud = NoisySphere(2000, 0.01, 0, 3);
+  for (Eigen::Vector3d& p : cloud) p = p * 1e-8 + Eigen::Vector3d(2e-6, 0, 0);  // metres
+  const SurfaceMeshResult result = ReconstructSurfaceMesh(cloud, {}, SurfaceMeshOptions{});
+  ASSERT_TRUE(result.ok) << result.message;
+  const double r = kRadius * 1e-8;
+  EXPECT_NEAR(result.area, 4 * std::numbers::pi * r * r, 0.04 * 4 * std::numbers::pi * r * r);
+  EXPECT_NEAR(result.average_spacing / r, 0.04, 0.03);
+}
+
+TEST(SurfaceMesh, DegenerateInputIsAClearError) {
+  const SurfaceMeshOptions options;
+  const auto message = [&](const std::vector<Eigen::Vector3d>& cloud,
+                           const std::vector<Eigen::Vector3d>& toward = {}) -> std::string {
+    try {
+      ReconstructSurfaceMesh(cloud, toward, options);
+    } catch (const InvalidArgument& e) {
+      return e.what();
+    }
+    return "no error";
+  };
+  EXPECT_THAT(message(NoisySphere(50, 0.01, 0, 1)), HasSubstr("needs at least 100 points, got 50"));
+  std::vector<Eigen::Vector3d> line, plane;
+  for (int i = 0; i < 500; ++i) {
+    line.emplace_back(i, 2.0 * i, -i);
+    plane.emplace_back(i % 25, i / 25, 0.0);
+  }
+  EXPECT_THAT(message(line), HasSubstr("on a line"));
+  EXPECT_THAT(message(plane), HasSubstr("in a plane"));
+  std::vector<Eigen::Vector3d> same(500, Eigen::Vector3d(1, 2, 3));
+  EXPECT_THAT(message(same), HasSubstr("coincide"));
+  std::vector<Eigen::Vector3d> with_nan = NoisySphere(500, 0.01, 0, 1);
+  with_nan[7].y() = std::nan("");
+  EXPECT_THAT(message(with_nan), HasSubstr("point 7 is not finite"));
+  EXPECT_THAT(message(NoisySphere(500, 0.01, 0, 1), {Eigen::Vector3d::UnitX()}),
+              HasSubstr("1 view directions for 500 points"));
+  SurfaceMeshOptions bad;
+  bad.normal_neighbours = 2;
+  EXPECT_FALSE(bad.Check());
+  EXPECT_THROW(ReconstructSurfaceMesh(NoisySphere(500, 0.01, 0, 1), {}, bad), InvalidArgument);
+}
+
+TEST(SurfaceMesh, ViewDirectionsNeedMatchingShapes) {
+  Reconstruction rec;
+  rec.frames.resize(3);
+  rec.points.resize(4);
+  MeasurementMatrix observations;
+  observations.m = observations.w = Eigen::MatrixXd::Zero(6, 5);
+  EXPECT_THROW(TowardViewerDirections(rec, observations), InvalidArgument);
+  observations.m = observations.w = Eigen::MatrixXd::Zero(6, 4);
+  observations.w.col(2).setOnes();
+  const std::vector<Eigen::Vector3d> toward = TowardViewerDirections(rec, observations);
+  EXPECT_TRUE(toward[0].isZero());
+  EXPECT_TRUE(toward[2].isApprox(Eigen::Vector3d(0, 0, -3)));  // identity cameras look along +z
+}
+
+}  // namespace
+}  // namespace semvis
