@@ -51,7 +51,7 @@ double NiceStep(double range, int target) {
 std::string TickLabel(double value, double step) {
   char text[32];
   const int decimals = step >= 1 ? 0 : static_cast<int>(std::ceil(-std::log10(step) - 1e-9));
-  std::snprintf(text, sizeof(text), "%.*f", decimals, value);
+  std::snprintf(text, sizeof(text), "%.*f", decimals, value + 0.0);  // + 0.0: no "-0"
   return text;
 }
 
@@ -324,27 +324,36 @@ PointCloudView RenderPointCloud(const std::vector<Eigen::Vector3d>& points,
   view.image = ImageRgb8(size_px, size_px, kViewBackground);
   view.centre_px = Eigen::Vector2d::Constant(0.5 * (size_px - 1));
   view.pixels_per_unit = extent > 0 ? 0.45 * size_px / extent : 1.0;
-  // Square splats of side 2r - 1 ~ 2.2 x the mean spacing of the front half of the cloud over
-  // the disc it covers: randomly placed squares then leave under 1% of a surface uncovered
-  // (exp(-5)), so a dense surface renders closed.
-  const double disc_px = std::numbers::pi * std::pow(extent * view.pixels_per_unit, 2);
-  const double spacing_px = std::sqrt(disc_px / std::max<std::size_t>(1, points.size() / 2));
-  view.splat_radius_px = std::clamp(static_cast<int>(std::lround(1.1 * spacing_px + 0.5)), 1, 12);
+  // Disc splats of radius 1.25 x the mean spacing of the front half of the cloud over the area it
+  // covers (occupied 4 x 4 px cells): on a closed surface front and back splats together then
+  // leave well under 1% uncovered, and an open one (all points in front) renders closed too.
+  constexpr int kCell = 4;
+  const int cells = (size_px + kCell - 1) / kCell;
+  std::vector<char> occupied(static_cast<std::size_t>(cells) * cells, 0);
+  std::vector<Eigen::Vector2i> pixel(points.size());
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    const Eigen::Vector2d uv = view.centre_px + view.pixels_per_unit * in_view[i].head<2>();
+    pixel[i] = Eigen::Vector2i(static_cast<int>(std::lround(uv.x())), static_cast<int>(std::lround(uv.y())));
+    const int cu = std::clamp(pixel[i].x() / kCell, 0, cells - 1);
+    const int cv = std::clamp(pixel[i].y() / kCell, 0, cells - 1);
+    occupied[static_cast<std::size_t>(cv) * cells + cu] = 1;
+  }
+  const double area_px = kCell * kCell * static_cast<double>(std::count(occupied.begin(), occupied.end(), 1));
+  const double spacing_px = std::sqrt(area_px / std::max<std::size_t>(1, points.size() / 2));
+  view.splat_radius_px = std::clamp(static_cast<int>(std::lround(1.25 * spacing_px)), 1, 12);
   const int r = view.splat_radius_px;
   std::vector<float> depth(static_cast<std::size_t>(size_px) * size_px,
                            std::numeric_limits<float>::infinity());
   const double z_range = z_max > z_min ? z_max - z_min : 1.0;
   for (std::size_t i = 0; i < points.size(); ++i) {
-    const Eigen::Vector2d uv = view.centre_px + view.pixels_per_unit * in_view[i].head<2>();
-    const int u0 = static_cast<int>(std::lround(uv.x()));
-    const int v0 = static_cast<int>(std::lround(uv.y()));
+    const int u0 = pixel[i].x(), v0 = pixel[i].y();
     const double near = 1.0 - (in_view[i].z() - z_min) / z_range;  // 1 nearest, 0 farthest
     const double g = grey.empty() ? 200.0 : grey[i];
     const auto value = static_cast<std::uint8_t>(std::clamp(
         std::lround((0.25 + 0.75 * near) * (40.0 + 0.85 * g)), 1L, 255L));
-    for (int v = v0 - r + 1; v < v0 + r; ++v) {
-      for (int u = u0 - r + 1; u < u0 + r; ++u) {
-        if (!view.image.Contains(u, v)) continue;
+    for (int v = v0 - r; v <= v0 + r; ++v) {
+      for (int u = u0 - r; u <= u0 + r; ++u) {
+        if ((u - u0) * (u - u0) + (v - v0) * (v - v0) > r * r || !view.image.Contains(u, v)) continue;
         float& d = depth[static_cast<std::size_t>(v) * size_px + u];
         if (in_view[i].z() >= d) continue;
         d = static_cast<float>(in_view[i].z());

@@ -7,7 +7,7 @@
 // DIR/matches.png              points per frame and points shared by consecutive frames (Fig. 5.14)
 // DIR/view_<angle>.png         the point cloud seen orthographically by a camera turned by
 //                              <angle> degrees about the fitted axis from the first frame:
-//                              z-buffered square splats, brightness = grey value x depth shading
+//                              z-buffered disc splats, brightness = grey value x depth shading
 // DIR/report.md                frames, points, RMS, units, angle per frame, relative rotations
 //                              between consecutive frames, outlier rounds, pairs, mesh, files
 // Every file is written atomically. Reprojection uses the reconstruction's scaled-orthographic

@@ -177,14 +177,14 @@ TEST(Report, SphereRendersAsAFilledShadedDisc) {
         ++inside;
         inside_filled += point;
       }
-      // Splat corners reach (r - 1) sqrt(2); the centroid is ~0.7 px off the true centre.
+      // Splats reach r; pixel rounding 0.7 px; the centroid is ~0.7 px off the true centre.
       if (d > disc_px + render.splat_radius_px + 2) outside_filled += point;
     }
   }
-  EXPECT_GT(inside_filled, 0.995 * inside);  // closed: splats cover the front hemisphere
+  EXPECT_GT(inside_filled, 0.99 * inside);  // closed: front and back splats cover the disc
   EXPECT_EQ(outside_filled, 0);
-  // The rim's splats reach r - 1 px beyond the outermost points.
-  const double reach = disc_px + render.splat_radius_px - 1;
+  // The rim's splats reach r px beyond the outermost points.
+  const double reach = disc_px + render.splat_radius_px;
   EXPECT_NEAR(filled, std::numbers::pi * reach * reach, 0.02 * std::numbers::pi * reach * reach);
   // Depth shading: the disc's centre is the nearest part of the sphere, the rim the farthest
   // visible.
