@@ -17,7 +17,7 @@ semvis_add_library(NAME sfm
   SRCS measurement_matrix.cc factorization.cc metric_upgrade.cc
        features.cc matching.cc tracks.cc reconstruction.cc export.cc report.cc
        bundle_adjustment.cc $<TARGET_OBJECTS:semvis_sfm_cgal>
-  DEPS ${semvis_sfm_deps} semvis::mesh Eigen3::Eigen
+  DEPS ${semvis_sfm_deps} semvis::mesh semvis::render Eigen3::Eigen
   PRIVATE_DEPS ${OpenCV_LIBS} nlohmann_json::nlohmann_json Ceres::ceres
                ${GMPXX_LIBRARIES} ${MPFR_LIBRARIES} ${GMP_LIBRARIES})
 target_include_directories(semvis_sfm SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})

@@ -15,6 +15,9 @@
 #include "semvis/core/check.h"
 #include "semvis/core/file.h"
 #include "semvis/core/image_io.h"
+#include "semvis/lie/se3.h"
+#include "semvis/lie/so3.h"
+#include "semvis/render/raster.h"
 
 namespace semvis {
 namespace {
@@ -313,6 +316,8 @@ PointCloudView RenderPointCloud(const std::vector<Eigen::Vector3d>& points,
   }
   centre /= static_cast<double>(points.size());
   std::vector<Eigen::Vector3d> in_view(points.size());
+  PointCloudView view;
+  view.centre = centre;
   double extent = 0, z_min = std::numeric_limits<double>::infinity(), z_max = -z_min;
   for (std::size_t i = 0; i < points.size(); ++i) {
     in_view[i] = view_from_world * (points[i] - centre);
@@ -320,7 +325,6 @@ PointCloudView RenderPointCloud(const std::vector<Eigen::Vector3d>& points,
     z_min = std::min(z_min, in_view[i].z());
     z_max = std::max(z_max, in_view[i].z());
   }
-  PointCloudView view;
   view.image = ImageRgb8(size_px, size_px, kViewBackground);
   view.centre_px = Eigen::Vector2d::Constant(0.5 * (size_px - 1));
   view.pixels_per_unit = extent > 0 ? 0.45 * size_px / extent : 1.0;
@@ -362,6 +366,36 @@ PointCloudView RenderPointCloud(const std::vector<Eigen::Vector3d>& points,
     }
   }
   return view;
+}
+
+ImageRgb8 RenderMeshView(const TriangleMesh& mesh, const Eigen::Matrix3d& view_from_world,
+                         const PointCloudView& framing) {
+  SEMVIS_CHECK(!mesh.empty(), "RenderMeshView: empty mesh");
+  SEMVIS_CHECK(framing.pixels_per_unit > 0 && !framing.image.empty(),
+               "RenderMeshView: the framing view is empty");
+  ParallelCamera camera;
+  camera.k = framing.pixels_per_unit;
+  camera.u0 = framing.centre_px.x();
+  camera.v0 = framing.centre_px.y();
+  camera.width = framing.image.width();
+  camera.height = framing.image.height();
+  const SO3 rotation = SO3::FromMatrix(view_from_world);
+  const std::vector<RenderBody> bodies = {
+      {&mesh, SE3(rotation, -(view_from_world * framing.centre)), 0}};
+  RenderBuffers buffers;
+  Rasterize(camera, bodies, RasterOptions{}, &buffers);
+  Image<Eigen::Vector3f> normals;
+  RenderNormals(camera, bodies, buffers, 0, buffers.height(), &normals);
+  ImageRgb8 image(camera.width, camera.height, kViewBackground);
+  for (int v = 0; v < camera.height; ++v) {
+    for (int u = 0; u < camera.width; ++u) {
+      if (buffers.IsBackground(u, v)) continue;
+      const auto grey = static_cast<std::uint8_t>(
+          std::lround(30.0 + 210.0 * std::min(1.0f, std::abs(normals(u, v).z()))));
+      image(u, v) = Rgb8{grey, grey, grey};
+    }
+  }
+  return image;
 }
 
 std::string ReportMarkdown(const Reconstruction& rec, const ReportExtras& extras,
@@ -515,9 +549,14 @@ ReportResult WriteReport(const std::filesystem::path& dir, const Reconstruction&
     grey.push_back(p.colour.r);
   }
   for (double angle : options.view_angles_deg) {
+    const Eigen::Matrix3d view_from_world = ViewAbout(rec.axis, angle);
     const PointCloudView view =
-        RenderPointCloud(positions, grey, ViewAbout(rec.axis, angle), options.render_size);
-    write("view_" + std::to_string(static_cast<long>(std::lround(angle))) + ".png", view.image);
+        RenderPointCloud(positions, grey, view_from_world, options.render_size);
+    const std::string suffix = std::to_string(static_cast<long>(std::lround(angle))) + ".png";
+    write("view_" + suffix, view.image);
+    if (extras.mesh != nullptr && extras.mesh->ok) {
+      write("mesh_view_" + suffix, RenderMeshView(extras.mesh->mesh, view_from_world, view));
+    }
   }
   result.files.push_back(dir / "report.md");
   WriteFileAtomic(dir / "report.md", ReportMarkdown(rec, extras, result.errors_px,

@@ -8,6 +8,7 @@
 // DIR/view_<angle>.png         the point cloud seen orthographically by a camera turned by
 //                              <angle> degrees about the fitted axis from the first frame:
 //                              z-buffered disc splats, brightness = grey value x depth shading
+// DIR/mesh_view_<angle>.png    the surface mesh (when given) in the same framing, shaded
 // DIR/report.md                frames, points, RMS, units, angle per frame, relative rotations
 //                              between consecutive frames, outlier rounds, pairs, mesh, files
 // Every file is written atomically. Reprojection uses the reconstruction's scaled-orthographic
@@ -75,9 +76,10 @@ ImageRgb8 DrawMatchCounts(const std::vector<int>& per_frame, const std::vector<i
                           const ReportOptions& options);
 
 struct PointCloudView {
-  ImageRgb8 image;                 // background kBackground, points grey (r = g = b)
+  ImageRgb8 image;                 // background kViewBackground, points grey (r = g = b)
   double pixels_per_unit = 0.0;    // image pixels per world unit
   Eigen::Vector2d centre_px = Eigen::Vector2d::Zero();  // where the cloud's centroid lands
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();     // that centroid, world units
   int splat_radius_px = 1;
 };
 inline constexpr Rgb8 kViewBackground{24, 32, 64};
@@ -88,6 +90,12 @@ inline constexpr Rgb8 kViewBackground{24, 32, 64};
 PointCloudView RenderPointCloud(const std::vector<Eigen::Vector3d>& points,
                                 const std::vector<std::uint8_t>& grey,
                                 const Eigen::Matrix3d& view_from_world, int size_px);
+
+// The mesh in the same framing as `framing` (a RenderPointCloud result for the same view),
+// z-buffered by render/raster.h with a parallel camera, Lambert-shaded by a light at the
+// viewer: grey = 30 + 210 |n_z|; background kViewBackground.
+ImageRgb8 RenderMeshView(const TriangleMesh& mesh, const Eigen::Matrix3d& view_from_world,
+                         const PointCloudView& framing);
 
 // Writes every figure and report.md into `dir` (created if missing).
 ReportResult WriteReport(const std::filesystem::path& dir, const Reconstruction& reconstruction,

@@ -13,6 +13,7 @@
 #include "semvis/core/check.h"
 #include "semvis/core/file.h"
 #include "semvis/core/image_io.h"
+#include "semvis/mesh/generators.h"
 
 namespace semvis {
 namespace {
@@ -192,6 +193,37 @@ TEST(Report, SphereRendersAsAFilledShadedDisc) {
   const int centre = render.image(c.x(), c.y()).r;
   const int rim = render.image(c.x() + static_cast<int>(disc_px) - 4, c.y()).r;
   EXPECT_GT(centre, rim + 30);
+}
+
+TEST(Report, MeshViewLinesUpWithThePointCloudView) {
+  SphereOptions sphere;
+  sphere.diameter_m = 20.0;
+  sphere.frequency = 16;
+  const TriangleMesh mesh = MakeSphere(sphere);
+  std::vector<Eigen::Vector3d> points = mesh.vertices;
+  const Eigen::Matrix3d view = Eigen::AngleAxisd(0.4, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  const PointCloudView cloud = RenderPointCloud(points, {}, view, 300);
+  const ImageRgb8 image = RenderMeshView(mesh, view, cloud);
+  const double disc_px = 10.0 * cloud.pixels_per_unit;
+  long inside = 0, inside_filled = 0, outside_filled = 0;
+  for (int v = 0; v < 300; ++v) {
+    for (int u = 0; u < 300; ++u) {
+      const Rgb8 c = image(u, v);
+      const bool surface = c.r == c.g && c.g == c.b;
+      const double d = (Eigen::Vector2d(u, v) - cloud.centre_px).norm();
+      if (d < disc_px - 2) {
+        ++inside;
+        inside_filled += surface;
+      }
+      if (d > disc_px + 1) outside_filled += surface;
+    }
+  }
+  EXPECT_EQ(inside_filled, inside);  // a closed mesh leaves no gaps
+  EXPECT_EQ(outside_filled, 0);
+  // Lambert: facing the viewer at the centre (30 + 210), grazing at the rim.
+  const Eigen::Vector2i c = cloud.centre_px.array().round().cast<int>();
+  EXPECT_GE(image(c.x(), c.y()).r, 235);
+  EXPECT_LT(image(c.x() + static_cast<int>(disc_px) - 3, c.y()).r, 140);
 }
 
 Reconstruction SmallReconstruction(MeasurementMatrix* observations) {
