@@ -14,7 +14,7 @@ namespace semvis {
 bool BundleAdjustmentOptions::Check() const {
   return std::isfinite(loss_scale_px) && loss_scale_px > 0 && max_initial_error_px > 0 &&
          max_iterations >= 1 && std::isfinite(function_tolerance) && function_tolerance >= 0 &&
-         threads >= 1;
+         threads >= 1 && (!compute_covariance || fix_first_camera);
 }
 
 namespace {
@@ -259,6 +259,44 @@ int GaugeCoordinate(Model model, const CameraBlocks& gauge, const Eigen::Vector3
   return k;
 }
 
+// Fills result->rotation_covariance (see the header); on failure leaves it empty and says so.
+void RotationCovariance(ceres::Problem& problem, const ceres::Solver::Summary& summary,
+                        const std::vector<CameraBlocks>& cams, const std::vector<int>& camera_count,
+                        int threads, BundleAdjustmentResult* result) {
+  std::vector<std::pair<const double*, const double*>> blocks;
+  std::vector<std::size_t> block_camera;
+  for (std::size_t c = 0; c < cams.size(); ++c) {
+    if (camera_count[c] > 0 && !problem.IsParameterBlockConstant(cams[c].q)) {
+      blocks.emplace_back(cams[c].q, cams[c].q);
+      block_camera.push_back(c);
+    }
+  }
+  ceres::Covariance::Options covariance_options;
+  covariance_options.algorithm_type = ceres::SPARSE_QR;
+  covariance_options.num_threads = threads;
+  ceres::Covariance covariance(covariance_options);
+  if (!covariance.Compute(blocks, &problem)) {
+    result->message += "; covariance: rank-deficient Jacobian";
+    return;
+  }
+  long scalars = 0;
+  double sq = 0;
+  for (std::size_t c = 0; c < cams.size(); ++c) {
+    scalars += 2L * result->camera_observations[c];
+    sq += result->camera_observations[c] * result->camera_rms_px[c] * result->camera_rms_px[c];
+  }
+  const long dof = scalars - summary.num_effective_parameters_reduced;
+  result->sigma_px = dof > 0 ? std::sqrt(sq / static_cast<double>(dof)) : 0.0;
+  result->rotation_covariance.assign(cams.size(), Eigen::Matrix3d::Zero());
+  for (std::size_t i = 0; i < blocks.size(); ++i) {
+    Eigen::Matrix<double, 3, 3, Eigen::RowMajor> m;
+    covariance.GetCovarianceBlockInTangentSpace(blocks[i].first, blocks[i].first, m.data());
+    // Ceres' quaternion tangent delta is half the rotation vector (Plus multiplies by
+    // [cos|delta|, sin|delta| delta/|delta|]): d = 2 delta.
+    result->rotation_covariance[block_camera[i]] = 4 * result->sigma_px * result->sigma_px * m;
+  }
+}
+
 }  // namespace
 
 BundleAdjustmentResult BundleAdjust(const std::vector<BaObservation>& observations,
@@ -395,6 +433,10 @@ BundleAdjustmentResult BundleAdjust(const std::vector<BaObservation>& observatio
   result.point_observations.assign(num_points, 0);
   result.final_rms_px =
       ReprojectionRms(observations, model, cams, intrinsics, pts, result.observation_used, &result);
+
+  if (options.compute_covariance) {
+    RotationCovariance(problem, summary, cams, camera_count, options.threads, &result);
+  }
 
   for (int c = 0; c < num_cameras; ++c) {
     if (camera_count[c] == 0) continue;

@@ -73,6 +73,10 @@ struct BundleAdjustmentOptions {
   // Observations whose reprojection error at the start exceeds this are left out (the pipeline
   // passes its last outlier threshold); +inf keeps all.
   double max_initial_error_px = std::numeric_limits<double>::infinity();
+  // Rotation covariance of every camera at the solution (Cramer-Rao bound of the linearised
+  // problem, gauge as fixed above; Check() requires fix_first_camera): sigma^2 (J^T J)^-1 by sparse
+  // QR, sigma^2 = sum |e|^2 / (2 observations - free parameters).
+  bool compute_covariance = false;
   int max_iterations = 100;
   double function_tolerance = 1e-10;
   int threads = 2;
@@ -109,7 +113,13 @@ struct BundleAdjustmentResult {
   std::vector<double> point_rms_px;      // per point
   std::vector<int> point_observations;   // used observations per point
   std::vector<char> observation_used;    // per input observation
-  std::string message;                   // Ceres' brief report
+  // compute_covariance: per camera, 3x3 in rad^2 of d in camera_from_world <- Exp(d)
+  // camera_from_world (left perturbation, d in camera coordinates); zero for the gauge camera
+  // and cameras without observations. Empty when not asked for or when the covariance could not
+  // be computed (message says so).
+  std::vector<Eigen::Matrix3d> rotation_covariance;
+  double sigma_px = 0;  // residual std per coordinate behind the covariance
+  std::string message;  // Ceres' brief report
 };
 
 // Refines cameras and points in place. Throws InvalidArgument naming the problem for invalid

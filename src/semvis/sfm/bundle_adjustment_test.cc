@@ -125,13 +125,14 @@ double ExpectedRmsPx(const Scene& scene, int params_per_camera, int shared_param
   return scene.noise_px * std::sqrt(2.0 * (1.0 - n / big_n));
 }
 
-// Tolerances on the rotation errors at 0.3 px noise. An in-plane rotation of a frame that
-// sees n = 400 points at RMS image radius r = 82 px (sphere of 100 px) has std
-// sigma / (r sqrt(n)) = 0.0105 degree; the two out-of-plane angles rest on the points' depths,
-// which come from the same 70-degree tracks, and are about 2-3x worse (measured at this seed:
-// step RMS 0.036-0.043 degree, max 0.10). Absolute errors add up from the gauge frame like a
-// random walk over 35 frames (measured RMS 0.06-0.10, max 0.18). The tolerances are about 1.5x
-// those; the 1-degree start and a solution that ignores the outliers differ by 10x and more.
+// Tolerances on the rotation errors at 0.3 px noise, from the Cramer-Rao bound of this series
+// (compute_covariance; checked in the first test): RMS of the absolute angle errors 0.097
+// degree. They add up from the gauge frame like a random walk over 35 frames; per frame, an
+// in-plane angle alone would be sigma / (r sqrt(n)) = 0.0105 degree (n = 400 points at RMS
+// image radius r = 82 px), the out-of-plane ones rest on the depths from the same 70-degree
+// tracks and are 2-3x worse. Tolerances: absolute RMS 1.5x the bound, max 3x; consecutive
+// relative rotations (measured RMS 0.036-0.043, max 0.10 degree) 1.5x. A 1-degree start and a
+// solution pulled by the outliers are 10x and more above them.
 constexpr double kStepRmsTolDeg = 0.06;
 constexpr double kStepMaxTolDeg = 0.15;
 constexpr double kRotationRmsTolDeg = 0.15;
@@ -153,6 +154,7 @@ TEST(BundleAdjustment, OrthographicRecoversRotationsAtTheNoiseLevel) {
   EXPECT_GT(before.rms_deg, 0.9);
 
   BundleAdjustmentOptions options;
+  options.compute_covariance = true;
   const BundleAdjustmentResult result = BundleAdjust(scene.observations, options, cameras, points);
   const RotationErrors after = CompareRotations(cameras, scene.cameras);
   EXPECT_TRUE(result.converged) << result.message;
@@ -168,6 +170,27 @@ TEST(BundleAdjustment, OrthographicRecoversRotationsAtTheNoiseLevel) {
         << "camera " << c;
   }
   EXPECT_GT(result.initial_rms_px, 5 * result.final_rms_px);
+  // The errors are those the Cramer-Rao bound predicts (compute_covariance): the RMS angle
+  // error is about sqrt(mean trace Sigma) and e^T Sigma^-1 e / 3 averages to about 1. The frames'
+  // errors are strongly correlated (a random walk from the gauge frame), so one seed gives a
+  // loose check: over seeds 11-15, chi2 0.45-1.6 (mean 0.87), measured / predicted 0.64-1.1.
+  ASSERT_EQ(result.rotation_covariance.size(), cameras.size());
+  EXPECT_NEAR(result.sigma_px, scene.noise_px, 0.05 * scene.noise_px);
+  double chi2 = 0, trace = 0;
+  for (std::size_t c = 1; c < cameras.size(); ++c) {
+    const Eigen::AngleAxisd aa(cameras[c].camera_from_world *
+                               scene.cameras[c].camera_from_world.transpose());
+    const Eigen::Vector3d d = aa.angle() * aa.axis();
+    chi2 += d.dot(result.rotation_covariance[c].ldlt().solve(d)) / 3;
+    trace += result.rotation_covariance[c].trace();
+  }
+  chi2 /= cameras.size() - 1.0;
+  const double predicted_rms_deg = std::sqrt(trace / (cameras.size() - 1.0)) / kDeg;
+  EXPECT_NEAR(predicted_rms_deg, 0.1, 0.01);  // what kRotationRmsTolDeg rests on
+  EXPECT_GT(chi2, 0.2);
+  EXPECT_LT(chi2, 3.0);
+  EXPECT_GT(after.rms_deg / predicted_rms_deg, 0.4);
+  EXPECT_LT(after.rms_deg / predicted_rms_deg, 1.5);
   EXPECT_NEAR(result.final_rms_px / ExpectedRmsPx(scene, 6), 1.0, 0.05);
   EXPECT_EQ(result.observations_used, static_cast<int>(scene.observations.size()));
   // Gauge: the first camera is untouched, scales relative to it are recovered.
@@ -196,6 +219,25 @@ TEST(BundleAdjustment, OrthographicStatisticsMatchObservations) {
   }
   EXPECT_EQ(total, static_cast<long>(scene.observations.size()));
   EXPECT_NEAR(std::sqrt(sq / total), result.final_rms_px, 1e-9);
+}
+
+// Without the gauge held, the Levenberg-Marquardt damping alone keeps the steps finite: the
+// same residuals, the same relative rotations (300 points: 2.6x the tolerances of 2000).
+TEST(BundleAdjustment, FreeGaugeReachesTheSameFit) {
+  const Scene scene = OrthographicScene(SeriesOptions(300, 0.3, 17));
+  std::vector<BaCamera> fixed = scene.cameras, free = scene.cameras;
+  std::vector<Eigen::Vector3d> fixed_points = scene.points, free_points = scene.points;
+  Perturb(1.0 * kDeg, 2.0, 2.0, 10, fixed, fixed_points);
+  free = fixed;
+  free_points = fixed_points;
+  BundleAdjustmentOptions options;
+  const BundleAdjustmentResult a = BundleAdjust(scene.observations, options, fixed, fixed_points);
+  options.fix_first_camera = false;
+  const BundleAdjustmentResult b = BundleAdjust(scene.observations, options, free, free_points);
+  EXPECT_NEAR(b.final_rms_px, a.final_rms_px, 1e-4 * a.final_rms_px) << b.message;
+  const RotationErrors e = CompareRotations(free, scene.cameras);
+  EXPECT_LT(e.step_rms_deg, 2.6 * kStepRmsTolDeg);
+  EXPECT_LT(e.step_max_deg, 2.6 * kStepMaxTolDeg);
 }
 
 // 5% of the observations moved by 20 px in a random direction.
@@ -304,6 +346,10 @@ TEST(BundleAdjustment, BadInputThrowsNamingIt) {
   EXPECT_FALSE(options.Check());
   EXPECT_THAT(InvalidArgumentMessage(scene.observations, scene.cameras, scene.points, options),
               HasSubstr("invalid BundleAdjustmentOptions"));
+  options = {};
+  options.compute_covariance = true;
+  options.fix_first_camera = false;
+  EXPECT_FALSE(options.Check());
   options = {};
   options.model = BundleAdjustmentOptions::Model::kPerspective;
   EXPECT_THAT(InvalidArgumentMessage(scene.observations, scene.cameras, scene.points, options),
