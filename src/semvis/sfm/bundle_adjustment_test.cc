@@ -640,5 +640,40 @@ TEST(BundleAdjustment, PerspectiveBadInput) {
       "no InvalidArgument");
 }
 
+// On the pipeline's own output (factorization, outlier loop, metric upgrade, alternation):
+// BA keeps the depth reversal the metric upgrade chose (here the mirrored one, which turns the
+// other way: consecutive rotations 2 x 10 degrees off the unmirrored truth) and refines within
+// it. The pipeline's alternation is already close to the joint optimum (measured rotation RMS
+// 0.19 degree before and after, 600 points).
+TEST(BundleAdjustment, PipelineOutputStaysInItsDepthReversal) {
+  const SyntheticSeriesOptions o = SeriesOptions(600, 0.3, 18);
+  const SyntheticSeries series = MakeSyntheticRotationSeries(o);
+  const Scene scene = OrthographicScene(o);
+  Reconstruction rec = ReconstructFromMeasurements(series.data, ReconstructionOptions());
+  ASSERT_TRUE(rec.ok) << rec.message;
+  std::vector<BaCamera> mirrored = scene.cameras;
+  const Eigen::Matrix3d flip = Eigen::Vector3d(1, 1, -1).asDiagonal();
+  for (BaCamera& c : mirrored) c.camera_from_world = flip * c.camera_from_world * flip;
+  auto errors = [&](const std::vector<BaCamera>& truth) {
+    std::vector<BaCamera> cameras = truth;
+    for (std::size_t f = 0; f < cameras.size(); ++f) {
+      cameras[f].camera_from_world = rec.frames[f].camera_from_world;
+    }
+    return CompareRotations(cameras, truth);
+  };
+  const bool reversed = errors(mirrored).step_rms_deg < errors(scene.cameras).step_rms_deg;
+  const std::vector<BaCamera>& basin = reversed ? mirrored : scene.cameras;
+  const std::vector<BaCamera>& other = reversed ? scene.cameras : mirrored;
+  BundleAdjustmentOptions options;
+  options.max_initial_error_px = 1.0;  // the pipeline's last outlier threshold
+  const BundleAdjustmentResult result = BundleAdjustReconstruction(series.data, options, rec);
+  EXPECT_TRUE(result.converged) << result.message;
+  EXPECT_LE(result.final_rms_px, result.initial_rms_px);
+  EXPECT_NEAR(rec.rms_px, ExpectedRmsPx(scene, 6), 0.05 * ExpectedRmsPx(scene, 6));
+  // 600 points: n = 120 per frame, about 1.8x the errors of 2000 points.
+  ExpectWithinTolerance(errors(basin), 1.8);
+  EXPECT_GT(errors(other).step_rms_deg, 15.0);
+}
+
 }  // namespace
 }  // namespace semvis
