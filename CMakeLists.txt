@@ -23,7 +23,7 @@ find_package(nlohmann_json 3.10 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(TIFF REQUIRED)
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d)
-find_package(Ceres 2.0 QUIET)
+find_package(Ceres 2.1 REQUIRED)  # sfm/bundle_adjustment.cc
 # CGAL 5.5 is header-only; only sfm/surface_mesh.cc includes it (see src/semvis/sfm/CMakeLists.txt).
 set(CGAL_DO_NOT_WARN_ABOUT_CMAKE_BUILD_TYPE TRUE)
 find_package(CGAL 5.5 REQUIRED)

@@ -1,4 +1,3 @@
-find_package(Ceres 2.1 REQUIRED)  # bundle_adjustment.cc
 set(semvis_sfm_deps semvis::core semvis::lie)
 if(TARGET semvis_camera)
   list(APPEND semvis_sfm_deps semvis::camera)
