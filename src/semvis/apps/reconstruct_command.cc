@@ -141,15 +141,27 @@ int RunReconstruct(int argc, char** argv) {
   LogInfo("wrote points.ply, cameras.json, colmap/ to " + dir.string());
 
   SurfaceMeshResult mesh;
+  DepthOrder depth_order;
   if (!no_mesh) {
     LogInfo("meshing " + std::to_string(rec.points.size()) + " points (Poisson)");
     mesh = MeshCloud(rec, dir / "mesh.ply", ascii_mesh ? PlyFormat::kAscii : PlyFormat::kBinary);
+    if (mesh.ok) {
+      depth_order = CheckDepthOrder(mesh.mesh, rec, nullptr, images[0].width(), images[0].height());
+      if (depth_order.tested > 0 && depth_order.Fraction() < 0.5) {
+        LogWarning("only " + std::to_string(static_cast<int>(100 * depth_order.Fraction())) +
+                   "% of the points lie on the mesh surface nearest the first camera: the "
+                   "reconstruction looks depth-reversed (affine Necker ambiguity)");
+      }
+    }
   }
   if (!no_report) {
     LogInfo("drawing the report");
     ReportExtras extras;
     extras.image_names = paths;
-    if (!no_mesh) extras.mesh = &mesh;
+    if (!no_mesh) {
+      extras.mesh = &mesh;
+      extras.depth_order = &depth_order;
+    }
     WriteReport(dir / "report", rec, ReportOptions{}, extras);
   }
 
@@ -173,6 +185,7 @@ int RunReconstruct(int argc, char** argv) {
                        {"closed", mesh.watertight},
                        {"area", mesh.area},
                        {"message", mesh.message}};
+    if (depth_order.tested > 0) summary["mesh"]["front_fraction"] = depth_order.Fraction();
   }
   summary["report"] = !no_report;
   std::printf("%s\n", summary.dump().c_str());

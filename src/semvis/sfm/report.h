@@ -40,6 +40,13 @@ struct ReportOptions {
   bool Check() const;
 };
 
+// See CheckDepthOrder.
+struct DepthOrder {
+  long tested = 0;
+  long in_front = 0;
+  double Fraction() const { return tested > 0 ? static_cast<double>(in_front) / tested : 0.0; }
+};
+
 // What the report can show beyond the Reconstruction itself; all optional.
 struct ReportExtras {
   // Kept observations: rows 2f, 2f+1 are reconstruction.frames[f], column k is
@@ -48,6 +55,7 @@ struct ReportExtras {
   const MeasurementMatrix* observations = nullptr;
   std::vector<std::string> image_names;  // indexed by ReconstructedFrame::image_index
   const SurfaceMeshResult* mesh = nullptr;
+  const DepthOrder* depth_order = nullptr;  // CheckDepthOrder of the mesh
 };
 
 struct ReportResult {
@@ -96,6 +104,18 @@ PointCloudView RenderPointCloud(const std::vector<Eigen::Vector3d>& points,
 // viewer: grey = 30 + 210 |n_z|; background kViewBackground.
 ImageRgb8 RenderMeshView(const TriangleMesh& mesh, const Eigen::Matrix3d& view_from_world,
                          const PointCloudView& framing);
+
+// Depth-order test of the affine depth-reversal (Necker) ambiguity: an observed point lies on
+// the part of the surface nearest to the camera that saw it, so in a depth-reversed
+// reconstruction (the mirrored cloud with mirrored rotations fits the images equally well)
+// nearly every point lies behind the mesh. With observations every kept observation is tested
+// against its frame's z-buffer (render/raster.h); without them only frame 0, over all points,
+// and only when every frame is within 45 degrees of frame 0 (else tested = 0). A point counts
+// as in front when it is within tolerance (x the cloud's bounding-box diagonal) of the nearest
+// surface or nearer. image_width/height: the images' size in pixels.
+DepthOrder CheckDepthOrder(const TriangleMesh& mesh, const Reconstruction& reconstruction,
+                           const MeasurementMatrix* observations, int image_width,
+                           int image_height, double tolerance = 0.02);
 
 // Writes every figure and report.md into `dir` (created if missing).
 ReportResult WriteReport(const std::filesystem::path& dir, const Reconstruction& reconstruction,

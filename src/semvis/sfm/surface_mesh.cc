@@ -11,6 +11,7 @@
 #include "semvis/sfm/surface_mesh.h"
 
 #include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
+#include <CGAL/Random.h>
 #include <CGAL/Surface_mesh.h>
 #include <CGAL/compute_average_spacing.h>
 #include <CGAL/jet_estimate_normals.h>
@@ -189,6 +190,10 @@ SurfaceMeshResult ReconstructSurfaceMesh(const std::vector<Eigen::Vector3d>& poi
   result.average_spacing = spacing * n.scale;
   LogInfo("surface mesh: Poisson on " + std::to_string(cloud.size()) + " points (" +
           std::to_string(result.outliers_removed) + " outliers removed)");
+  // The surface mesher draws its initial points from CGAL's thread-local default generator,
+  // seeded from the clock: fix the seed so that runs repeat. (Two calls in one process can
+  // still differ slightly: the mesher breaks ties by cell addresses.)
+  CGAL::get_default_random() = CGAL::Random(1);
   Mesh mesh;
   const bool solved = CGAL::poisson_surface_reconstruction_delaunay(
       cloud.begin(), cloud.end(), CGAL::First_of_pair_property_map<PointNormal>(),
