@@ -1,11 +1,13 @@
 semvis_add_library(NAME track
-  SRCS edge_search.cc weights.cc visible_edges.cc tracker.cc tracker_io.cc overlay.cc
+  SRCS edge_search.cc smoothing.cc weights.cc visible_edges.cc tracker.cc tracker_io.cc overlay.cc
   DEPS semvis::core semvis::lie semvis::camera semvis::mesh semvis::render
   PRIVATE_DEPS nlohmann_json::nlohmann_json ${OpenCV_LIBS})
 target_include_directories(semvis_track SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 
 semvis_add_test(MODULE track NAME edge_search SRCS edge_search_test.cc DEPS semvis::track)
+semvis_add_test(MODULE track NAME smoothing SRCS smoothing_test.cc DEPS semvis::track)
 semvis_add_test(MODULE track NAME tracker SRCS tracker_test.cc DEPS semvis::track)
+semvis_add_test(MODULE track NAME tracker_modes SRCS tracker_modes_test.cc DEPS semvis::track)
 
 semvis_add_benchmark(NAME track SRCS tracker_bench.cc
   DEPS semvis::track semvis::microscope nlohmann_json::nlohmann_json)

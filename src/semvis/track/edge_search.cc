@@ -1,5 +1,6 @@
 #include "semvis/track/edge_search.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 
@@ -65,8 +66,10 @@ EdgeObservation SearchAlongNormal(const ImageView<float>& image, const Eigen::Ve
   int best = -1;
   float best_strength = 0.0f;
   const int m = 2 * L + 1;
+  double gradient_sum = 0.0;
   for (int j = 0; j < m; ++j) {
     gradient[j] = std::abs(samples[j + 2] - samples[j]);
+    gradient_sum += gradient[j];
     if (gradient[j] > best_strength) {
       best_strength = gradient[j];
       best = j;
@@ -98,6 +101,14 @@ EdgeObservation SearchAlongNormal(const ImageView<float>& image, const Eigen::Ve
     const double a = gradient[chosen - 1], b = gradient[chosen], c = gradient[chosen + 1];
     const double denom = a - 2.0 * b + c;
     if (denom < 0.0) sub = 0.5 * (a - c) / denom;
+  }
+  {
+    const int w = EdgeObservation::kPeakHalfWidth;
+    const int lo = std::max(0, chosen - w), hi = std::min(m - 1, chosen + w);
+    double peak_sum = 0.0;
+    for (int j = lo; j <= hi; ++j) peak_sum += gradient[j];
+    const int rest = m - (hi - lo + 1);
+    out.background = rest > 0 ? std::max(0.0, gradient_sum - peak_sum) / rest : 0.0;
   }
   out.distance_px = (chosen - L) + sub;
   out.strength = gradient[chosen];

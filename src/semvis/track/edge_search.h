@@ -33,7 +33,11 @@ struct EdgeObservation {
   double distance_px = 0.0;  // signed along the normal
   double strength = 0.0;     // |gradient| at the edge
   int edge_count = 0;        // local maxima above the threshold and ratio on the line
+  // Mean |gradient| on the line outside the chosen peak's +-kPeakHalfWidth points: the
+  // line's own clutter and noise level, against which the peak's contrast is judged.
+  double background = 0.0;
   bool found = false;
+  static constexpr int kPeakHalfWidth = 3;
 };
 
 // `normal` must be unit length. Samples outside the image make the search fail

@@ -4,11 +4,16 @@
 //
 //   semvis_track_eval [--quick] [--doc docs/tracking_results.md]
 //   semvis_track_eval --trace SCENARIO FRAMES [PRIOR]   (per-frame error against the truth)
+//   semvis_track_eval --bias SCENARIO                   (apparent edge offsets, noise-free)
+//   semvis_track_eval --frame-diff SCENARIO FRAMES      (noise-free frames against the first)
 //
 // Run from the repository root (scenarios/*.json are read relative to it). --quick uses
 // fewer frames and seeds, for a smoke test. For diagnosis: SEMVIS_EVAL_ONLY=precision|
 // cantilever|moving|loss runs one section, SEMVIS_EVAL_PRIOR overrides weak_direction_prior,
-// SEMVIS_EVAL_TRACE=1 prints the loss sections frame by frame on stderr.
+// SEMVIS_EVAL_TRACE=1 prints the loss sections frame by frame on stderr, SEMVIS_EVAL_COARSE,
+// _PREDICT and _REJECT override coarse_half_length_px, motion_prediction and reject_fraction,
+// SEMVIS_EVAL_DUMP="FIRST LAST" (with --trace) prints every sample of those frames and
+// SEMVIS_EVAL_PROFILE="ROW U0 U1" the smoothed image along a row.
 #include <Eigen/Core>
 #include <algorithm>
 #include <chrono>
@@ -27,6 +32,7 @@
 #include "semvis/core/file.h"
 #include "semvis/microscope/scenario.h"
 #include "semvis/microscope/simulated_sem.h"
+#include "semvis/track/smoothing.h"
 #include "semvis/track/track_test_util.h"
 #include "semvis/track/tracker.h"
 
@@ -133,7 +139,7 @@ std::vector<Spread> StaticPrecision(const std::string& path, const TrackerOption
   std::vector<double> vertex_error(nb, 0.0), rotation_error(nb, 0.0);
   for (int f = 0; f < cfg.converge_frames + cfg.precision_frames; ++f) {
     const ScanResult scan = s.sem->Scan(s.request);
-    const TrackResult r = tracker.Track(scan.image.view());
+    const TrackResult r = tracker.Track(scan.image.view(), scan.MidTime());
     const std::vector<SE3> truth = Truth(s, scan.MidTime());
     for (std::size_t b = 0; b < nb; ++b) {
       if (r.bodies[b].status != TrackStatus::kOk) ++lost[b];
@@ -161,6 +167,9 @@ TrackerOptions ThesisSE3Options() {
   o.sampling.border_px = 18;
   o.weights.reject_fraction = 0.05;
   if (const char* prior = std::getenv("SEMVIS_EVAL_PRIOR")) o.weak_direction_prior = std::atof(prior);
+  if (const char* p = std::getenv("SEMVIS_EVAL_PREDICT")) o.motion_prediction = std::atoi(p) != 0;
+  if (const char* c = std::getenv("SEMVIS_EVAL_COARSE")) o.coarse_half_length_px = std::atoi(c);
+  if (const char* r = std::getenv("SEMVIS_EVAL_REJECT")) o.weights.reject_fraction = std::atof(r);
   return o;
 }
 
@@ -170,6 +179,7 @@ TrackerOptions ThesisSE2Options() {
   o.search.half_length_px = 10;
   o.sampling.border_px = 12;
   o.weights.reject_fraction = 0.02;
+  if (const char* prior = std::getenv("SEMVIS_EVAL_PRIOR")) o.weak_direction_prior = std::atof(prior);
   return o;
 }
 
@@ -267,6 +277,9 @@ void CantileverSection(const Config& cfg, Doc* doc) {
   TrackerOptions one = options;
   one.max_iterations = 1;
   one.min_iterations = 1;
+  // Starts up to 3 um (13 px) and 0.05 rad off: coarse to fine, +-40 px shrinking to +-10.
+  one.coarse_half_length_px = 40;
+  if (const char* c = std::getenv("SEMVIS_EVAL_COARSE")) one.coarse_half_length_px = std::atoi(c);
   // The starts are up to ~14 px off: the loss tests would reset them to the start pose.
   one.loss.min_samples = 1;
   one.loss.min_found_fraction = 0.0;
@@ -348,7 +361,8 @@ struct RunStats {
   std::vector<double> lateral_px, rot_deg;
 };
 
-RunStats TrackMoving(const std::string& path, double speed_m_s, std::uint64_t seed, int frames) {
+RunStats TrackMoving(const std::string& path, double speed_m_s, std::uint64_t seed, int frames,
+                     bool prediction) {
   ScenarioOverrides ov;
   ov.speed_m_per_s = speed_m_s;
   ov.seed = seed;
@@ -358,12 +372,13 @@ RunStats TrackMoving(const std::string& path, double speed_m_s, std::uint64_t se
   TrackerOptions options = ThesisSE3Options();
   options.search.half_length_px = 12;  // sec. 4.7.3: +-12 px
   options.sampling.border_px = 14;
+  options.motion_prediction = prediction;
   Tracker tracker(s.camera, s.models, Truth(s, t0), options);
   RunStats out;
   out.tracked = true;
   for (int f = 0; f < frames; ++f) {
     const ScanResult scan = s.sem->Scan(s.request);
-    const TrackResult r = tracker.Track(scan.image.view());
+    const TrackResult r = tracker.Track(scan.image.view(), scan.MidTime());
     const std::vector<SE3> truth = Truth(s, scan.MidTime());
     for (std::size_t b = 0; b < truth.size(); ++b) {
       const SE3& est = r.bodies[b].camera_from_model;
@@ -392,29 +407,33 @@ void MovingSection(const Config& cfg, Doc* doc) {
         "in-view model vertices from the ground truth at the frame's mid time (px; 1 px = "
         "1.14 um), and rotation error. A run is tracked to the end when its last frame is `ok` "
         "for both arms with an error within the search length (12 px), i.e. still on its edges. Mean/max over all frames and arms of all runs.\n\n"
-     << "| path | speed um/s | px per frame | tracked to the end | mean error px | max error px | "
+     << "Motion prediction: `TrackerOptions::motion_prediction` (constant velocity from the last "
+        "two good poses, scaled by the frames' mid-scan times).\n\n"
+     << "| path | speed um/s | px per frame | prediction | tracked to the end | mean error px | max error px | "
         "mean rot deg | max rot deg | lost frames | false lost |\n"
-     << "|---|---|---|---|---|---|---|---|---|---|\n";
+     << "|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const char* name : {"rectangle", "circle"}) {
     const std::string path = std::string("scenarios/gripper_") + name + ".json";
     for (double speed : {28.0, 36.0, 84.0, 135.0, 138.0}) {
-      int tracked = 0, lost = 0, false_lost = 0;
-      std::vector<double> err, rot;
-      for (int seed = 1; seed <= cfg.moving_seeds; ++seed) {
-        const RunStats r = TrackMoving(path, speed * kUm, seed, frames);
-        tracked += r.tracked;
-        lost += r.lost_frames;
-        false_lost += r.false_lost;
-        err.insert(err.end(), r.lateral_px.begin(), r.lateral_px.end());
-        rot.insert(rot.end(), r.rot_deg.begin(), r.rot_deg.end());
+      for (bool prediction : {false, true}) {
+        int tracked = 0, lost = 0, false_lost = 0;
+        std::vector<double> err, rot;
+        for (int seed = 1; seed <= cfg.moving_seeds; ++seed) {
+          const RunStats r = TrackMoving(path, speed * kUm, seed, frames, prediction);
+          tracked += r.tracked;
+          lost += r.lost_frames;
+          false_lost += r.false_lost;
+          err.insert(err.end(), r.lateral_px.begin(), r.lateral_px.end());
+          rot.insert(rot.end(), r.rot_deg.begin(), r.rot_deg.end());
+        }
+        md << "| " << name << " | " << speed << " | " << Fmt("%.1f", speed * 0.1511 / 1.143) << " | "
+           << (prediction ? "on" : "off") << " | " << tracked << "/" << cfg.moving_seeds << " | " << Fmt("%.3f", Mean(err)) << " | "
+           << Fmt("%.3f", *std::max_element(err.begin(), err.end())) << " | " << Fmt("%.3f", Mean(rot))
+           << " | " << Fmt("%.3f", *std::max_element(rot.begin(), rot.end())) << " | " << lost << " | "
+           << false_lost << " |\n";
+        if (false_lost > 0) doc->misses.push_back(std::string(name) + ": false lost while on target");
+        std::cerr << "moving " << name << " " << speed << (prediction ? " predicted" : "") << " done\n";
       }
-      md << "| " << name << " | " << speed << " | " << Fmt("%.1f", speed * 0.1511 / 1.143) << " | "
-         << tracked << "/" << cfg.moving_seeds << " | " << Fmt("%.3f", Mean(err)) << " | "
-         << Fmt("%.3f", *std::max_element(err.begin(), err.end())) << " | " << Fmt("%.3f", Mean(rot))
-         << " | " << Fmt("%.3f", *std::max_element(rot.begin(), rot.end())) << " | " << lost << " | "
-         << false_lost << " |\n";
-      if (false_lost > 0) doc->misses.push_back(std::string(name) + ": false lost while on target");
-      std::cerr << "moving " << name << " " << speed << " done\n";
     }
   }
   md << "\n";
@@ -523,6 +542,22 @@ void LossSection(const Config& cfg, Doc* doc) {
         "pose leaves fewer than `min_samples` edge samples in view.\n\n";
 }
 
+// SEMVIS_EVAL_DUMP="FIRST LAST": with --trace, every sample of the last iteration of those
+// frames (body, pixel, normal, distance, strength, edges on the line, weight) on stderr.
+void DumpSamples(const Tracker& tracker, int frame) {
+  const char* range = std::getenv("SEMVIS_EVAL_DUMP");
+  int first = 0, last = -1;
+  if (!range || std::sscanf(range, "%d %d", &first, &last) != 2 || frame < first || frame > last) return;
+  const std::vector<EdgeSample>& samples = tracker.last_samples();
+  const std::vector<EdgeObservation>& obs = tracker.last_observations();
+  for (std::size_t i = 0; i < samples.size(); ++i) {
+    std::fprintf(stderr, "S %d %d %.2f %.2f %.3f %.3f d %.3f s %.5f b %.5f n %d f %d w %.4f\n", frame,
+                 samples[i].body, samples[i].pixel.x(), samples[i].pixel.y(), samples[i].normal.x(),
+                 samples[i].normal.y(), obs[i].distance_px, obs[i].strength, obs[i].background, obs[i].edge_count,
+                 obs[i].found ? 1 : 0, tracker.last_weights()[i]);
+  }
+}
+
 // --trace SCENARIO FRAMES [PRIOR]: per-frame error against the truth, for diagnosis.
 int Trace(const std::string& path, int frames, double prior) {
   Session s = Open(path, {});
@@ -543,11 +578,104 @@ int Trace(const std::string& path, int frames, double prior) {
                   w.y(), w.z(), r.bodies[b].samples, r.bodies[b].used, r.bodies[b].iterations,
                   r.bodies[b].rms_px, r.bodies[b].reason.c_str());
     }
+    DumpSamples(tracker, f);
+    if (const char* prof = std::getenv("SEMVIS_EVAL_PROFILE")) {
+      int row = 0, u0 = 0, u1 = -1;
+      if (std::sscanf(prof, "%d %d %d", &row, &u0, &u1) == 3) {
+        ImageF32 sm, scratch;
+        std::vector<float> buf;
+        SmoothCounts(scan.image.view(), GaussianKernel(options.smoothing_sigma_px), 1.0f / 65535.0f, &buf, &scratch, &sm);
+        std::fprintf(stderr, "P %d", f);
+        for (int u = u0; u <= u1; ++u) std::fprintf(stderr, " %.3f", sm(u, row));
+        std::fprintf(stderr, "\n");
+      }
+    }
+  }
+  return 0;
+}
+
+// --bias SCENARIO: the apparent edge position in a noise-free frame. Per body, the edge
+// search at the true pose's samples (mean signed distance by normal direction), then the pose
+// the tracker settles on from the truth (10 images x 10 iterations) and its vertex error;
+// for the scenario's contrast and with edge brightening and blur switched off in turn.
+int Bias(const std::string& path) {
+  struct Variant {
+    const char* name;
+    double edge_gain, blur_px;
+    bool substrate;
+  };
+  for (const Variant& v : {Variant{"as given", -1, -1, true}, Variant{"no edge gain", 0, -1, true},
+                           Variant{"no edge gain, no blur", 0, 0, true},
+                           Variant{"no edge gain, no blur, no substrate", 0, 0, false}}) {
+    Session s = Open(path, {});
+    s.scenario.sem.noise.shot_noise = false;
+    if (v.edge_gain >= 0) s.scenario.sem.contrast.edge_gain = v.edge_gain;
+    if (v.blur_px >= 0) s.scenario.sem.contrast.blur_sigma_px = v.blur_px;
+    s.scenario.scene.substrate.enabled = v.substrate;
+    s.sem = std::make_unique<SimulatedSem>(s.scenario.scene, s.scenario.sem);
+    const ScanResult scan = s.sem->Scan(s.request);
+    const std::vector<SE3> truth = Truth(s, scan.MidTime());
+    TrackerOptions options = ThesisSE3Options();
+    ImageF32 smoothed, scratch;
+    std::vector<float> row;
+    SmoothCounts(scan.image.view(), GaussianKernel(options.smoothing_sigma_px), 1.0f / 65535.0f, &row,
+                 &scratch, &smoothed);
+    std::vector<double> spacing;
+    std::vector<EdgeSample> samples;
+    SampleVisibleEdges(s.camera, s.models, truth, options.sampling, &spacing, &samples);
+    Tracker tracker(s.camera, s.models, truth, options);
+    TrackResult r;
+    for (int i = 0; i < 10; ++i) r = tracker.Track(scan.image.view());
+    std::printf("%s: %s\n", path.c_str(), v.name);
+    for (std::size_t b = 0; b < truth.size(); ++b) {
+      double sum[4] = {0, 0, 0, 0};
+      int count[4] = {0, 0, 0, 0};
+      for (const EdgeSample& e : samples) {
+        if (e.body != static_cast<int>(b)) continue;
+        const EdgeObservation o = SearchAlongNormal(smoothed.view(), e.pixel, e.normal, options.search);
+        if (!o.found) continue;
+        const int k = std::abs(e.normal.x()) > std::abs(e.normal.y()) ? (e.normal.x() > 0 ? 0 : 1)
+                                                                       : (e.normal.y() > 0 ? 2 : 3);
+        // Signed along the image axis, not the normal: + means the edge lies at larger u (v).
+        sum[k] += o.distance_px * (k < 2 ? e.normal.x() : e.normal.y()) / std::abs(k < 2 ? e.normal.x() : e.normal.y());
+        ++count[k];
+      }
+      const SE3& e = r.bodies[b].camera_from_model;
+      const Eigen::Vector3d t = (e.translation() - truth[b].translation()) / kUm;
+      std::printf("  body %zu at the truth: edge offset along the axis px, n +u %.3f (%d) -u %.3f (%d) +v %.3f (%d) -v %.3f (%d);"
+                  " tracked: vertex error %.3f px, dt um %.3f %.3f %.3f, rot %.5f rad, rms %.3f\n",
+                  b, count[0] ? sum[0] / count[0] : 0.0, count[0], count[1] ? sum[1] / count[1] : 0.0, count[1],
+                  count[2] ? sum[2] / count[2] : 0.0, count[2], count[3] ? sum[3] / count[3] : 0.0, count[3],
+                  MaxVertexDisplacementPx(s, static_cast<int>(b), e, truth[b]), t.x(), t.y(), t.z(),
+                  (truth[b].so3().Inverse() * e.so3()).Log().norm(), r.bodies[b].rms_px);
+    }
+  }
+  return 0;
+}
+
+int FrameDiff(const std::string& path, int frames) {
+  Session s = Open(path, {});
+  s.scenario.sem.noise.shot_noise = false;
+  s.sem = std::make_unique<SimulatedSem>(s.scenario.scene, s.scenario.sem);
+  const ScanResult first = s.sem->Scan(s.request);
+  for (int f = 1; f < frames; ++f) {
+    const ScanResult scan = s.sem->Scan(s.request);
+    int diff = 0, du = -1, dv = -1, count = 0;
+    for (int v = 0; v < scan.image.height(); ++v) {
+      for (int u = 0; u < scan.image.width(); ++u) {
+        const int d = std::abs(int(scan.image(u, v)) - int(first.image(u, v)));
+        if (d > 0) ++count;
+        if (d > diff) diff = d, du = u, dv = v;
+      }
+    }
+    std::printf("frame %d t %.3f: %d pixels differ, max %d at %d,%d\n", f, scan.MidTime(), count, diff, du, dv);
   }
   return 0;
 }
 
 int Main(int argc, char** argv) {
+  if (argc >= 4 && std::string(argv[1]) == "--frame-diff") return FrameDiff(argv[2], std::stoi(argv[3]));
+  if (argc >= 3 && std::string(argv[1]) == "--bias") return Bias(argv[2]);
   if (argc >= 4 && std::string(argv[1]) == "--trace") {
     return Trace(argv[2], std::stoi(argv[3]), argc >= 5 ? std::stod(argv[4]) : 1e-2);
   }

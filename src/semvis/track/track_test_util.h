@@ -11,6 +11,15 @@
 
 namespace semvis::testing {
 
+// A 512x512 parallel (high-magnification) SEM camera with 0.2 um pixels.
+inline ParallelCamera TestParallel() {
+  ParallelCamera c;
+  c.k = 1.0 / 0.2e-6;
+  c.u0 = c.v0 = 255.5;
+  c.width = c.height = 512;
+  return c;
+}
+
 // Axis-aligned box [0,sx] x [0,sy] x [0,sz] (metres), 12 outward triangles.
 inline TriangleMesh MakeBox(double sx, double sy, double sz) {
   TriangleMesh m;

@@ -7,24 +7,21 @@
 
 #include "semvis/core/check.h"
 #include "semvis/track/pose_solver.h"
+#include "semvis/track/smoothing.h"
 
 namespace semvis {
 namespace {
 
 constexpr double kCountsToUnit = 1.0 / 65535.0;
+// Coarse to fine: a body has been acquired (the weak-direction prior applies again) once its
+// search is fine and an update moves no sample more than this.
+constexpr double kAcquiredMotionPx = 0.1;
 
 SE3 Embed(const SE2& q, double z) {
   const double c = std::cos(q.angle()), s = std::sin(q.angle());
   Eigen::Matrix3d r;
   r << c, -s, 0, s, c, 0, 0, 0, 1;
   return SE3(SO3::FromMatrix(r), Eigen::Vector3d(q.translation().x(), q.translation().y(), z));
-}
-
-double Median(std::vector<double>* values) {
-  if (values->empty()) return 0.0;
-  auto mid = values->begin() + values->size() / 2;
-  std::nth_element(values->begin(), mid, values->end());
-  return *mid;
 }
 
 // Minimises sum w (J a - d)^2 + (c + a)^T P (c + a) over the update a, where c is the current
@@ -83,7 +80,7 @@ const char* TrackStatusName(TrackStatus status) {
 }
 
 bool LossOptions::Check() const {
-  return min_samples >= 1 && found_strength_ratio > 0 && found_strength_ratio < 1 &&
+  return min_samples >= 1 && std::isfinite(found_contrast) && found_contrast > 0 &&
          min_found_fraction >= 0 && min_found_fraction < 1 && collapse_ratio > 0 &&
          collapse_ratio < 1 && max_rms_px > 0 && rms_jump_ratio > 1 && max_motion_px > 0;
 }
@@ -92,7 +89,10 @@ bool TrackerOptions::Check() const {
   return max_iterations >= 1 && min_iterations >= 1 && min_iterations <= max_iterations &&
          convergence_px > 0 && std::isfinite(weak_direction_prior) && weak_direction_prior >= 0 &&
          weak_direction_prior < 1 && std::isfinite(smoothing_sigma_px) && smoothing_sigma_px >= 0 &&
-         smoothing_sigma_px <= 10 && search.Check() && weights.Check() && sampling.Check() &&
+         smoothing_sigma_px <= 10 &&
+         (coarse_half_length_px == 0 || (coarse_half_length_px >= search.half_length_px &&
+                                         coarse_half_length_px <= EdgeSearchOptions::kMaxHalfLength)) &&
+         search.Check() && weights.Check() && sampling.Check() &&
          edge_classes.Check() && loss.Check();
 }
 
@@ -118,10 +118,13 @@ Tracker::Tracker(const Camera& camera, std::vector<EdgeModel> models,
     SEMVIS_CHECK(h.matrix().allFinite(), "initial pose of body " << b << " is not finite");
     BodyState& s = state_[b];
     s.last_good = h;
+    s.search_half_length = InitialHalfLength();
+    s.acquiring = options_.coarse_half_length_px > 0;
     if (options_.se2) {
       s.planar = SE2(std::atan2(h.rotation()(1, 0), h.rotation()(0, 0)), h.translation().head<2>());
       s.plane_z = h.translation().z();
       s.tilt = Embed(s.planar, s.plane_z).Inverse() * h;
+      s.planar_good = s.planar;
     }
   }
   // Fix the per-body spacing for the target count, then insist that every body is in view.
@@ -137,21 +140,25 @@ Tracker::Tracker(const Camera& camera, std::vector<EdgeModel> models,
                                        << ": the model does not project into the image at its "
                                           "initial pose (no visible edge samples)");
   }
-  const double sigma = options_.smoothing_sigma_px;
-  const int radius = static_cast<int>(std::ceil(3.0 * sigma));
-  kernel_.assign(2 * radius + 1, 0.0f);
-  double sum = 0.0;
-  for (int i = -radius; i <= radius; ++i) {
-    const double w = sigma > 0 ? std::exp(-0.5 * i * i / (sigma * sigma)) : 1.0;
-    kernel_[i + radius] = static_cast<float>(w);
-    sum += w;
-  }
-  for (float& k : kernel_) k = static_cast<float>(k / sum);
+  kernel_ = GaussianKernel(options_.smoothing_sigma_px);
+}
+
+int Tracker::InitialHalfLength() const {
+  return options_.coarse_half_length_px > 0 ? options_.coarse_half_length_px
+                                            : options_.search.half_length_px;
 }
 
 void Tracker::ResetPose(int body, const SE3& camera_from_model) {
   SEMVIS_CHECK(body >= 0 && body < static_cast<int>(models_.size()), "no body " << body);
   SEMVIS_CHECK(camera_from_model.matrix().allFinite(), "pose is not finite");
+  Restore(body, camera_from_model);
+  BodyState& s = state_[body];
+  s.search_half_length = InitialHalfLength();  // a new start: coarse to fine again
+  s.acquiring = options_.coarse_half_length_px > 0;
+  s.last_image_good = s.consecutive_good = false;
+}
+
+void Tracker::Restore(int body, const SE3& camera_from_model) {
   poses_[body] = camera_from_model;
   BodyState& s = state_[body];
   s.last_good = camera_from_model;
@@ -159,37 +166,33 @@ void Tracker::ResetPose(int body, const SE3& camera_from_model) {
     const SE3 plane = camera_from_model * s.tilt.Inverse();
     s.planar = SE2(std::atan2(plane.rotation()(1, 0), plane.rotation()(0, 0)),
                    plane.translation().head<2>());
+    s.planar_good = s.planar;
+  }
+}
+
+void Tracker::Predict(double time_s) {
+  double ratio = 1.0;
+  if (time_s != kNoTime && last_time_s_ != kNoTime && time_before_s_ != kNoTime &&
+      last_time_s_ > time_before_s_) {
+    ratio = std::clamp((time_s - last_time_s_) / (last_time_s_ - time_before_s_), 0.0, 4.0);
+  }
+  for (std::size_t b = 0; b < state_.size(); ++b) {
+    BodyState& s = state_[b];
+    if (!s.consecutive_good || !s.last_image_good) continue;
+    if (options_.se2) {
+      const Eigen::Vector3d step = (s.planar_before.Inverse() * s.planar_good).Log();
+      s.planar = s.planar_good * SE2::Exp(ratio * step);
+      poses_[b] = PoseFromPlanar(static_cast<int>(b));
+    } else {
+      const SE3::Tangent step = (s.good_before.Inverse() * s.last_good).Log();
+      poses_[b] = s.last_good * SE3::Exp(ratio * step);
+    }
   }
 }
 
 void Tracker::Smooth(const ImageView<std::uint16_t>& image) {
-  const int w = image.width(), h = image.height();
-  smoothed_.Resize(w, h);
-  scratch_image_.Resize(w, h);
-  const int radius = static_cast<int>(kernel_.size() / 2);
-  const float* k = kernel_.data() + radius;
-  // Separable Gaussian with clamped borders; horizontal pass into scratch, vertical into output.
-  for (int v = 0; v < h; ++v) {
-    const std::uint16_t* in = image.row(v);
-    float* out = scratch_image_.row(v);
-    for (int u = 0; u < w; ++u) {
-      float acc = 0.0f;
-      for (int i = -radius; i <= radius; ++i) {
-        const int uu = std::clamp(u + i, 0, w - 1);
-        acc += k[i] * static_cast<float>(in[uu]);
-      }
-      out[u] = acc * static_cast<float>(kCountsToUnit);
-    }
-  }
-  for (int v = 0; v < h; ++v) {
-    float* out = smoothed_.row(v);
-    std::fill(out, out + w, 0.0f);
-    for (int i = -radius; i <= radius; ++i) {
-      const float* in = scratch_image_.row(std::clamp(v + i, 0, h - 1));
-      const float ki = k[i];
-      for (int u = 0; u < w; ++u) out[u] += ki * in[u];
-    }
-  }
+  SmoothCounts(image, kernel_, static_cast<float>(kCountsToUnit), &row_scratch_, &scratch_image_,
+               &smoothed_);
 }
 
 SE3 Tracker::PoseFromPlanar(int body) const {
@@ -209,9 +212,16 @@ double Tracker::Iterate(BodyTrackResult* results, bool last) {
   weights_.assign(n, 0.0);
   rows_.resize(n);
   const ImageView<float> image = smoothed_.view();
+  EdgeSearchOptions search = options_.search;
   for (std::size_t i = 0; i < n; ++i) {
     const EdgeSample& s = samples_[i];
-    observations_[i] = SearchAlongNormal(image, s.pixel, s.normal, options_.search);
+    search.half_length_px = state_[s.body].search_half_length;
+    // A coarse line holds several edges: take the nearest strong one (the smaller motion is
+    // the likelier), not the strongest, which may belong to another part of the body.
+    search.selection = search.half_length_px > options_.search.half_length_px
+                           ? EdgeSelection::kNearestAboveThreshold
+                           : options_.search.selection;
+    observations_[i] = SearchAlongNormal(image, s.pixel, s.normal, search);
     Eigen::Matrix<double, 1, 6> row = Eigen::Matrix<double, 1, 6>::Zero();
     if (options_.se2) {
       const BodyState& st = state_[s.body];
@@ -245,6 +255,8 @@ double Tracker::Iterate(BodyTrackResult* results, bool last) {
       continue;
     }
     const int dof = options_.se2 ? 3 : 6;
+    // No prior toward the start pose while acquiring from a far start (coarse to fine).
+    const double tau = state_[b].acquiring ? 0.0 : options_.weak_direction_prior;
     NormalEquations<6> ne6;
     NormalEquations<3> ne3;
     for (std::size_t i = begin; i < end; ++i) {
@@ -265,7 +277,7 @@ double Tracker::Iterate(BodyTrackResult* results, bool last) {
       const Eigen::Vector3d offset = (anchor_planar_[b].Inverse() * state_[b].planar).Log();
       const double radius = std::max(models_[b].radius_m, 1e-12);
       const Eigen::Matrix3d metric = Eigen::Vector3d(1, 1, radius * radius).asDiagonal();
-      solved = SolveWithPrior<3>(ne3, metric, offset, options_.weak_direction_prior, &a3, &summary);
+      solved = SolveWithPrior<3>(ne3, metric, offset, tau, &a3, &summary);
       if (solved) alpha.head<3>() = a3;
       if (last) inv = PseudoInverse<3>(ne3.jtwj);
       m = ne3.rows;
@@ -284,14 +296,14 @@ double Tracker::Iterate(BodyTrackResult* results, bool last) {
       const Eigen::Matrix<double, 5, 1> offset =
           null.transpose() * (anchor_[b].Inverse() * poses_[b]).Log();
       const Eigen::Matrix<double, 5, 5> metric = null.transpose() * BodyMetric(models_[b].radius_m) * null;
-      solved = SolveWithPrior<5>(ne5, metric, offset, options_.weak_direction_prior, &beta, &summary);
+      solved = SolveWithPrior<5>(ne5, metric, offset, tau, &beta, &summary);
       if (solved) alpha = null * beta;
       if (last) inv = null * PseudoInverse<5>(ne5.jtwj) * null.transpose();
       m = ne6.rows;
     } else {
       const SE3::Tangent offset = (anchor_[b].Inverse() * poses_[b]).Log();
       solved = SolveWithPrior<6>(ne6, BodyMetric(models_[b].radius_m), offset,
-                                 options_.weak_direction_prior, &alpha, &summary);
+                                 tau, &alpha, &summary);
       if (last) inv = PseudoInverse<6>(ne6.jtwj);
       m = ne6.rows;
     }
@@ -302,8 +314,21 @@ double Tracker::Iterate(BodyTrackResult* results, bool last) {
       } else {
         poses_[b] = poses_[b] * SE3::Exp(alpha);  // eq. 4.12
       }
+      double body_motion_px = 0.0;
       for (std::size_t i = begin; i < end; ++i) {
-        max_motion_px = std::max(max_motion_px, std::abs(rows_[i].dot(alpha)));
+        body_motion_px = std::max(body_motion_px, std::abs(rows_[i].dot(alpha)));
+      }
+      max_motion_px = std::max(max_motion_px, body_motion_px);
+      // Coarse to fine: shrink the search to three times the motion just made, never below
+      // the fine length and never growing back.
+      int& half_length = state_[b].search_half_length;
+      const double wanted = std::ceil(3.0 * body_motion_px);
+      if (wanted < half_length) {
+        half_length = std::max(options_.search.half_length_px, static_cast<int>(wanted));
+      }
+      if (state_[b].acquiring && half_length == options_.search.half_length_px &&
+          body_motion_px < kAcquiredMotionPx) {
+        state_[b].acquiring = false;
       }
     }
     r.rms_px = std::sqrt(summary.weighted_residual_variance);
@@ -320,29 +345,21 @@ double Tracker::Iterate(BodyTrackResult* results, bool last) {
 }
 
 void Tracker::Finish(std::vector<BodyTrackResult>* results) {
-  std::vector<double>& strengths = strength_scratch_;
   std::size_t begin = 0;
   for (int b = 0; b < static_cast<int>(models_.size()); ++b) {
     std::size_t end = begin;
     while (end < samples_.size() && samples_[end].body == b) ++end;
     BodyTrackResult& r = (*results)[b];
     BodyState& s = state_[b];
-    strengths.clear();
-    for (std::size_t i = begin; i < end; ++i) {
-      if (weights_[i] > 0) strengths.push_back(observations_[i].strength);
-    }
-    const double frame_strength = Median(&strengths);
-    const double reference = s.good_frames > 0 ? s.reference_strength : frame_strength;
     int found = 0;
     for (std::size_t i = begin; i < end; ++i) {
-      if (observations_[i].found &&
-          observations_[i].strength >= options_.loss.found_strength_ratio * reference) {
-        ++found;
-      }
+      const EdgeObservation& o = observations_[i];
+      if (o.found && o.strength >= options_.loss.found_contrast * o.background) ++found;
     }
     r.found_fraction = r.samples > 0 ? static_cast<double>(found) / r.samples : 0.0;
+    // Against the pose the image started from (the last good pose, or its prediction).
     const double motion_px =
-        (ProjectCentre(b, poses_[b]) - ProjectCentre(b, s.last_good)).norm();
+        (ProjectCentre(b, poses_[b]) - ProjectCentre(b, anchor_[b])).norm();
 
     const LossOptions& loss = options_.loss;
     const bool history = s.good_frames >= 3;
@@ -362,12 +379,17 @@ void Tracker::Finish(std::vector<BodyTrackResult>* results) {
     if (reason[0] != '\0') {
       r.status = TrackStatus::kLost;
       r.reason = reason;
-      ResetPose(b, s.last_good);
+      Restore(b, s.last_good);
+      s.last_image_good = s.consecutive_good = false;
     } else {
       r.status = TrackStatus::kOk;
+      s.consecutive_good = s.last_image_good;
+      s.good_before = s.last_good;
+      s.planar_before = s.planar_good;
       s.last_good = poses_[b];
+      s.planar_good = s.planar;
+      s.last_image_good = true;
       const double a = s.good_frames == 0 ? 1.0 : 0.3;  // exponential memory of good frames
-      s.reference_strength = (1 - a) * s.reference_strength + a * frame_strength;
       s.recent_found_fraction = (1 - a) * s.recent_found_fraction + a * r.found_fraction;
       s.recent_rms_px = (1 - a) * s.recent_rms_px + a * r.rms_px;
       ++s.good_frames;
@@ -377,12 +399,16 @@ void Tracker::Finish(std::vector<BodyTrackResult>* results) {
   }
 }
 
-TrackResult Tracker::Track(const ImageView<std::uint16_t>& image) {
+TrackResult Tracker::Track(const ImageView<std::uint16_t>& image, double time_s) {
   SEMVIS_CHECK(!image.empty(), "empty image");
   SEMVIS_CHECK(image.width() == Width(camera_) && image.height() == Height(camera_),
                "image is " << image.width() << "x" << image.height() << " but the camera is "
                            << Width(camera_) << "x" << Height(camera_));
+  SEMVIS_CHECK(time_s == kNoTime || std::isfinite(time_s), "image time is not finite");
   Smooth(image);
+  if (options_.motion_prediction) Predict(time_s);
+  time_before_s_ = last_time_s_;
+  last_time_s_ = time_s;
   anchor_ = poses_;
   anchor_planar_.resize(state_.size());
   for (std::size_t b = 0; b < state_.size(); ++b) anchor_planar_[b] = state_[b].planar;

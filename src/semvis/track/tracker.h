@@ -35,10 +35,12 @@ const char* TrackStatusName(TrackStatus status);
 
 struct LossOptions {
   int min_samples = 12;              // fewer visible samples: lost (left the field)
-  // A sample "finds" its edge when the strength reaches this fraction of the body's reference
-  // strength (the median of its recent good frames). Below `min_found_fraction` of found
-  // samples, or below `collapse_ratio` of the recent fraction: lost.
-  double found_strength_ratio = 0.5;
+  // A sample "finds" its edge when the peak stands out from its own search line: strength at
+  // least `found_contrast` times the line's background (EdgeObservation::background). This
+  // judges each image on its own, so an edge whose contrast changes (charging, a thin bright
+  // facet that comes and goes) stays found while an occluded or vanished one does not. Below
+  // `min_found_fraction` of found samples, or below `collapse_ratio` of the recent fraction: lost.
+  double found_contrast = 6.0;
   double min_found_fraction = 0.3;
   double collapse_ratio = 0.5;
   double max_rms_px = 4.0;           // residual RMS above this: lost
@@ -65,6 +67,22 @@ struct TrackerOptions {
   // mu = weak_direction_prior * e_max: about mu where e_k << mu, vanishing (no bias) where the
   // data constrain the pose well. 0: plain Gauss-Newton.
   double weak_direction_prior = 1e-2;
+  // Coarse to fine: the first image after construction or ResetPose is searched over
+  // +-coarse_half_length_px; after every iteration a body's search shrinks to
+  // max(search.half_length_px, 3 x the largest sample motion of its last update), never
+  // growing again, so once the pose has settled the search is the normal fine one. Starts
+  // further off than the fine search (Figs. 4.9, 4.10) thus find their edges, and the robust
+  // weights keep the wrong ones a wide line picks up out. On a coarse line the nearest edge
+  // of at least search.multiple_edge_ratio times the strongest is taken. 0 (default): always
+  // the fine search; a wide first search can pick a stronger neighbouring edge over a weak
+  // correct one (a crease between two faces), so it is meant for starts known to be far off.
+  // Until the search is fine and an update moves the body by < 0.1 px, the weak-direction
+  // prior is off: it would pull a far start back toward where it began.
+  int coarse_half_length_px = 0;
+  // Constant-velocity prediction between images: the pose is extrapolated in the Lie algebra
+  // from the last two good poses, H_k = H_{k-1} Exp(r Log(H_{k-2}^-1 H_{k-1})), r the ratio of
+  // the image intervals (1 when Track gets no times).
+  bool motion_prediction = false;
   int max_iterations = 10;           // per image
   int min_iterations = 1;
   double convergence_px = 0.02;      // stop when the update moves no sample further than this
@@ -104,11 +122,15 @@ class Tracker {
 
   // Tracks one image (16-bit counts, the camera's size). Throws InvalidArgument for an empty
   // image or one whose size differs from the camera's.
-  TrackResult Track(const ImageView<std::uint16_t>& image);
+  // `time_s` (optional): the image's scan time, e.g. its mid-frame line time, for the motion
+  // prediction; without it images are taken as evenly spaced.
+  TrackResult Track(const ImageView<std::uint16_t>& image, double time_s = kNoTime);
+  static constexpr double kNoTime = -1e300;
 
   const std::vector<SE3>& poses() const { return poses_; }
   const std::vector<EdgeSample>& last_samples() const { return samples_; }
   const std::vector<double>& last_weights() const { return weights_; }
+  const std::vector<EdgeObservation>& last_observations() const { return observations_; }
   const std::vector<EdgeModel>& models() const { return models_; }
   const Camera& camera() const { return camera_; }
   // Re-initialises a body (e.g. after a loss, from another localiser).
@@ -120,13 +142,22 @@ class Tracker {
     SE2 planar;               // SE(2) mode
     SE3 tilt;                 // SE(2) mode: fixed plane_from_model
     double plane_z = 0.0;     // SE(2) mode: depth of the plane origin
-    double reference_strength = 0.0;
     double recent_found_fraction = 0.0;
+    int search_half_length = 0;  // coarse to fine, px
+    bool acquiring = false;      // coarse to fine from a far start: no weak-direction prior
+    // Motion prediction: the good poses (and planar poses, SE(2)) of the last two images.
+    SE3 good_before;
+    SE2 planar_good, planar_before;
+    bool consecutive_good = false;  // good_before and last_good are of consecutive images
+    bool last_image_good = false;
     double recent_rms_px = 0.0;
     int good_frames = 0;
   };
 
   void Smooth(const ImageView<std::uint16_t>& image);
+  void Predict(double time_s);
+  int InitialHalfLength() const;
+  void Restore(int body, const SE3& camera_from_model);
   double Iterate(BodyTrackResult* results, bool last);
   void Finish(std::vector<BodyTrackResult>* results);
   SE3 PoseFromPlanar(int body) const;
@@ -139,14 +170,15 @@ class Tracker {
   std::vector<SE3> anchor_;          // pose at the start of the image (prior centre)
   std::vector<SE2> anchor_planar_;   // SE(2) mode
   std::vector<BodyState> state_;
+  double last_time_s_ = kNoTime, time_before_s_ = kNoTime;
 
   ImageF32 smoothed_, scratch_image_;
   std::vector<float> kernel_;
+  std::vector<float> row_scratch_;    // Smooth: one padded row
   std::vector<EdgeSample> samples_;
   std::vector<EdgeObservation> observations_;
   std::vector<double> weights_;
   std::vector<double> weight_scratch_;
-  std::vector<double> strength_scratch_;  // Finish's median
   std::vector<double> spacing_;
   std::vector<Eigen::Matrix<double, 1, 6>> rows_;
 };

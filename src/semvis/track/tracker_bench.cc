@@ -27,6 +27,7 @@
 #include "semvis/core/file.h"
 #include "semvis/microscope/scenario.h"
 #include "semvis/microscope/simulated_sem.h"
+#include "semvis/track/smoothing.h"
 #include "semvis/track/tracker.h"
 
 namespace semvis {
@@ -142,6 +143,23 @@ void BM_SE2(benchmark::State& s) { Run(s, "cantilever_static_se2.json", true); }
 void BM_SE3Iteration(benchmark::State& s) { RunMarginal(s, "gripper_static_500x.json", false); }
 void BM_SE2Iteration(benchmark::State& s) { RunMarginal(s, "cantilever_static_se2.json", true); }
 
+// The per-image pre-smoothing (sigma 1 px) of a 512x512 frame: the fast separable pass the
+// tracker uses, and the textbook clamp-every-tap loop it replaced (same output).
+void BM_Smooth(benchmark::State& state) {
+  const Fixture& f = LoadFixture("gripper_static_500x.json");
+  const std::vector<float> kernel = GaussianKernel(1.0);
+  ImageF32 out, scratch;
+  std::vector<float> row;
+  for (auto _ : state) {
+    if (state.range(0) == 0) {
+      SmoothCounts(f.image.view(), kernel, 1.0f / 65535.0f, &row, &scratch, &out);
+    } else {
+      SmoothCountsReference(f.image.view(), kernel, 1.0f / 65535.0f, &out);
+    }
+    benchmark::DoNotOptimize(out.data());
+  }
+}
+
 void Args(benchmark::internal::Benchmark* b) {
   for (int samples : {170, 500, 1000}) {
     for (int iterations : {1, 10}) b->Args({samples, iterations});
@@ -151,6 +169,7 @@ void Args(benchmark::internal::Benchmark* b) {
 BENCHMARK(BM_SE3)->Apply(Args);
 BENCHMARK(BM_SE2)->Apply(Args);
 BENCHMARK(BM_SE3Iteration)->ArgName("samples")->Arg(170)->Arg(500)->Arg(1000)->UseManualTime()->MinTime(0.05)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Smooth)->ArgName("reference")->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_SE2Iteration)->ArgName("samples")->Arg(170)->Arg(500)->Arg(1000)->UseManualTime()->MinTime(0.05)->Unit(benchmark::kMicrosecond);
 
 }  // namespace

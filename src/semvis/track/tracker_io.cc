@@ -78,6 +78,8 @@ TrackerOptions TrackerOptionsFromJson(std::string_view text, std::string_view so
   r.Bool("se2", &o.se2);
   r.Bool("optical_axis_constraint", &o.optical_axis_constraint);
   r.Number("weak_direction_prior", &o.weak_direction_prior);
+  r.Integer("coarse_half_length_px", &o.coarse_half_length_px);
+  r.Bool("motion_prediction", &o.motion_prediction);
   r.Integer("max_iterations", &o.max_iterations);
   r.Integer("min_iterations", &o.min_iterations);
   r.Number("convergence_px", &o.convergence_px);
@@ -104,6 +106,7 @@ TrackerOptions TrackerOptionsFromJson(std::string_view text, std::string_view so
     w.Number("quality_low", &o.weights.quality_low);
     w.Number("quality_high", &o.weights.quality_high);
     w.Number("reject_fraction", &o.weights.reject_fraction);
+    w.Number("min_sigma_px", &o.weights.min_sigma_px);
     w.CheckNoUnknownKeys();
   }
   if (const json* v = r.Object("sampling")) {
@@ -111,6 +114,7 @@ TrackerOptions TrackerOptionsFromJson(std::string_view text, std::string_view so
     s.Number("spacing_px", &o.sampling.spacing_px);
     s.Integer("target_samples_per_body", &o.sampling.target_samples_per_body);
     s.Number("border_px", &o.sampling.border_px);
+    s.Number("min_spacing_px", &o.sampling.min_spacing_px);
     s.CheckNoUnknownKeys();
   }
   if (const json* v = r.Object("edges")) {
@@ -126,7 +130,7 @@ TrackerOptions TrackerOptionsFromJson(std::string_view text, std::string_view so
   if (const json* v = r.Object("loss")) {
     Reader l(*v, r.Child("loss"), source);
     l.Integer("min_samples", &o.loss.min_samples);
-    l.Number("found_strength_ratio", &o.loss.found_strength_ratio);
+    l.Number("found_contrast", &o.loss.found_contrast);
     l.Number("min_found_fraction", &o.loss.min_found_fraction);
     l.Number("collapse_ratio", &o.loss.collapse_ratio);
     l.Number("max_rms_px", &o.loss.max_rms_px);
@@ -137,7 +141,8 @@ TrackerOptions TrackerOptionsFromJson(std::string_view text, std::string_view so
   r.CheckNoUnknownKeys();
   SEMVIS_CHECK(o.Check(), source << ": the options are out of range (e.g. search.half_length_px must be 1.."
                                  << EdgeSearchOptions::kMaxHalfLength
-                                 << ", weights.quality_high > quality_low, reject_fraction < 0.5)");
+                                 << ", coarse_half_length_px 0 or half_length_px..64, weights.quality_high > quality_low, "
+                                    "reject_fraction < 0.5)");
   return o;
 }
 

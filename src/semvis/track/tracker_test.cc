@@ -13,6 +13,7 @@ namespace {
 
 using semvis::testing::MakeBox;
 using semvis::testing::RenderSupersampled;
+using semvis::testing::TestParallel;
 
 constexpr double kUm = 1e-6;
 
@@ -20,14 +21,6 @@ constexpr double kUm = 1e-6;
 PerspectiveCamera TestPerspective() {
   PerspectiveCamera c;
   c.fu = c.fv = 0.03 / 0.45e-6;
-  c.u0 = c.v0 = 255.5;
-  c.width = c.height = 512;
-  return c;
-}
-
-ParallelCamera TestParallel() {
-  ParallelCamera c;
-  c.k = 1.0 / 0.2e-6;  // 0.2 um pixels
   c.u0 = c.v0 = 255.5;
   c.width = c.height = 512;
   return c;
