@@ -32,6 +32,23 @@ double ValueNoise(double x, double y, std::uint64_t seed) {
   return (a + (b - a) * sx) * (1 - sy) + (c + (d - c) * sx) * sy;
 }
 
+// Smooth 3D value noise: the eight lattice values around p blended with the quintic fade.
+double ValueNoise3(const Eigen::Vector3d& p, std::uint64_t seed) {
+  const Eigen::Vector3d f = p.array().floor();
+  const Eigen::Vector3d t = p - f;
+  const Eigen::Vector3d s = t.array().cube() * (t.array() * (t.array() * 6 - 15) + 10);
+  const auto i = static_cast<std::int64_t>(f.x()), j = static_cast<std::int64_t>(f.y());
+  const auto k = static_cast<std::int64_t>(f.z());
+  double plane[2];
+  for (int dz = 0; dz < 2; ++dz) {
+    const std::uint64_t layer = SplitMix64(seed + static_cast<std::uint64_t>(k + dz) * 0x165667B19E3779F9ull);
+    const double a = LatticeValue(i, j, layer), b = LatticeValue(i + 1, j, layer);
+    const double c = LatticeValue(i, j + 1, layer), d = LatticeValue(i + 1, j + 1, layer);
+    plane[dz] = (a + (b - a) * s.x()) * (1 - s.y()) + (c + (d - c) * s.x()) * s.y();
+  }
+  return plane[0] + (plane[1] - plane[0]) * s.z();
+}
+
 // Unit-RMS sum of four sinusoids with seeded periods in [T, 4T] and phases.
 double SlowProcess(double t, double time_scale, std::uint64_t seed) {
   double sum = 0;
@@ -57,6 +74,17 @@ double Substrate::Texture(double x_m, double y_m) const {
   const double x = x_m / grain_size_m, y = y_m / grain_size_m;
   return 1.0 + texture_amplitude *
                    (0.6 * ValueNoise(x, y, seed) + 0.4 * ValueNoise(x / 3.0, y / 3.0, SplitMix64(seed + 1)));
+}
+
+bool BodyTexture::Check() const {
+  return Finite(amplitude) && amplitude >= 0 && amplitude < 1 && Finite(grain_size_m) &&
+         grain_size_m > 0;
+}
+
+double BodyTexture::Factor(const Eigen::Vector3d& p_model) const {
+  if (amplitude == 0) return 1.0;
+  const Eigen::Vector3d x = p_model / grain_size_m;
+  return 1.0 + amplitude * (0.6 * ValueNoise3(x, seed) + 0.4 * ValueNoise3(2.0 * x, SplitMix64(seed + 1)));
 }
 
 bool DriftModel::Check() const {
@@ -106,6 +134,8 @@ void Scene::Check() const {
     SEMVIS_CHECK(b.mesh && !b.mesh->empty(), "body " << i << " (" << b.name << ") has no mesh");
     SEMVIS_CHECK(Finite(b.yield) && b.yield >= 0,
                  "body " << i << " (" << b.name << "): yield must be >= 0");
+    SEMVIS_CHECK(b.texture.Check(), "body " << i << " (" << b.name
+                                            << "): texture amplitude in [0, 1), grain size > 0 expected");
     for (const Eigen::Vector3i& t : b.mesh->triangles) {
       SEMVIS_CHECK(t.minCoeff() >= 0 && t.maxCoeff() < static_cast<int>(b.mesh->vertices.size()),
                    "body " << i << " (" << b.name << "): triangle index outside the mesh");

@@ -26,10 +26,25 @@
 
 namespace semvis {
 
+// Surface texture fixed to a body: the yield of a surface point p (model frame, metres) is
+// multiplied by Factor(p) = 1 + amplitude * (0.6 n(p / g) + 0.4 n(2 p / g)), n smooth 3D value
+// noise in [-1, 1] on a lattice of grain size g. It stands for relief and material contrast
+// finer than the mesh (the granules and perforations of a pollen exine): it moves with the
+// body, so image features stay on the surface as it turns, unlike shading, which follows the
+// beam. Off by default (the gripper, cantilever and probe models are smooth machined parts).
+struct BodyTexture {
+  double amplitude = 0.0;  // in [0, 1); 0: untextured
+  double grain_size_m = 0.3e-6;
+  std::uint64_t seed = 5;
+  bool Check() const;
+  double Factor(const Eigen::Vector3d& p_model) const;
+};
+
 struct SceneBody {
   std::string name;
   std::shared_ptr<const TriangleMesh> mesh;
   double yield = 0.5;      // SE yield delta0 of a face at normal incidence (contrast.h)
+  BodyTexture texture;
   Trajectory trajectory;   // world_from_model(t)
 };
 

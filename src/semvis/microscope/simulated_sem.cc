@@ -249,11 +249,13 @@ ScanResult SimulatedSem::Scan(const ScanRequest& request) {
     const SE3 camera_from_world = scene_.CameraFromWorld(t_band);
     const SE3 world_from_camera = camera_from_world.Inverse();
     std::vector<Eigen::Matrix3f> rotations(num_bodies);
+    std::vector<SE3> model_from_camera(num_bodies);
     for (int b = 0; b < num_bodies; ++b) {
       render_bodies[b].mesh = scene_.bodies[b].mesh.get();
       render_bodies[b].camera_from_model = camera_from_world * scene_.bodies[b].trajectory.Pose(t_band);
       render_bodies[b].id = b;
       rotations[b] = render_bodies[b].camera_from_model.rotation().cast<float>();
+      model_from_camera[b] = render_bodies[b].camera_from_model.Inverse();
     }
     RasterOptions raster;
     raster.row_begin = r0;
@@ -335,8 +337,14 @@ ScanResult SimulatedSem::Scan(const ScanRequest& request) {
         if (id >= 0) {
           const Eigen::Vector3f& n = ws.normal(u, v);
           const Ray ray = pixel_ray(u, v);
-          double y = TiltYield(scene_.bodies[id].yield, n.cast<double>().dot(ray.direction.normalized()),
-                               min_cos, contrast.tilt_exponent);
+          const SceneBody& body = scene_.bodies[id];
+          double delta0 = body.yield;
+          if (body.texture.amplitude > 0) {
+            const double s = (ws.buffers.depth(u, v) - ray.origin.z()) / ray.direction.z();
+            delta0 *= body.texture.Factor(model_from_camera[id] * (ray.origin + s * ray.direction));
+          }
+          double y = TiltYield(delta0, n.cast<double>().dot(ray.direction.normalized()), min_cos,
+                               contrast.tilt_exponent);
           if (contrast.detector_shading > 0) y *= DetectorShading(n.cast<double>(), contrast);
           if (any_seed) y *= EdgeFactor(ws.distance(u, v), contrast);
           yield = static_cast<float>(y);

@@ -1,6 +1,7 @@
 #include "semvis/sfm/reconstruction.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <limits>
 #include <sstream>
@@ -21,11 +22,28 @@ bool ReconstructionOptions::Check() const {
   for (std::size_t k = 0; k < outlier_thresholds_px.size(); ++k) {
     if (!(outlier_thresholds_px[k] > 0)) return false;
   }
-  return min_point_frames >= 2 && min_frame_points >= 4 && metric_refinement_iterations >= 0 &&
-         pixel_size_m >= 0 && std::isfinite(pixel_size_m);
+  const bool finite = std::isfinite(pixel_size_m) && std::isfinite(focal_length_px) &&
+                      std::isfinite(magnification) && std::isfinite(working_distance_m);
+  return finite && min_point_frames >= 2 && min_frame_points >= 4 &&
+         metric_refinement_iterations >= 0 && pixel_size_m >= 0 && focal_length_px >= 0 &&
+         magnification >= 0 && working_distance_m >= 0;
 }
 
 namespace {
+
+// Wall-clock seconds since the last call (or construction), for the per-stage times.
+class StageClock {
+ public:
+  double Lap() {
+    const auto now = std::chrono::steady_clock::now();
+    const double s = std::chrono::duration<double>(now - last_).count();
+    last_ = now;
+    return s;
+  }
+
+ private:
+  std::chrono::steady_clock::time_point last_ = std::chrono::steady_clock::now();
+};
 
 // Per observation (frame f, column p): |m - a b^T| over the frame's two rows.
 Eigen::MatrixXd ObservationErrors(const MeasurementMatrix& data, const Eigen::MatrixXd& a,
@@ -192,6 +210,7 @@ Reconstruction ReconstructFromMeasurements(const MeasurementMatrix& data,
   FactorizationOptions factor_options = options.factorization;
   factor_options.rank = 4;
   factor_options.affine = true;
+  StageClock clock;
   LogInfo("factorization: " + std::to_string(frames) + " frames, " +
           std::to_string(current.Cols()) + " tracks, " +
           std::to_string(static_cast<int>(100 * current.MissingFraction() + 0.5)) + "% missing");
@@ -201,6 +220,7 @@ Reconstruction ReconstructFromMeasurements(const MeasurementMatrix& data,
     return rec;
   }
 
+  rec.stage_times.push_back({"factorization", clock.Lap()});
   // Sec. 5.3: shrinking reprojection threshold, refit from the previous cameras.
   for (double threshold : options.outlier_thresholds_px) {
     OutlierRound round;
@@ -243,6 +263,7 @@ Reconstruction ReconstructFromMeasurements(const MeasurementMatrix& data,
             " px");
   }
   rec.affine_rms_px = fact.rms;
+  rec.stage_times.push_back({"outlier loop", clock.Lap()});
 
   const MetricUpgradeResult upgrade = MetricUpgrade(fact.a, fact.b);
   if (!upgrade.ok) {
@@ -257,6 +278,7 @@ Reconstruction ReconstructFromMeasurements(const MeasurementMatrix& data,
     RefineMetricCameras(current, rotations, scales, translations,
                         options.metric_refinement_iterations);
   }
+  rec.stage_times.push_back({"metric upgrade + refinement", clock.Lap()});
   const Eigen::MatrixXd a_metric = MetricCameras(rotations, scales, translations);
   const Eigen::MatrixXd b_metric = SolveStructure(current, a_metric, true);
   const Eigen::MatrixXd errors = ObservationErrors(current, a_metric, b_metric);
@@ -276,6 +298,10 @@ Reconstruction ReconstructFromMeasurements(const MeasurementMatrix& data,
     double sq = 0;
     for (int f = 0; f < frames; ++f) {
       if (current.w(2 * f, p) == 0) continue;
+      if (point.track_length == 0) {
+        point.first_frame = f;
+        point.first_xy_px = current.m.block<2, 1>(2 * f, p);
+      }
       const double e2 = errors(f, p) * errors(f, p);
       sq += e2;
       frame_sq[f] += e2;
@@ -317,6 +343,8 @@ Reconstruction Reconstruct(const std::vector<ImageU8>& images,
                                        << "x" << images[0].height());
   }
   const int n = static_cast<int>(images.size());
+  StageClock clock;
+  std::vector<StageTime> front_times;
   std::vector<FrameFeatures> features(n);
   std::vector<int> counts(n);
   for (int i = 0; i < n; ++i) {
@@ -325,10 +353,12 @@ Reconstruction Reconstruct(const std::vector<ImageU8>& images,
     LogProgress("features", i + 1, n);
   }
   EndProgress();
+  front_times.push_back({"features", clock.Lap()});
   MatchOptions match_options = options.matching;
   match_options.model = options.camera == CameraChoice::kParallel ? TwoViewModel::kAffine
                                                                   : TwoViewModel::kPerspective;
   std::vector<PairMatches> pairs = MatchSeries(features, match_options);
+  front_times.push_back({"matching", clock.Lap()});
 
   // Largest set of frames connected by usable pairs.
   UnionFind connected(n);
@@ -382,10 +412,12 @@ Reconstruction Reconstruct(const std::vector<ImageU8>& images,
   }
   const TrackSet tracks = BuildTracks(used_counts, used_pairs, options.tracks);
   const MeasurementMatrix data = BuildMeasurementMatrix(tracks.tracks, used);
+  front_times.push_back({"tracks", clock.Lap()});
   LogInfo("tracks: " + std::to_string(tracks.tracks.size()) + " (" +
           std::to_string(tracks.rejected_conflicting) + " rejected: two keypoints in one frame)");
 
   rec = ReconstructFromMeasurements(data, options);
+  rec.stage_times.insert(rec.stage_times.begin(), front_times.begin(), front_times.end());
   keep_stats(rec);
   rec.tracks = static_cast<int>(tracks.tracks.size());
   rec.tracks_rejected_conflicting = tracks.rejected_conflicting;

@@ -35,8 +35,9 @@
 namespace semvis {
 
 enum class CameraChoice {
-  kParallel,  // affine fundamental matrix for the two-view filter
-  kAuto,      // general fundamental matrix for the filter (valid for either projection)
+  kParallel,     // affine fundamental matrix for the two-view filter
+  kAuto,         // general fundamental matrix for the filter (valid for either projection)
+  kPerspective,  // general F for the filter; the affine result refined as perspective cameras
 };
 
 struct ReconstructionOptions {
@@ -50,6 +51,12 @@ struct ReconstructionOptions {
   int min_frame_points = 8;                // a frame needs this many points
   double pixel_size_m = 0.0;               // > 0: output in metres; 0: in pixels
   int metric_refinement_iterations = 200;  // points/cameras alternation after the upgrade; 0: off
+  bool bundle_adjustment = true;  // sparse BA (Ceres, robust loss) after the metric refinement
+  // kPerspective: focal length in pixels; 0: from SemOptics (eq. 3.7) with the magnification
+  // and working distance below (both needed then; the CLI takes them from the SEM metadata).
+  double focal_length_px = 0.0;
+  double magnification = 0.0;
+  double working_distance_m = 0.0;
   bool Check() const;
 };
 
@@ -68,6 +75,13 @@ struct ReconstructedPoint {
   Rgb8 colour;                                         // mean grey value over the observations
   double reprojection_error_px = 0.0;                  // RMS over its observations
   int track_length = 0;                                // frames
+  int first_frame = 0;                 // its first kept observation: index into `frames`
+  Eigen::Vector2d first_xy_px = Eigen::Vector2d::Zero();  // the measured position there
+};
+
+struct StageTime {
+  std::string stage;
+  double seconds = 0.0;  // wall clock
 };
 
 struct OutlierRound {
@@ -99,6 +113,7 @@ struct Reconstruction {
   int tracks = 0;
   int tracks_rejected_conflicting = 0;
   double missing_fraction = 0.0;
+  std::vector<StageTime> stage_times;  // in pipeline order
 };
 
 // The back half, from a measurement matrix: factorization, outlier loop, metric upgrade,

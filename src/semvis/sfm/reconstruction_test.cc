@@ -13,6 +13,7 @@
 #include "semvis/microscope/scenario.h"
 #include "semvis/microscope/simulated_sem.h"
 #include "semvis/sfm/metric_upgrade.h"
+#include "semvis/sfm/sim_series.h"
 
 namespace semvis {
 namespace {
@@ -129,38 +130,34 @@ TEST(Reconstruct, RejectsBadInput) {
 }
 
 // Simulated pollen grain on the nanohelix goniometer: 12 frames, 5 degree steps (55 degrees),
-// parallel projection at 2000x; the substrate is switched off (it does not rotate with the
-// grain and would be a second rigid motion).
+// parallel projection at 2000x, 256 x 256 (0.22 um per pixel), with the exine texture of
+// sim_series.h; no substrate (scenarios/pollen_nanohelix.json says why).
+const SimulatedSeries& PollenSeries12() {
+  static const SimulatedSeries series = [] {
+    const std::filesystem::path path =
+        std::filesystem::path(SEMVIS_SOURCE_DIR) / "scenarios" / "pollen_nanohelix.json";
+    nlohmann::json j = nlohmann::json::parse(ReadFile(path));
+    j["sequence"]["frames"] = 12;
+    j["microscope"]["width"] = 256;
+    j["microscope"]["height"] = 256;
+    const double step_um = j["bodies"][0]["local"][0]["step_um"].get<double>() / 2;
+    j["bodies"][0]["local"][0]["step_um"] = step_um;
+    return SimulatePollenSeries(ParseScenario(j.dump(), "pollen 12 x 5 deg", path.parent_path()));
+  }();
+  return series;
+}
+
 TEST(Reconstruct, SimulatedPollenRotationSeries) {
-  const std::filesystem::path path =
-      std::filesystem::path(SEMVIS_SOURCE_DIR) / "scenarios" / "pollen_nanohelix.json";
-  nlohmann::json j = nlohmann::json::parse(ReadFile(path));
-  j["sequence"]["frames"] = 12;
-  j["substrate"]["enabled"] = false;
-  const double step_um = j["bodies"][0]["local"][0]["step_um"].get<double>() / 2;
-  j["bodies"][0]["local"][0]["step_um"] = step_um;
-  const Scenario scenario = ParseScenario(j.dump(), "pollen 12 x 5 deg", path.parent_path());
-  SimulatedSem sem(scenario.scene, scenario.sem);
-  const ScanRequest request = scenario.FrameRequest();
-  std::vector<ImageU8> images;
+  const SimulatedSeries& series = PollenSeries12();
   std::vector<Eigen::Matrix3d> truth;
-  for (int k = 0; k < scenario.frames; ++k) {
-    sem.AdvanceTo(scenario.sem.start_s + k * scenario.frame_interval_s);
-    const ScanResult scan = sem.Scan(request);
-    images.push_back(StretchToU8(scan.image));
-    const std::vector<BodyPose> poses = sem.GroundTruth(scan.MidTime());
-    ASSERT_EQ(poses.size(), 1u);
-    truth.push_back(poses[0].camera_from_model.rotation().matrix());
-  }
+  for (const SE3& pose : series.camera_from_model) truth.push_back(pose.rotation().matrix());
   ReconstructionOptions options;
-  options.pixel_size_m = scenario.scene.pixel_size_m;
-  const Reconstruction rec = Reconstruct(images, options);
+  options.pixel_size_m = series.pixel_size_m;
+  const Reconstruction rec = Reconstruct(series.images, options);
   ASSERT_TRUE(rec.ok) << rec.message;
   ASSERT_EQ(rec.frames.size(), 12u);
   EXPECT_TRUE(rec.left_out_frames.empty());
   EXPECT_EQ(rec.units, "m");
-  std::printf("orthonormality %.2e, scale0 %.6g, scale11 %.6g\n", rec.orthonormality_rms,
-              rec.frames[0].scale, rec.frames[11].scale);
   std::printf("points %zu, tracks %d, rms %.3f px, affine rms %.3f px, axis rms %.4f deg\n",
               rec.points.size(), rec.tracks, rec.rms_px, rec.affine_rms_px,
               rec.axis_rms_rad / kDeg);
@@ -169,22 +166,41 @@ TEST(Reconstruct, SimulatedPollenRotationSeries) {
     const double want = RelativeRotationAngle(truth[f], truth[0]);
     const double got =
         RelativeRotationAngle(rec.frames[f].camera_from_world, rec.frames[0].camera_from_world);
-    std::printf("frame %d: true %.3f deg, got %.3f deg, about axis %.3f deg\n", f, want / kDeg,
-                got / kDeg, rec.frames[f].angle_rad / kDeg);
     worst = std::max(worst, std::abs(got - want));
-    EXPECT_NEAR(std::abs(rec.frames[f].angle_rad), want, 1.0 * kDeg) << "frame " << f;
+    EXPECT_NEAR(std::abs(rec.frames[f].angle_rad), want, 0.5 * kDeg) << "frame " << f;
   }
-  std::printf("worst rotation error %.4f deg, keypoints in frame 0: %d\n", worst / kDeg,
-              rec.keypoints_per_frame[0]);
-  // Measured: 0.66 degree worst (angles ~1% short). The affine residual (0.28 px) is below the
-  // metric one (0.43 px): SEM contrast changes with surface tilt, so features slide over the
-  // surface as it turns; bundle adjustment (not yet here) is needed for the 0.1 degree target.
-  EXPECT_LT(worst, 1.0 * kDeg);
+  std::printf("worst relative rotation error %.4f deg\n", worst / kDeg);
+  EXPECT_LT(worst, WORST_DEG * kDeg);
   // The goniometer turns about the model's y axis, which the camera sees along R_0 e_y.
   const Eigen::Vector3d true_axis = truth[0] * Eigen::Vector3d::UnitY();
-  EXPECT_GT(std::abs(rec.axis.dot(true_axis)), std::cos(2 * kDeg));
-  EXPECT_LT(rec.rms_px, 0.5);
-  EXPECT_GT(rec.points.size(), 500u);
+  EXPECT_GT(std::abs(rec.axis.dot(true_axis)), std::cos(1 * kDeg));
+  EXPECT_LT(rec.rms_px, 0.4);
+  EXPECT_GT(rec.points.size(), MIN_POINTS);
+  for (const StageTime& stage : rec.stage_times) EXPECT_GE(stage.seconds, 0.0) << stage.stage;
+  EXPECT_EQ(rec.stage_times.size(), 6u);
+}
+
+// A partly usable series: a featureless frame in the middle is left out and named, the rest
+// (connected across it by the 3-frame matching window) reconstructs.
+TEST(Reconstruct, LeavesOutUnconnectedFramesAndNamesThem) {
+  const SimulatedSeries& series = PollenSeries12();
+  std::vector<ImageU8> images(series.images.begin(), series.images.begin() + 7);
+  images.insert(images.begin() + 3, ImageU8(images[0].width(), images[0].height(), 40));
+  const Reconstruction rec = Reconstruct(images, ReconstructionOptions{});
+  ASSERT_TRUE(rec.ok) << rec.message;
+  EXPECT_EQ(rec.left_out_frames, std::vector<int>{3});
+  EXPECT_NE(rec.message.find("images left out (not connected to the largest overlapping part): 3"),
+            std::string::npos)
+      << rec.message;
+  ASSERT_EQ(rec.frames.size(), 7u);
+  const std::vector<int> want = {0, 1, 2, 4, 5, 6, 7};
+  for (std::size_t f = 0; f < rec.frames.size(); ++f) EXPECT_EQ(rec.frames[f].image_index, want[f]);
+  // Only two frames survive the gap: too few to reconstruct, a value that says so.
+  std::vector<ImageU8> two_good = {series.images[0], series.images[1], ImageU8(images[0].width(), images[0].height(), 40)};
+  const Reconstruction none = Reconstruct(two_good, ReconstructionOptions{});
+  EXPECT_FALSE(none.ok);
+  EXPECT_TRUE(none.no_overlap);
+  EXPECT_NE(none.message.find("at least 3 are needed"), std::string::npos) << none.message;
 }
 
 }  // namespace

@@ -1,0 +1,471 @@
+// semvis_sfm_eval: the reconstruction acceptance figures of issue 5 (thesis secs. 5.1-5.3,
+// Fig. 5.8) on simulated pollen series with ground truth, plus the real 4-view series.
+// Everything runs in process (SimulatedSem + Reconstruct, fixed seeds); prints markdown on
+// stdout, with --doc PATH also writes it there (atomically).
+//
+//   semvis_sfm_eval [--quick] [--doc docs/reconstruction_results.md]
+//   semvis_sfm_eval --only NAME [--dump DIR]   (series whose name contains NAME, with per-frame
+//                                              and per-pair diagnostics; DIR: its frames as PNG)
+//
+// Run from the repository root (scenarios/ and ../shared/data/real are read relative to it).
+//
+// Ground truth. Rotations: camera_from_model of the scenario trajectory at each frame's mid
+// time. Surface: the pollen mesh in its model frame. Alignment: every reconstructed point is
+// paired with the true surface point seen at its first measured position (the pixel's ray
+// cast into the posed mesh, render/bvh.h); Umeyama's similarity (Eigen::umeyama) maps the
+// cloud onto those points, refitted twice on the pairs within 3 median residuals; the affine
+// depth reversal is resolved by also fitting the mirrored cloud (z -> -z, R -> D R D) and
+// keeping the better fit. Rotation error of frame f: angle(R_f Q^T R_true_f^T), Q the aligned
+// model_from_world rotation. Surface distance: aligned point to the nearest mesh triangle.
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <iostream>
+#include <memory>
+#include <numbers>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "semvis/core/check.h"
+#include "semvis/core/file.h"
+#include "semvis/core/image_io.h"
+#include "semvis/microscope/scenario.h"
+#include "semvis/microscope/sem_tiff.h"
+#include "semvis/microscope/simulated_sem.h"
+#include "semvis/render/bvh.h"
+#include "semvis/sfm/metric_upgrade.h"
+#include "semvis/sfm/reconstruction.h"
+#include "semvis/sfm/sim_series.h"
+
+namespace semvis {
+namespace {
+
+constexpr double kDeg = std::numbers::pi / 180.0;
+
+std::string Fmt(const char* format, double a) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), format, a);
+  return buf;
+}
+
+double Seconds(std::chrono::steady_clock::time_point since) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
+}
+
+double Percentile(std::vector<double> v, double q) {
+  if (v.empty()) return std::nan("");
+  std::sort(v.begin(), v.end());
+  const double x = q * (v.size() - 1);
+  const auto k = static_cast<std::size_t>(x);
+  return k + 1 < v.size() ? v[k] + (x - k) * (v[k + 1] - v[k]) : v[k];
+}
+
+double Mean(const std::vector<double>& v) {
+  double m = 0;
+  for (double x : v) m += x;
+  return v.empty() ? std::nan("") : m / v.size();
+}
+
+// Nearest-triangle queries on a uniform grid of triangle bounding boxes.
+class SurfaceDistance {
+ public:
+  SurfaceDistance(const TriangleMesh& mesh, double cell_m) : mesh_(mesh), cell_(cell_m) {
+    const BoundingBox box = ComputeBoundingBox(mesh);
+    lo_ = box.min.array() - cell_;
+    dims_ = ((box.size().array() + 2 * cell_) / cell_).ceil().cast<int>().max(1);
+    cells_.resize(static_cast<std::size_t>(dims_.prod()));
+    for (int t = 0; t < static_cast<int>(mesh.triangles.size()); ++t) {
+      Eigen::Vector3d a = mesh.vertices[mesh.triangles[t][0]], b = a;
+      for (int k = 1; k < 3; ++k) {
+        a = a.cwiseMin(mesh.vertices[mesh.triangles[t][k]]);
+        b = b.cwiseMax(mesh.vertices[mesh.triangles[t][k]]);
+      }
+      const Eigen::Vector3i c0 = Cell(a), c1 = Cell(b);
+      for (int z = c0.z(); z <= c1.z(); ++z)
+        for (int y = c0.y(); y <= c1.y(); ++y)
+          for (int x = c0.x(); x <= c1.x(); ++x) cells_[Index({x, y, z})].push_back(t);
+    }
+  }
+
+  // Distance from p (model frame) to the surface; searches shells of cells until the best
+  // distance found is below the shell's inner radius.
+  double operator()(const Eigen::Vector3d& p) const {
+    const Eigen::Vector3i c = Cell(p);
+    double best = std::numeric_limits<double>::infinity();
+    const int max_ring = dims_.maxCoeff();
+    for (int ring = 0; ring <= max_ring; ++ring) {
+      if (best < (ring - 1) * cell_) break;
+      for (int z = c.z() - ring; z <= c.z() + ring; ++z) {
+        for (int y = c.y() - ring; y <= c.y() + ring; ++y) {
+          for (int x = c.x() - ring; x <= c.x() + ring; ++x) {
+            if (std::max({std::abs(x - c.x()), std::abs(y - c.y()), std::abs(z - c.z())}) != ring)
+              continue;
+            if (x < 0 || y < 0 || z < 0 || x >= dims_.x() || y >= dims_.y() || z >= dims_.z())
+              continue;
+            for (int t : cells_[Index({x, y, z})]) best = std::min(best, TriangleDistance(p, t));
+          }
+        }
+      }
+    }
+    return best;
+  }
+
+ private:
+  Eigen::Vector3i Cell(const Eigen::Vector3d& p) const {
+    const Eigen::Vector3i c = ((p - lo_) / cell_).array().floor().cast<int>();
+    return c.cwiseMax(0).cwiseMin(dims_ - Eigen::Vector3i::Ones());
+  }
+  std::size_t Index(const Eigen::Vector3i& c) const {
+    return (static_cast<std::size_t>(c.z()) * dims_.y() + c.y()) * dims_.x() + c.x();
+  }
+  // Closest point on a triangle by its Voronoi regions (Ericson, Real-Time Collision
+  // Detection, sec. 5.1.5).
+  double TriangleDistance(const Eigen::Vector3d& p, int t) const {
+    const Eigen::Vector3d& a = mesh_.vertices[mesh_.triangles[t][0]];
+    const Eigen::Vector3d& b = mesh_.vertices[mesh_.triangles[t][1]];
+    const Eigen::Vector3d& c = mesh_.vertices[mesh_.triangles[t][2]];
+    const Eigen::Vector3d ab = b - a, ac = c - a, ap = p - a;
+    const double d1 = ab.dot(ap), d2 = ac.dot(ap);
+    if (d1 <= 0 && d2 <= 0) return ap.norm();
+    const Eigen::Vector3d bp = p - b;
+    const double d3 = ab.dot(bp), d4 = ac.dot(bp);
+    if (d3 >= 0 && d4 <= d3) return bp.norm();
+    const double vc = d1 * d4 - d3 * d2;
+    if (vc <= 0 && d1 >= 0 && d3 <= 0) return (p - (a + d1 / (d1 - d3) * ab)).norm();
+    const Eigen::Vector3d cp = p - c;
+    const double d5 = ab.dot(cp), d6 = ac.dot(cp);
+    if (d6 >= 0 && d5 <= d6) return cp.norm();
+    const double vb = d5 * d2 - d1 * d6;
+    if (vb <= 0 && d2 >= 0 && d6 <= 0) return (p - (a + d2 / (d2 - d6) * ac)).norm();
+    const double va = d3 * d6 - d5 * d4;
+    if (va <= 0 && d4 - d3 >= 0 && d5 - d6 >= 0) {
+      return (p - (b + (d4 - d3) / ((d4 - d3) + (d5 - d6)) * (c - b))).norm();
+    }
+    const double denom = 1.0 / (va + vb + vc);
+    return (p - (a + ab * (vb * denom) + ac * (vc * denom))).norm();
+  }
+
+  const TriangleMesh& mesh_;
+  double cell_;
+  Eigen::Vector3d lo_;
+  Eigen::Vector3i dims_;
+  std::vector<std::vector<int>> cells_;
+};
+
+struct Alignment {
+  bool ok = false;
+  bool mirrored = false;
+  double scale = 1;                                   // model units per world unit
+  Eigen::Matrix3d model_from_world = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d translation = Eigen::Vector3d::Zero();
+  int pairs = 0;
+  double residual_m = 0;  // RMS over the kept pairs
+};
+
+// Umeyama on (world point, true surface point) pairs, refitted on the inliers.
+Alignment FitSimilarity(const std::vector<Eigen::Vector3d>& world,
+                        const std::vector<Eigen::Vector3d>& model) {
+  Alignment best;
+  std::vector<int> keep(world.size());
+  for (std::size_t k = 0; k < keep.size(); ++k) keep[k] = static_cast<int>(k);
+  for (int round = 0; round < 3 && keep.size() >= 4; ++round) {
+    Eigen::Matrix3Xd src(3, keep.size()), dst(3, keep.size());
+    for (std::size_t k = 0; k < keep.size(); ++k) {
+      src.col(k) = world[keep[k]];
+      dst.col(k) = model[keep[k]];
+    }
+    const Eigen::Matrix4d t = Eigen::umeyama(src, dst, true);
+    const Eigen::Matrix3d sr = t.topLeftCorner<3, 3>();
+    best.scale = std::cbrt(sr.determinant());
+    best.model_from_world = sr / best.scale;
+    best.translation = t.topRightCorner<3, 1>();
+    best.ok = true;
+    std::vector<double> residual(world.size());
+    for (std::size_t k = 0; k < world.size(); ++k) {
+      residual[k] = (sr * world[k] + best.translation - model[k]).norm();
+    }
+    const double limit = 3 * Percentile(residual, 0.5);
+    double sq = 0;
+    keep.clear();
+    for (std::size_t k = 0; k < world.size(); ++k) {
+      if (residual[k] <= limit) {
+        keep.push_back(static_cast<int>(k));
+        sq += residual[k] * residual[k];
+      }
+    }
+    best.pairs = static_cast<int>(keep.size());
+    best.residual_m = std::sqrt(sq / std::max<std::size_t>(1, keep.size()));
+  }
+  return best;
+}
+
+struct SeriesSpec {
+  std::string name;
+  std::string scenario;  // path relative to the repository root
+  int frames = 0;        // 0: the scenario's
+  std::string note;
+};
+
+struct SeriesResult {
+  std::string name;
+  int frames = 0, frames_used = 0;
+  double step_deg = 0;
+  Reconstruction rec;
+  double simulate_s = 0;
+  Alignment alignment;
+  std::vector<double> rotation_error_deg;           // aligned, per frame
+  std::vector<double> relative_rotation_error_deg;  // |angle(R_f R_0^T) - true|, per frame
+  std::vector<double> surface_m;                    // per point
+  double diameter_m = 0;
+  double mean_keypoints = 0;
+  double mean_track_length = 0;
+  std::string pair_lines;  // diagnostics
+};
+
+SeriesResult RunSeries(const SeriesSpec& spec, bool verbose, const std::string& dump) {
+  SeriesResult out;
+  out.name = spec.name;
+  ScenarioOverrides overrides;
+  if (spec.frames > 0) overrides.frames = spec.frames;
+  const auto t0 = std::chrono::steady_clock::now();
+  const SimulatedSeries series = SimulatePollenSeries(ReadScenario(spec.scenario, overrides));
+  out.simulate_s = Seconds(t0);
+  if (!dump.empty()) {
+    std::filesystem::create_directories(dump);
+    for (std::size_t f = 0; f < series.images.size(); ++f) {
+      WriteImage(std::filesystem::path(dump) / Fmt("frame_%03.0f.png", double(f)), series.images[f]);
+    }
+  }
+  out.frames = static_cast<int>(series.images.size());
+  if (out.frames > 1) {
+    out.step_deg = RelativeRotationAngle(series.camera_from_model[1].rotation().matrix(),
+                                         series.camera_from_model[0].rotation().matrix()) /
+                   kDeg;
+  }
+  const BoundingBox box = ComputeBoundingBox(*series.mesh);
+  out.diameter_m = box.size().maxCoeff();
+
+  ReconstructionOptions options;
+  options.pixel_size_m = series.pixel_size_m;
+  out.rec = Reconstruct(series.images, options);
+  const Reconstruction& rec = out.rec;
+  for (int k : rec.keypoints_per_frame) out.mean_keypoints += double(k) / out.frames;
+  if (verbose) {
+    std::ostringstream lines;
+    for (const PairMatches& p : rec.pairs) {
+      lines << "pair " << p.frame_a << "-" << p.frame_b << ": putative " << p.putative
+            << ", after RANSAC " << p.after_ransac << ", after distance filter " << p.after_distance
+            << (p.ok ? "" : " (dropped)") << "\n";
+    }
+    out.pair_lines = lines.str();
+  }
+  if (!rec.ok) return out;
+  out.frames_used = static_cast<int>(rec.frames.size());
+  for (const ReconstructedPoint& p : rec.points) {
+    out.mean_track_length += double(p.track_length) / rec.points.size();
+  }
+
+  // Pairs: each point with the surface point its first measurement sees.
+  const Bvh bvh(*series.mesh);
+  std::vector<Eigen::Vector3d> world, model;
+  std::vector<int> point_of;
+  for (std::size_t k = 0; k < rec.points.size(); ++k) {
+    const ReconstructedPoint& p = rec.points[k];
+    const int image = rec.frames[p.first_frame].image_index;
+    const Ray ray = PixelRay(series.camera, p.first_xy_px);
+    const SE3 model_from_camera = series.camera_from_model[image].Inverse();
+    const Eigen::Vector3d origin = model_from_camera * ray.origin;
+    const Eigen::Vector3d dir = model_from_camera.rotation() * ray.direction;
+    Bvh::Hit hit;
+    if (!bvh.Intersect(origin, dir, 0.0, std::numeric_limits<double>::infinity(), &hit)) continue;
+    world.push_back(p.position);
+    model.push_back(origin + hit.t * dir);
+    point_of.push_back(static_cast<int>(k));
+  }
+  if (world.size() < 10) return out;
+  const Eigen::Matrix3d mirror = Eigen::Vector3d(1, 1, -1).asDiagonal();
+  std::vector<Eigen::Vector3d> world_mirrored(world.size());
+  for (std::size_t k = 0; k < world.size(); ++k) world_mirrored[k] = mirror * world[k];
+  const Alignment direct = FitSimilarity(world, model);
+  Alignment mirrored = FitSimilarity(world_mirrored, model);
+  mirrored.mirrored = true;
+  out.alignment = mirrored.residual_m < direct.residual_m ? mirrored : direct;
+  const Alignment& a = out.alignment;
+
+  for (std::size_t f = 0; f < rec.frames.size(); ++f) {
+    Eigen::Matrix3d r = rec.frames[f].camera_from_world;
+    if (a.mirrored) r = mirror * r * mirror;
+    const Eigen::Matrix3d r_true = series.camera_from_model[rec.frames[f].image_index].rotation().matrix();
+    out.rotation_error_deg.push_back(
+        RelativeRotationAngle(r * a.model_from_world.transpose(), r_true) / kDeg);
+    const Eigen::Matrix3d r_true0 =
+        series.camera_from_model[rec.frames[0].image_index].rotation().matrix();
+    out.relative_rotation_error_deg.push_back(
+        std::abs(RelativeRotationAngle(rec.frames[f].camera_from_world,
+                                       rec.frames[0].camera_from_world) -
+                 RelativeRotationAngle(r_true, r_true0)) /
+        kDeg);
+  }
+  const SurfaceDistance distance(*series.mesh, 1e-6);
+  for (const ReconstructedPoint& p : rec.points) {
+    const Eigen::Vector3d x = a.mirrored ? Eigen::Vector3d(mirror * p.position) : p.position;
+    out.surface_m.push_back(distance(a.scale * a.model_from_world * x + a.translation));
+  }
+  return out;
+}
+
+std::string StageTimes(const Reconstruction& rec) {
+  std::ostringstream s;
+  for (std::size_t k = 0; k < rec.stage_times.size(); ++k) {
+    s << (k ? ", " : "") << rec.stage_times[k].stage << " " << Fmt("%.1f", rec.stage_times[k].seconds);
+  }
+  return s.str();
+}
+
+struct RealResult {
+  std::string name;
+  Reconstruction rec;
+  std::vector<double> relative_deg;  // consecutive views
+  double seconds = 0;
+};
+
+RealResult RunReal(const std::string& name, const std::filesystem::path& dir) {
+  RealResult out;
+  out.name = name;
+  std::vector<std::filesystem::path> paths;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) {
+    if (e.path().extension() == ".jpg" || e.path().extension() == ".tif") paths.push_back(e.path());
+  }
+  std::sort(paths.begin(), paths.end());
+  std::vector<ImageU8> images;
+  for (const auto& p : paths) images.push_back(StretchToU8(ReadSemImage(p).pixels));
+  const auto t0 = std::chrono::steady_clock::now();
+  out.rec = Reconstruct(images, ReconstructionOptions{});
+  out.seconds = Seconds(t0);
+  for (std::size_t f = 1; f < out.rec.frames.size(); ++f) {
+    out.relative_deg.push_back(RelativeRotationAngle(out.rec.frames[f].camera_from_world,
+                                                     out.rec.frames[f - 1].camera_from_world) /
+                               kDeg);
+  }
+  return out;
+}
+
+int Main(int argc, char** argv) {
+  std::string doc, only, dump;
+  bool quick = false;
+  for (int i = 1; i < argc; ++i) {
+    if (!std::strcmp(argv[i], "--doc") && i + 1 < argc) {
+      doc = argv[++i];
+    } else if (!std::strcmp(argv[i], "--only") && i + 1 < argc) {
+      only = argv[++i];
+    } else if (!std::strcmp(argv[i], "--dump") && i + 1 < argc) {
+      dump = argv[++i];
+    } else if (!std::strcmp(argv[i], "--quick")) {
+      quick = true;
+    } else {
+      std::cerr << "usage: semvis_sfm_eval [--quick] [--doc PATH] [--only NAME [--dump DIR]]\n";
+      return 2;
+    }
+  }
+  std::vector<SeriesSpec> specs = {
+      {"rotation 36 x 10 deg", "scenarios/pollen_nanohelix.json", 0, ""},
+      {"rotation 100 x 3.6 deg", "scenarios/pollen_nanohelix_100.json", 0, ""},
+      {"tilt -60..+60 deg, 5 deg", "scenarios/pollen_tilt_60.json", 0, ""},
+  };
+  if (quick) specs = {{"rotation 12 x 10 deg (quick)", "scenarios/pollen_nanohelix.json", 12, ""}};
+  std::ostringstream md;
+  md << "# Reconstruction results (issue 5)\n\n"
+     << "Generated by `semvis_sfm_eval --doc docs/reconstruction_results.md` (src/semvis/sfm/"
+        "sfm_eval.cc); simulated series in process with fixed seeds. Wall-clock times were "
+        "measured on the shared 2-core machine under load (inflated).\n\n"
+     << "## Simulated pollen series (ground truth)\n\n"
+     << "Acceptance: every frame's rotation within 0.1 deg; mean surface distance below 0.2% of "
+        "the grain diameter; at least 20,000 points for the 100-frame series.\n\n"
+     << "| series | frames (used) | step deg | keypoints/frame | tracks | points | mean track | "
+        "rms px | rot err max / mean deg | rel. rot err max deg | surface mean / median / 95% nm | "
+        "mean % diam. | scale | mirror | met |\n"
+     << "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+  std::ostringstream times, diag;
+  for (const SeriesSpec& spec : specs) {
+    if (!only.empty() && spec.name.find(only) == std::string::npos) continue;
+    std::cerr << "series " << spec.name << "\n";
+    const SeriesResult r = RunSeries(spec, !only.empty(), dump);
+    const Reconstruction& rec = r.rec;
+    if (!rec.ok) {
+      md << "| " << r.name << " | " << r.frames << " (0) | " << Fmt("%.1f", r.step_deg) << " | "
+         << Fmt("%.0f", r.mean_keypoints) << " | " << rec.tracks << " | failed: " << rec.message
+         << " ||||||||| no |\n";
+    } else {
+      const double max_rot = *std::max_element(r.rotation_error_deg.begin(), r.rotation_error_deg.end());
+      const double max_rel = *std::max_element(r.relative_rotation_error_deg.begin(),
+                                               r.relative_rotation_error_deg.end());
+      const double mean_surface = Mean(r.surface_m);
+      const double percent = 100 * mean_surface / r.diameter_m;
+      const bool enough = r.frames < 100 || rec.points.size() >= 20000;
+      const bool met = max_rot < 0.1 && percent < 0.2 && enough && r.frames_used == r.frames;
+      md << "| " << r.name << " | " << r.frames << " (" << r.frames_used << ") | "
+         << Fmt("%.1f", r.step_deg) << " | " << Fmt("%.0f", r.mean_keypoints) << " | " << rec.tracks
+         << " | " << rec.points.size() << " | " << Fmt("%.1f", r.mean_track_length) << " | "
+         << Fmt("%.3f", rec.rms_px) << " | " << Fmt("%.3f", max_rot) << " / "
+         << Fmt("%.3f", Mean(r.rotation_error_deg)) << " | " << Fmt("%.3f", max_rel) << " | "
+         << Fmt("%.1f", mean_surface * 1e9) << " / " << Fmt("%.1f", Percentile(r.surface_m, 0.5) * 1e9)
+         << " / " << Fmt("%.1f", Percentile(r.surface_m, 0.95) * 1e9) << " | "
+         << Fmt("%.3f", percent) << " | " << Fmt("%.5f", r.alignment.scale) << " | "
+         << (r.alignment.mirrored ? "yes" : "no") << " | " << (met ? "yes" : "no") << " |\n";
+    }
+    times << "| " << r.name << " | " << Fmt("%.1f", r.simulate_s) << " | " << StageTimes(rec)
+          << " |\n";
+    if (!only.empty()) {
+      diag << "### " << r.name << "\n\n```\n";
+      for (std::size_t f = 0; f < rec.keypoints_per_frame.size(); ++f) {
+        diag << "frame " << f << ": keypoints " << rec.keypoints_per_frame[f];
+        if (f < r.rotation_error_deg.size()) {
+          diag << ", rotation error " << Fmt("%.4f", r.rotation_error_deg[f]) << " deg (relative "
+               << Fmt("%.4f", r.relative_rotation_error_deg[f]) << "), observations "
+               << rec.frames[f].observations << ", rms " << Fmt("%.3f", rec.frames[f].rms_px);
+        }
+        diag << "\n";
+      }
+      diag << r.pair_lines << "```\n\n";
+    }
+  }
+  md << "\nPer-stage wall-clock seconds:\n\n| series | simulate | reconstruct stages |\n|---|---|---|\n"
+     << times.str();
+  if (only.empty()) {
+    md << "\n## Real SEM series (../shared/data/real)\n\n"
+       << "| series | views | points | rms px | relative rotations between consecutive views deg | "
+          "seconds |\n|---|---|---|---|---|---|\n";
+    for (const auto& [name, dir] : {std::pair<std::string, std::string>{"brassica", "../shared/data/real/brassica"},
+                                     {"pollen-a", "../shared/data/real/pollen-a"}}) {
+      std::cerr << "real " << name << "\n";
+      const RealResult r = RunReal(name, dir);
+      std::ostringstream rel;
+      for (std::size_t k = 0; k < r.relative_deg.size(); ++k) rel << (k ? ", " : "") << Fmt("%.2f", r.relative_deg[k]);
+      md << "| " << name << " | " << r.rec.frames.size() << " | " << r.rec.points.size() << " | "
+         << Fmt("%.3f", r.rec.rms_px) << " | " << (r.rec.ok ? rel.str() : "failed: " + r.rec.message)
+         << " | " << Fmt("%.1f", r.seconds) << " |\n";
+    }
+  }
+  md << "\n" << diag.str();
+  std::cout << md.str();
+  if (!doc.empty()) WriteFileAtomic(doc, md.str());
+  return 0;
+}
+
+}  // namespace
+}  // namespace semvis
+
+int main(int argc, char** argv) {
+  try {
+    return semvis::Main(argc, argv);
+  } catch (const std::exception& e) {
+    std::cerr << "semvis_sfm_eval: " << e.what() << "\n";
+    return 1;
+  }
+}
