@@ -1,16 +1,16 @@
 #include "semvis/sfm/reconstruction.h"
 
+#include <Eigen/Eigenvalues>
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <limits>
 #include <sstream>
 
-#include <Eigen/Eigenvalues>
-#include <Eigen/Geometry>
-
 #include "semvis/core/check.h"
 #include "semvis/core/log.h"
+#include "semvis/sfm/bundle_adjustment.h"
 #include "semvis/sfm/metric_upgrade.h"
 
 namespace semvis {
@@ -24,9 +24,9 @@ bool ReconstructionOptions::Check() const {
   }
   const bool finite = std::isfinite(pixel_size_m) && std::isfinite(focal_length_px) &&
                       std::isfinite(magnification) && std::isfinite(working_distance_m);
-  return finite && min_point_frames >= 2 && min_frame_points >= 4 &&
-         metric_refinement_iterations >= 0 && pixel_size_m >= 0 && focal_length_px >= 0 &&
-         magnification >= 0 && working_distance_m >= 0;
+  return finite && bundle.Check() && optics.Check() && image_width >= 0 && image_height >= 0 &&
+         min_point_frames >= 2 && min_frame_points >= 4 && metric_refinement_iterations >= 0 &&
+         pixel_size_m >= 0 && focal_length_px >= 0 && magnification >= 0 && working_distance_m >= 0;
 }
 
 namespace {
@@ -153,6 +153,106 @@ double RefineMetricCameras(const MeasurementMatrix& data, std::vector<Eigen::Mat
   }
   for (int f = 0; f < frames; ++f) scales[f] /= mean_scale;
   return cost;
+}
+
+BundleAdjustmentOptions BaOptions(const BundleSettings& settings) {
+  BundleAdjustmentOptions ba;
+  ba.loss = BundleAdjustmentOptions::Loss::kHuber;
+  ba.loss_scale_px = settings.loss_scale_px;
+  ba.max_iterations = settings.max_iterations;
+  ba.threads = settings.threads;
+  return ba;
+}
+
+// Fig. 5.8's last stage on the scaled-orthographic cameras: robust sparse BA from the upgraded
+// cameras. Point k of rec is column k of `data` here (the kept observations).
+void BundleAdjustAffine(const MeasurementMatrix& data, const ReconstructionOptions& options,
+                        Reconstruction& rec) {
+  const std::vector<int> columns = std::move(rec.point_columns);
+  rec.point_columns.resize(rec.points.size());
+  for (std::size_t k = 0; k < rec.points.size(); ++k) rec.point_columns[k] = static_cast<int>(k);
+  BundleAdjustmentOptions ba = BaOptions(options.bundle);
+  ba.model = BundleAdjustmentOptions::Model::kScaledOrthographic;
+  const BundleAdjustmentResult result = BundleAdjustReconstruction(data, ba, rec);
+  rec.point_columns = columns;
+  rec.bundle_adjustment_message = result.message;
+  LogInfo("bundle adjustment: rms " + std::to_string(result.initial_rms_px) + " -> " +
+          std::to_string(result.final_rms_px) + " px in " + std::to_string(result.iterations) +
+          " iterations");
+}
+
+// Perspective refinement (sec. 3.3, eq. 3.5-3.8) from the scaled-orthographic result: each
+// camera becomes p = R X + T, u = f p_x / p_z + u0 with the principal point at the image
+// centre and the depth z_f = f / s_f that gives the same magnification (so the start
+// reprojects as the affine cameras do, to first order); then BA with the perspective model,
+// intrinsics held. False (rec.message says why) without a focal length.
+bool RefinePerspective(const MeasurementMatrix& data, const ReconstructionOptions& options,
+                       Reconstruction& rec) {
+  double focal_px = options.focal_length_px;
+  if (focal_px <= 0 && options.magnification > 0 && options.working_distance_m > 0 &&
+      options.image_width > 0) {
+    focal_px = options.optics.FocalLengthPx(options.magnification, options.working_distance_m,
+                                            options.image_width);
+  }
+  if (!(focal_px > 0) || options.image_width <= 0 || options.image_height <= 0) {
+    rec.message =
+        "perspective reconstruction needs a focal length (or the magnification and "
+        "working distance) and the image size";
+    return false;
+  }
+  const Eigen::Vector2d centre(0.5 * (options.image_width - 1), 0.5 * (options.image_height - 1));
+  const int frames = static_cast<int>(rec.frames.size());
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  for (const ReconstructedPoint& p : rec.points) centroid += p.position / rec.points.size();
+  std::vector<BaCamera> cameras(frames);
+  for (int f = 0; f < frames; ++f) {
+    const ReconstructedFrame& frame = rec.frames[f];
+    BaCamera& c = cameras[f];
+    c.camera_from_world = frame.camera_from_world;
+    // The cloud's centroid at depth f / s: there the perspective magnification is s.
+    c.translation << (frame.translation_px - centre) / frame.scale,
+        focal_px / frame.scale - (frame.camera_from_world * centroid).z();
+    c.fx = c.fy = focal_px;
+    c.u0 = centre.x();
+    c.v0 = centre.y();
+  }
+  std::vector<BaObservation> observations;
+  std::vector<Eigen::Vector3d> points(rec.points.size());
+  for (int k = 0; k < static_cast<int>(rec.points.size()); ++k) {
+    points[k] = rec.points[k].position;
+    for (int f = 0; f < frames; ++f) {
+      if (data.w(2 * f, k) != 0) observations.push_back({f, k, data.m.block<2, 1>(2 * f, k)});
+    }
+  }
+  BundleAdjustmentOptions ba = BaOptions(options.bundle);
+  ba.model = BundleAdjustmentOptions::Model::kPerspective;
+  const BundleAdjustmentResult result = BundleAdjust(observations, ba, cameras, points);
+  centroid.setZero();
+  for (const Eigen::Vector3d& p : points) centroid += p / points.size();
+  for (int f = 0; f < frames; ++f) {
+    ReconstructedFrame& frame = rec.frames[f];
+    const Eigen::Vector3d& t = cameras[f].translation;
+    frame.camera_from_world = cameras[f].camera_from_world;
+    frame.translation = t;
+    frame.scale = focal_px / (frame.camera_from_world * centroid + t).z();  // at the centroid
+    frame.translation_px = centre + focal_px * t.head<2>() / t.z();
+
+    frame.observations = result.camera_observations[f];
+    frame.rms_px = result.camera_rms_px[f];
+  }
+  for (std::size_t k = 0; k < points.size(); ++k) {
+    rec.points[k].position = points[k];
+    rec.points[k].track_length = result.point_observations[k];
+    rec.points[k].reprojection_error_px = result.point_rms_px[k];
+  }
+  rec.camera_model = "perspective";
+  rec.focal_length_px = focal_px;
+  rec.rms_px = result.final_rms_px;
+  FitRotationAxis(rec);
+  LogInfo("perspective bundle adjustment (f = " + std::to_string(focal_px) + " px): rms " +
+          std::to_string(result.initial_rms_px) + " -> " + std::to_string(result.final_rms_px) +
+          " px");
+  return true;
 }
 
 }  // namespace
@@ -283,10 +383,7 @@ Reconstruction ReconstructFromMeasurements(const MeasurementMatrix& data,
   const Eigen::MatrixXd b_metric = SolveStructure(current, a_metric, true);
   const Eigen::MatrixXd errors = ObservationErrors(current, a_metric, b_metric);
 
-  const double unit_m = options.pixel_size_m;
-  rec.units = unit_m > 0 ? "m" : "px";
-  rec.world_unit_m = unit_m;
-  const double to_units = unit_m > 0 ? unit_m : 1.0;
+  // Statistics and points in pixel units first (BA works there); metres at the end.
   std::vector<double> frame_sq(frames, 0.0);
   std::vector<int> frame_count(frames, 0);
   double total_sq = 0;
@@ -294,7 +391,7 @@ Reconstruction ReconstructFromMeasurements(const MeasurementMatrix& data,
   rec.points.resize(current.Cols());
   for (int p = 0; p < current.Cols(); ++p) {
     ReconstructedPoint& point = rec.points[p];
-    point.position = b_metric.row(p).head<3>().transpose() * to_units;
+    point.position = b_metric.row(p).head<3>().transpose();
     double sq = 0;
     for (int f = 0; f < frames; ++f) {
       if (current.w(2 * f, p) == 0) continue;
@@ -314,20 +411,43 @@ Reconstruction ReconstructFromMeasurements(const MeasurementMatrix& data,
   }
   rec.point_columns = columns;
   rec.rms_px = std::sqrt(total_sq / std::max<long>(1, total));
+  rec.metric_rms_px = rec.rms_px;
   rec.frames.resize(frames);
   for (int f = 0; f < frames; ++f) {
     ReconstructedFrame& frame = rec.frames[f];
     frame.image_index = f;
     frame.camera_from_world = rotations[f];
     frame.translation_px = translations[f];
-    frame.scale = scales[f] / to_units;
+    frame.scale = scales[f];
     frame.observations = frame_count[f];
     frame.rms_px = std::sqrt(frame_sq[f] / std::max(1, frame_count[f]));
   }
   FitRotationAxis(rec);
+  if (options.bundle_adjustment) {
+    BundleAdjustAffine(current, options, rec);
+    rec.stage_times.push_back({"bundle adjustment", clock.Lap()});
+  }
+  rec.scaled_orthographic_rms_px = rec.rms_px;
+  if (options.camera == CameraChoice::kPerspective) {
+    if (!RefinePerspective(current, options, rec)) return rec;
+    rec.stage_times.push_back({"perspective bundle adjustment", clock.Lap()});
+  }
+
+  const double unit_m = options.pixel_size_m;
+  rec.units = unit_m > 0 ? "m" : "px";
+  rec.world_unit_m = unit_m;
+  if (unit_m > 0) {
+    for (ReconstructedPoint& point : rec.points) point.position *= unit_m;
+    for (ReconstructedFrame& frame : rec.frames) {
+      frame.scale /= unit_m;
+      frame.translation *= unit_m;
+    }
+  }
+  rec.point_columns = columns;
   rec.ok = true;
-  if (unit_m <= 0)
+  if (unit_m <= 0) {
     rec.message = "no pixel size known: positions are in pixels at the mean magnification";
+  }
   return rec;
 }
 
@@ -358,6 +478,20 @@ Reconstruction Reconstruct(const std::vector<ImageU8>& images,
   match_options.model = options.camera == CameraChoice::kParallel ? TwoViewModel::kAffine
                                                                   : TwoViewModel::kPerspective;
   std::vector<PairMatches> pairs = MatchSeries(features, match_options);
+  // A full turn (nanohelix, 360 degrees) brings the last frames back to the first: matching
+  // them closes the loop, so the drift of a chain of short tracks cannot accumulate. Pairs
+  // that do not overlap (a tilt series) fail the filters and are dropped like any other.
+  if (options.match_wraparound && n > 2 * match_options.window) {
+    for (int i = n - match_options.window; i < n; ++i) {
+      for (int j = 0; j + n - i <= match_options.window; ++j) {
+        PairMatches pair = MatchPair(features[i], features[j], match_options);
+        pair.frame_a = i;
+        pair.frame_b = j;
+        if (!pair.ok) pair.matches.clear();
+        pairs.push_back(std::move(pair));
+      }
+    }
+  }
   front_times.push_back({"matching", clock.Lap()});
 
   // Largest set of frames connected by usable pairs.
@@ -416,7 +550,10 @@ Reconstruction Reconstruct(const std::vector<ImageU8>& images,
   LogInfo("tracks: " + std::to_string(tracks.tracks.size()) + " (" +
           std::to_string(tracks.rejected_conflicting) + " rejected: two keypoints in one frame)");
 
-  rec = ReconstructFromMeasurements(data, options);
+  ReconstructionOptions back_options = options;
+  back_options.image_width = images[0].width();
+  back_options.image_height = images[0].height();
+  rec = ReconstructFromMeasurements(data, back_options);
   rec.stage_times.insert(rec.stage_times.begin(), front_times.begin(), front_times.end());
   keep_stats(rec);
   rec.tracks = static_cast<int>(tracks.tracks.size());

@@ -20,11 +20,11 @@
 // consecutive rotations' components along it, so series beyond 180 degrees unwrap.
 #pragma once
 
+#include <Eigen/Core>
 #include <string>
 #include <vector>
 
-#include <Eigen/Core>
-
+#include "semvis/camera/sem_optics.h"
 #include "semvis/core/image.h"
 #include "semvis/sfm/factorization.h"
 #include "semvis/sfm/features.h"
@@ -40,30 +40,47 @@ enum class CameraChoice {
   kPerspective,  // general F for the filter; the affine result refined as perspective cameras
 };
 
+// What the pipeline passes to sfm/bundle_adjustment.h (Huber loss; the model is the
+// pipeline's choice).
+struct BundleSettings {
+  double loss_scale_px = 1.0;  // where the Huber loss leaves the quadratic
+  int max_iterations = 50;
+  int threads = 2;
+  bool Check() const { return loss_scale_px > 0 && max_iterations >= 1 && threads >= 1; }
+};
+
 struct ReconstructionOptions {
   FeatureOptions features;
   MatchOptions matching;
   TrackOptions tracks;
   FactorizationOptions factorization;
   CameraChoice camera = CameraChoice::kParallel;
+  bool match_wraparound = true;  // also match the last `window` frames with the first ones
   std::vector<double> outlier_thresholds_px = {8.0, 4.0, 2.0, 1.0};  // sec. 5.3
   int min_point_frames = 2;                // a point needs this many frames after filtering
   int min_frame_points = 8;                // a frame needs this many points
   double pixel_size_m = 0.0;               // > 0: output in metres; 0: in pixels
   int metric_refinement_iterations = 200;  // points/cameras alternation after the upgrade; 0: off
   bool bundle_adjustment = true;  // sparse BA (Ceres, robust loss) after the metric refinement
-  // kPerspective: focal length in pixels; 0: from SemOptics (eq. 3.7) with the magnification
+  // Loss, iterations, threads of both BAs; the model is set by the pipeline.
+  BundleSettings bundle;
+  // kPerspective: focal length in pixels; 0: from `optics` (eq. 3.7) with the magnification
   // and working distance below (both needed then; the CLI takes them from the SEM metadata).
   double focal_length_px = 0.0;
   double magnification = 0.0;
   double working_distance_m = 0.0;
+  SemOptics optics;
+  // Image size (principal point at its centre for kPerspective); Reconstruct sets it.
+  int image_width = 0;
+  int image_height = 0;
   bool Check() const;
 };
 
 struct ReconstructedFrame {
   int image_index = 0;  // index into the input images
   Eigen::Matrix3d camera_from_world = Eigen::Matrix3d::Identity();
-  Eigen::Vector2d translation_px = Eigen::Vector2d::Zero();
+  Eigen::Vector2d translation_px = Eigen::Vector2d::Zero();  // image of the world origin
+  Eigen::Vector3d translation = Eigen::Vector3d::Zero();     // perspective: p = R X + T (units)
   double scale = 1.0;      // pixels per world unit (world units: see `units`)
   double angle_rad = 0.0;  // about the fitted axis, relative to the first frame
   int observations = 0;
@@ -75,7 +92,7 @@ struct ReconstructedPoint {
   Rgb8 colour;                                         // mean grey value over the observations
   double reprojection_error_px = 0.0;                  // RMS over its observations
   int track_length = 0;                                // frames
-  int first_frame = 0;                 // its first kept observation: index into `frames`
+  int first_frame = 0;  // its first kept observation: index into `frames`
   Eigen::Vector2d first_xy_px = Eigen::Vector2d::Zero();  // the measured position there
 };
 
@@ -101,11 +118,16 @@ struct Reconstruction {
   std::vector<ReconstructedPoint> points;
   std::vector<int> left_out_frames;  // input images not connected to the largest part
   std::vector<int> point_columns;    // column of the measurement matrix of every point
-  Eigen::Vector3d axis = Eigen::Vector3d::UnitY();  // world frame (= first frame's camera)
-  double axis_rms_rad = 0.0;                        // RMS of the relative rotations off the axis
-  double rms_px = 0.0;                              // final, metric cameras, all kept observations
-  double affine_rms_px = 0.0;                       // rank-4 factorization after the outlier loop
-  double orthonormality_rms = 0.0;                  // metric upgrade residual
+  Eigen::Vector3d axis = Eigen::Vector3d::UnitY();   // world frame (= first frame's camera)
+  double axis_rms_rad = 0.0;                         // RMS of the relative rotations off the axis
+  double rms_px = 0.0;                               // final, metric cameras, all kept observations
+  double affine_rms_px = 0.0;                        // rank-4 factorization after the outlier loop
+  double metric_rms_px = 0.0;                        // upgraded + refined, before BA
+  double scaled_orthographic_rms_px = 0.0;           // after the scaled-orthographic BA
+  std::string camera_model = "scaled orthographic";  // or "perspective"
+  double focal_length_px = 0.0;                      // perspective
+  std::string bundle_adjustment_message;
+  double orthonormality_rms = 0.0;  // metric upgrade residual
   std::vector<OutlierRound> rounds;
   // Stage statistics.
   std::vector<int> keypoints_per_frame;

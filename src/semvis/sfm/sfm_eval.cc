@@ -161,7 +161,7 @@ class SurfaceDistance {
 struct Alignment {
   bool ok = false;
   bool mirrored = false;
-  double scale = 1;                                   // model units per world unit
+  double scale = 1;  // model units per world unit
   Eigen::Matrix3d model_from_world = Eigen::Matrix3d::Identity();
   Eigen::Vector3d translation = Eigen::Vector3d::Zero();
   int pairs = 0;
@@ -239,7 +239,8 @@ SeriesResult RunSeries(const SeriesSpec& spec, bool verbose, const std::string& 
   if (!dump.empty()) {
     std::filesystem::create_directories(dump);
     for (std::size_t f = 0; f < series.images.size(); ++f) {
-      WriteImage(std::filesystem::path(dump) / Fmt("frame_%03.0f.png", double(f)), series.images[f]);
+      WriteImage(std::filesystem::path(dump) / Fmt("frame_%03.0f.png", double(f)),
+                 series.images[f]);
     }
   }
   out.frames = static_cast<int>(series.images.size());
@@ -301,7 +302,8 @@ SeriesResult RunSeries(const SeriesSpec& spec, bool verbose, const std::string& 
   for (std::size_t f = 0; f < rec.frames.size(); ++f) {
     Eigen::Matrix3d r = rec.frames[f].camera_from_world;
     if (a.mirrored) r = mirror * r * mirror;
-    const Eigen::Matrix3d r_true = series.camera_from_model[rec.frames[f].image_index].rotation().matrix();
+    const Eigen::Matrix3d r_true =
+        series.camera_from_model[rec.frames[f].image_index].rotation().matrix();
     out.rotation_error_deg.push_back(
         RelativeRotationAngle(r * a.model_from_world.transpose(), r_true) / kDeg);
     const Eigen::Matrix3d r_true0 =
@@ -323,7 +325,8 @@ SeriesResult RunSeries(const SeriesSpec& spec, bool verbose, const std::string& 
 std::string StageTimes(const Reconstruction& rec) {
   std::ostringstream s;
   for (std::size_t k = 0; k < rec.stage_times.size(); ++k) {
-    s << (k ? ", " : "") << rec.stage_times[k].stage << " " << Fmt("%.1f", rec.stage_times[k].seconds);
+    s << (k ? ", " : "") << rec.stage_times[k].stage << " "
+      << Fmt("%.1f", rec.stage_times[k].seconds);
   }
   return s.str();
 }
@@ -402,7 +405,8 @@ int Main(int argc, char** argv) {
          << Fmt("%.0f", r.mean_keypoints) << " | " << rec.tracks << " | failed: " << rec.message
          << " ||||||||| no |\n";
     } else {
-      const double max_rot = *std::max_element(r.rotation_error_deg.begin(), r.rotation_error_deg.end());
+      const double max_rot =
+          *std::max_element(r.rotation_error_deg.begin(), r.rotation_error_deg.end());
       const double max_rel = *std::max_element(r.relative_rotation_error_deg.begin(),
                                                r.relative_rotation_error_deg.end());
       const double mean_surface = Mean(r.surface_m);
@@ -414,9 +418,10 @@ int Main(int argc, char** argv) {
          << " | " << rec.points.size() << " | " << Fmt("%.1f", r.mean_track_length) << " | "
          << Fmt("%.3f", rec.rms_px) << " | " << Fmt("%.3f", max_rot) << " / "
          << Fmt("%.3f", Mean(r.rotation_error_deg)) << " | " << Fmt("%.3f", max_rel) << " | "
-         << Fmt("%.1f", mean_surface * 1e9) << " / " << Fmt("%.1f", Percentile(r.surface_m, 0.5) * 1e9)
-         << " / " << Fmt("%.1f", Percentile(r.surface_m, 0.95) * 1e9) << " | "
-         << Fmt("%.3f", percent) << " | " << Fmt("%.5f", r.alignment.scale) << " | "
+         << Fmt("%.1f", mean_surface * 1e9) << " / "
+         << Fmt("%.1f", Percentile(r.surface_m, 0.5) * 1e9) << " / "
+         << Fmt("%.1f", Percentile(r.surface_m, 0.95) * 1e9) << " | " << Fmt("%.3f", percent)
+         << " | " << Fmt("%.5f", r.alignment.scale) << " | "
          << (r.alignment.mirrored ? "yes" : "no") << " | " << (met ? "yes" : "no") << " |\n";
     }
     times << "| " << r.name << " | " << Fmt("%.1f", r.simulate_s) << " | " << StageTimes(rec)
@@ -435,21 +440,25 @@ int Main(int argc, char** argv) {
       diag << r.pair_lines << "```\n\n";
     }
   }
-  md << "\nPer-stage wall-clock seconds:\n\n| series | simulate | reconstruct stages |\n|---|---|---|\n"
+  md << "\nPer-stage wall-clock seconds:\n\n| series | simulate | reconstruct stages "
+        "|\n|---|---|---|\n"
      << times.str();
   if (only.empty()) {
     md << "\n## Real SEM series (../shared/data/real)\n\n"
        << "| series | views | points | rms px | relative rotations between consecutive views deg | "
           "seconds |\n|---|---|---|---|---|---|\n";
-    for (const auto& [name, dir] : {std::pair<std::string, std::string>{"brassica", "../shared/data/real/brassica"},
-                                     {"pollen-a", "../shared/data/real/pollen-a"}}) {
+    for (const auto& [name, dir] :
+         {std::pair<std::string, std::string>{"brassica", "../shared/data/real/brassica"},
+          {"pollen-a", "../shared/data/real/pollen-a"}}) {
       std::cerr << "real " << name << "\n";
       const RealResult r = RunReal(name, dir);
       std::ostringstream rel;
-      for (std::size_t k = 0; k < r.relative_deg.size(); ++k) rel << (k ? ", " : "") << Fmt("%.2f", r.relative_deg[k]);
+      for (std::size_t k = 0; k < r.relative_deg.size(); ++k)
+        rel << (k ? ", " : "") << Fmt("%.2f", r.relative_deg[k]);
       md << "| " << name << " | " << r.rec.frames.size() << " | " << r.rec.points.size() << " | "
-         << Fmt("%.3f", r.rec.rms_px) << " | " << (r.rec.ok ? rel.str() : "failed: " + r.rec.message)
-         << " | " << Fmt("%.1f", r.seconds) << " |\n";
+         << Fmt("%.3f", r.rec.rms_px) << " | "
+         << (r.rec.ok ? rel.str() : "failed: " + r.rec.message) << " | " << Fmt("%.1f", r.seconds)
+         << " |\n";
     }
   }
   md << "\n" << diag.str();

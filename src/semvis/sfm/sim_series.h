@@ -30,7 +30,7 @@ inline BodyTexture PollenExineTexture() {
 
 struct SimulatedSeries {
   std::vector<ImageU8> images;
-  std::vector<SE3> camera_from_model;  // body 0, per frame
+  std::vector<SE3> camera_from_model;        // body 0, per frame
   std::shared_ptr<const TriangleMesh> mesh;  // body 0, model frame
   Camera camera;
   double pixel_size_m = 0;
