@@ -36,7 +36,7 @@ cat "$out.tmp/track_summary.txt"
 
 echo "== 3D reconstruction: simulated pollen grain on a nanohelix, 36 frames over 360 degrees =="
 pollen="$out.tmp/pollen_nanohelix"
-"$semvis" simulate scenarios/pollen_nanohelix.json -o "$pollen"
+"$semvis" simulate scenarios/pollen_nanohelix_36.json -o "$pollen"
 "$semvis" reconstruct -o "$out.tmp/reconstruction_pollen" "$pollen"/frame_*.tif
 
 real=../shared/data/real/brassica

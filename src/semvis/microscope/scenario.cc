@@ -395,6 +395,17 @@ std::vector<GeneratedBody> Generate(const Node& body, const std::string& generat
   return out;
 }
 
+// A body's surface texture (scene.h BodyTexture): {"amplitude", "grain_um", "seed"}.
+BodyTexture ParseBodyTexture(const Node& n) {
+  n.ExpectObject({"amplitude", "grain_um", "seed"});
+  BodyTexture t;
+  t.amplitude = n.NonNegative("amplitude", t.amplitude);
+  if (t.amplitude >= 1) n.At("amplitude").Fail("expected a number in [0, 1)");
+  t.grain_size_m = n.Positive("grain_um", t.grain_size_m / kUm) / 1e6;
+  t.seed = n.Seed("seed", t.seed);
+  return t;
+}
+
 void ParseBodies(const Node& root, const std::filesystem::path& base_dir,
                  const ScenarioOverrides& overrides, Scene* scene) {
   if (!root.Has("bodies")) root.Fail("missing \"bodies\" (an array, may be empty)");
@@ -402,10 +413,11 @@ void ParseBodies(const Node& root, const std::filesystem::path& base_dir,
   const std::size_t count = list.ExpectArray();
   for (std::size_t i = 0; i < count; ++i) {
     const Node b = list.Item(i);
-    b.ExpectObject({"name", "stl", "stl_unit", "generator", "options", "yield", "pose", "trajectory",
-                    "local", "opening"});
+    b.ExpectObject({"name", "stl", "stl_unit", "generator", "options", "yield", "texture", "pose",
+                    "trajectory", "local", "opening"});
     const std::string name = b.String("name", "body" + std::to_string(i));
     const double yield = b.NonNegative("yield", 0.5);
+    const BodyTexture texture = b.Has("texture") ? ParseBodyTexture(b.At("texture")) : BodyTexture();
     const SE3 pose = b.Has("pose") ? ParsePose(b.At("pose")) : SE3();
     const std::vector<Motion> base = ParseMotions(b, "trajectory", overrides);
     const std::vector<Motion> local = ParseMotions(b, "local", overrides);
@@ -450,6 +462,7 @@ void ParseBodies(const Node& root, const std::filesystem::path& base_dir,
       body.name = name + part.suffix;
       body.mesh = std::make_shared<const TriangleMesh>(std::move(part.mesh));
       body.yield = yield;
+      body.texture = texture;
       for (const Motion& m : base) body.trajectory.Then(m);
       body.trajectory.Then(StaticMotion{pose});
       for (const Motion& m : local) body.trajectory.Then(m);

@@ -103,6 +103,27 @@ TEST(Scenario, ErrorsNameTheJsonPathAndTheExpectation) {
             std::string::npos);
 }
 
+TEST(Scenario, BodyTextureIsParsedAndChecked) {
+  const Scenario plain = ParseScenario(Minimal(R"([{"generator": "sphere"}])"), "test.json", ".");
+  EXPECT_EQ(plain.scene.bodies.at(0).texture.amplitude, 0.0);
+  const Scenario textured = ParseScenario(
+      Minimal(R"([{"generator": "sphere", "texture": {"amplitude": 0.6, "grain_um": 0.5, "seed": 9}}])"),
+      "test.json", ".");
+  const BodyTexture& t = textured.scene.bodies.at(0).texture;
+  EXPECT_DOUBLE_EQ(t.amplitude, 0.6);
+  EXPECT_NEAR(t.grain_size_m, 0.5e-6, 1e-15);
+  EXPECT_EQ(t.seed, 9u);
+  EXPECT_NE(ErrorOf<InvalidArgument>(Minimal(R"([{"generator": "sphere", "texture": {"amplitude": 1.5}}])"))
+                .find("bodies[0].texture.amplitude: expected a number in [0, 1)"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf<InvalidArgument>(Minimal(R"([{"generator": "sphere", "texture": {"grain": 1}}])"))
+                .find("bodies[0].texture.grain: unknown key"),
+            std::string::npos);
+  // The shipped pollen series carry the exine texture the reconstruction evaluation uses.
+  const Scenario pollen = ReadScenario(kScenarios / "pollen_nanohelix_36.json");
+  EXPECT_DOUBLE_EQ(pollen.scene.bodies.at(0).texture.amplitude, 0.6);
+}
+
 TEST(Scenario, StlBodiesAreReadRelativeToTheScenarioAndErrorsNameTheFile) {
   const std::filesystem::path dir = std::filesystem::temp_directory_path() / "semvis_scenario_test";
   std::filesystem::create_directories(dir / "models");
