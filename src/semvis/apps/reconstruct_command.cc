@@ -1,12 +1,14 @@
-// `semvis reconstruct [--camera parallel|auto] [--pixel-size M] [--window W] [--no-mesh]
-// [--no-report] [--ascii-mesh] -o DIR IMAGES...`: affine structure from motion of an SEM series
-// (thesis secs. 5.1, 5.3; sfm/reconstruction.h). Writes, each file atomically:
+// `semvis reconstruct [--camera parallel|perspective|auto] [--pixel-size M] [--focal-length PX]
+// [--window W] [--no-mesh] [--no-report] [--ascii-mesh] -o DIR IMAGES...`: structure from
+// motion of an SEM series (thesis secs. 5.1, 5.3; sfm/reconstruction.h). Writes, atomically:
 //   DIR/points.ply, DIR/cameras.json         (sfm/export.h)
 //   DIR/colmap/{cameras,images,points3D}.txt  COLMAP text model (sfm/export.h)
 //   DIR/mesh.ply                              Poisson surface (sfm/surface_mesh.h), unless --no-mesh
 //   DIR/report/*.png, DIR/report/report.md    figures and summary (sfm/report.h), unless --no-report
 // and one JSON summary line to stdout; progress and notes go to stderr.
 // Scale: --pixel-size, else the pixel size in the first image's SEM metadata, else pixels.
+// perspective: the affine result refined as pinhole cameras (sfm/reconstruction.h), focal
+// length from --focal-length, else from the first image's magnification and working distance.
 // Bad input (fewer than 3 images, unreadable file, different sizes, bad option): one line,
 // exit 2; a reconstruction that fails at run time: exit 1. A failed mesh is a warning.
 #include <cmath>
@@ -33,15 +35,18 @@ namespace semvis::apps {
 
 namespace {
 
-// Poisson surface of the cloud, oriented by propagation (the pipeline does not hand out its
-// observations, so the view directions of TowardViewerDirections are not available here).
+// Poisson surface of the cloud, normals oriented toward the camera of each point's first
+// observation (a point is seen from its outer side; optical axis -R^T e_z).
 SurfaceMeshResult MeshCloud(const Reconstruction& rec, const std::filesystem::path& path,
                             PlyFormat format) {
-  std::vector<Eigen::Vector3d> positions;
-  for (const ReconstructedPoint& p : rec.points) positions.push_back(p.position);
+  std::vector<Eigen::Vector3d> positions, toward_viewer;
+  for (const ReconstructedPoint& p : rec.points) {
+    positions.push_back(p.position);
+    toward_viewer.push_back(-rec.frames.at(p.first_frame).camera_from_world.row(2).transpose());
+  }
   SurfaceMeshResult mesh;
   try {
-    mesh = ReconstructSurfaceMesh(positions, {}, SurfaceMeshOptions{});
+    mesh = ReconstructSurfaceMesh(positions, toward_viewer, SurfaceMeshOptions{});
   } catch (const InvalidArgument& e) {
     mesh.message = e.what();
   } catch (const RuntimeError& e) {
@@ -69,18 +74,23 @@ int RunReconstruct(int argc, char** argv) {
       "semvis reconstruct");
   std::string camera = "parallel";
   double pixel_size_m = 0;
+  double focal_length_px = 0;
   int window = 3;
   bool no_mesh = false, no_report = false, ascii_mesh = false;
   std::string out_dir;
   std::vector<std::string> paths;
   app.add_option("--camera", camera,
-                 "parallel: affine fundamental-matrix filter; auto: general fundamental matrix "
-                 "(valid for either projection); the reconstruction is affine either way")
-      ->check(CLI::IsMember({"parallel", "auto"}))
+                 "parallel: affine fundamental-matrix filter, scaled-orthographic cameras; auto: "
+                 "general fundamental matrix, scaled-orthographic cameras; perspective: general "
+                 "fundamental matrix, the affine result refined as pinhole cameras")
+      ->check(CLI::IsMember({"parallel", "perspective", "auto"}))
       ->capture_default_str();
   app.add_option("--pixel-size", pixel_size_m,
                  "metres per pixel on the specimen (default: from the SEM metadata; otherwise "
                  "the result is in pixels)");
+  app.add_option("--focal-length", focal_length_px,
+                 "perspective: focal length in pixels (default: from the SEM metadata's "
+                 "magnification and working distance)");
   app.add_option("--window", window, "match each image with the next W images")
       ->capture_default_str();
   app.add_flag("--no-mesh", no_mesh, "do not compute DIR/mesh.ply");
@@ -94,9 +104,11 @@ int RunReconstruct(int argc, char** argv) {
   SEMVIS_CHECK(pixel_size_m >= 0 && std::isfinite(pixel_size_m),
                "--pixel-size must be a positive number of metres, got " << pixel_size_m);
   SEMVIS_CHECK(paths.size() >= 3, "need at least 3 images, got " << paths.size());
+  SEMVIS_CHECK(focal_length_px == 0 || camera == "perspective",
+               "--focal-length needs --camera perspective");
 
   std::vector<ImageU8> images;
-  double metadata_pixel_size_m = std::nan("");
+  SemMetadata first_metadata;
   for (std::size_t i = 0; i < paths.size(); ++i) {
     const SemImage image = ReadSemImage(paths[i]);
     if (!images.empty()) {
@@ -106,14 +118,26 @@ int RunReconstruct(int argc, char** argv) {
                    << ", but " << paths[0] << " is " << images[0].width() << "x"
                    << images[0].height());
     }
-    if (i == 0) metadata_pixel_size_m = image.metadata.pixel_size_m;
+    if (i == 0) first_metadata = image.metadata;
     images.push_back(StretchToU8(image.pixels));
     LogProgress("reading", static_cast<long>(i + 1), static_cast<long>(paths.size()));
   }
   EndProgress();
 
   ReconstructionOptions options;
-  options.camera = camera == "auto" ? CameraChoice::kAuto : CameraChoice::kParallel;
+  const double metadata_pixel_size_m = first_metadata.pixel_size_m;
+  options.camera = camera == "auto"          ? CameraChoice::kAuto
+                   : camera == "perspective" ? CameraChoice::kPerspective
+                                             : CameraChoice::kParallel;
+  if (options.camera == CameraChoice::kPerspective) {
+    SEMVIS_CHECK(focal_length_px >= 0 && std::isfinite(focal_length_px),
+                 "--focal-length must be a positive number of pixels, got " << focal_length_px);
+    options.focal_length_px = focal_length_px;
+    if (std::isfinite(first_metadata.magnification))
+      options.magnification = first_metadata.magnification;
+    if (std::isfinite(first_metadata.working_distance_m))
+      options.working_distance_m = first_metadata.working_distance_m;
+  }
   options.matching.window = window;
   if (pixel_size_m > 0) {
     options.pixel_size_m = pixel_size_m;
@@ -145,7 +169,7 @@ int RunReconstruct(int argc, char** argv) {
   if (!no_mesh) {
     LogInfo("meshing " + std::to_string(rec.points.size()) + " points (Poisson)");
     mesh = MeshCloud(rec, dir / "mesh.ply", ascii_mesh ? PlyFormat::kAscii : PlyFormat::kBinary);
-    if (mesh.ok) {
+    if (mesh.ok && rec.camera_model != "perspective") {
       depth_order = CheckDepthOrder(mesh.mesh, rec, nullptr, images[0].width(), images[0].height());
       if (depth_order.tested > 0 && depth_order.Fraction() < 0.5) {
         LogWarning("only " + std::to_string(static_cast<int>(100 * depth_order.Fraction())) +

@@ -186,6 +186,10 @@ ColmapModel MakeColmapModel(const Reconstruction& rec, const MeasurementMatrix* 
   for (const ReconstructedPoint& p : rec.points) radius = std::max(radius, (p.position - centre).norm());
   radius = std::max(radius, 1e-12 * std::max(1.0, centre.norm()));
 
+  const bool perspective = rec.camera_model == "perspective";
+  SEMVIS_CHECK(!perspective || (rec.focal_length_px > 0 && std::isfinite(rec.focal_length_px)),
+               "COLMAP export: perspective reconstruction with focal length "
+                   << rec.focal_length_px << " px");
   ColmapModel model;
   std::ostringstream cameras, images, points3d;
   cameras.precision(17);
@@ -206,20 +210,26 @@ ColmapModel MakeColmapModel(const Reconstruction& rec, const MeasurementMatrix* 
     SEMVIS_CHECK(r.allFinite() && std::abs(r.determinant() - 1.0) < 1e-6 &&
                      (r * r.transpose() - Eigen::Matrix3d::Identity()).norm() < 1e-6,
                  "COLMAP export: frame " << f << " has no proper rotation");
-    SEMVIS_CHECK(frame.scale > 0 && std::isfinite(frame.scale),
+    SEMVIS_CHECK(perspective || (frame.scale > 0 && std::isfinite(frame.scale)),
                  "COLMAP export: frame " << f << " has scale " << frame.scale);
     const double s = frame.scale;
-    const double distance = radius + s * radius * radius / (2 * options.max_perspective_error_px);
-    model.camera_distance.push_back(distance);
-    model.max_error_bound_px =
-        std::max(model.max_error_bound_px, s * radius * radius / (2 * (distance - radius)));
-    const Eigen::Vector2d principal =
-        s * r.topRows<2>() * centre + frame.translation_px + Eigen::Vector2d(0.5, 0.5);
-    const Eigen::Vector3d translation = -r * centre + Eigen::Vector3d(0, 0, distance);
+    double focal_px = rec.focal_length_px;
+    // Perspective frames are COLMAP's model already: principal point at the image centre.
+    Eigen::Vector2d principal(0.5 * options.image_width, 0.5 * options.image_height);
+    Eigen::Vector3d translation = frame.translation;
+    if (!perspective) {
+      const double distance = radius + s * radius * radius / (2 * options.max_perspective_error_px);
+      model.camera_distance.push_back(distance);
+      model.max_error_bound_px =
+          std::max(model.max_error_bound_px, s * radius * radius / (2 * (distance - radius)));
+      principal = s * r.topRows<2>() * centre + frame.translation_px + Eigen::Vector2d(0.5, 0.5);
+      translation = -r * centre + Eigen::Vector3d(0, 0, distance);
+      focal_px = s * distance;
+    }
     const int id = f + 1;
     cameras << id << " PINHOLE " << options.image_width << " " << options.image_height << " "
-            << s * distance << " " << s * distance << " " << principal.x() << " "
-            << principal.y() << "\n";
+            << focal_px << " " << focal_px << " " << principal.x() << " " << principal.y()
+            << "\n";
     Eigen::Quaterniond q(r);
     q.normalize();
     if (q.w() < 0) q.coeffs() = -q.coeffs();

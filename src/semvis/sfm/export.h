@@ -22,6 +22,9 @@
 // (0, 0)). With r = max |X - c|, COLMAP's pixel differs from ours by at most
 // s_f r^2 / (2 (D_f - r)); D_f = r + s_f r^2 / (2 max_perspective_error_px) keeps that below
 // the chosen bound for every point. Units are the reconstruction's (metres or pixels).
+// Perspective reconstructions (camera_model "perspective": p = R X + T, u = f p_x / p_z + c with
+// c the image centre, ((W - 1) / 2, (H - 1) / 2) in our pixels) are written as they are:
+// PINHOLE f f W/2 H/2, T_f = frame.translation; the error bound is then 0.
 // images.txt lists each frame's observations (POINTS2D, COLMAP pixels) when they are given,
 // and points3D.txt the matching tracks; without observations both lists are empty.
 #pragma once
@@ -58,7 +61,7 @@ struct ColmapExportOptions {
 
 struct ColmapModel {
   std::string cameras_txt, images_txt, points3d_txt;
-  std::vector<double> camera_distance;  // D_f per frame, world units
+  std::vector<double> camera_distance;  // D_f per frame, world units (parallel frames only)
   double max_error_bound_px = 0.0;      // the largest s_f r^2 / (2 (D_f - r))
 };
 

@@ -270,6 +270,35 @@ TEST(Export, ColmapPinholeReprojectsLikeOurParallelCameras) {
   EXPECT_LT(near_worst, 2.0);
 }
 
+TEST(Export, ColmapPerspectiveFramesAreWrittenAsTheyAre) {
+  Series series = MakeSeries();
+  series.rec.camera_model = "perspective";
+  series.rec.focal_length_px = 3000;
+  for (ReconstructedFrame& frame : series.rec.frames) {
+    frame.translation = Eigen::Vector3d(5, -3, 4000);
+  }
+  ColmapExportOptions options;
+  options.image_width = 1024;
+  options.image_height = 1000;
+  const ColmapModel model = MakeColmapModel(series.rec, nullptr, {}, options);
+  EXPECT_EQ(model.max_error_bound_px, 0.0);
+  const std::map<int, ColmapCamera> cameras = ParseCameras(model.cameras_txt);
+  const std::map<int, ColmapImage> images = ParseImages(model.images_txt);
+  double worst = 0;
+  for (std::size_t f = 0; f < series.rec.frames.size(); ++f) {
+    const ReconstructedFrame& frame = series.rec.frames[f];
+    const ColmapImage& image = images.at(static_cast<int>(f) + 1);
+    for (const ReconstructedPoint& point : series.rec.points) {
+      const Eigen::Vector3d p = frame.camera_from_world * point.position + frame.translation;
+      const Eigen::Vector2d ours =
+          3000 * p.head<2>() / p.z() + Eigen::Vector2d(0.5 * 1023, 0.5 * 999);
+      const Eigen::Vector2d theirs = ColmapProject(cameras.at(image.camera), image, point.position);
+      worst = std::max(worst, (theirs - ours - Eigen::Vector2d(0.5, 0.5)).norm());
+    }
+  }
+  EXPECT_LT(worst, 1e-9);
+}
+
 TEST(Export, ColmapObservationsAndTracksAgree) {
   const Series series = MakeSeries();
   ColmapExportOptions options;
