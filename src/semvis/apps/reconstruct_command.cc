@@ -133,6 +133,10 @@ int RunReconstruct(int argc, char** argv) {
     SEMVIS_CHECK(focal_length_px >= 0 && std::isfinite(focal_length_px),
                  "--focal-length must be a positive number of pixels, got " << focal_length_px);
     options.focal_length_px = focal_length_px;
+    SEMVIS_CHECK(focal_length_px > 0 || (std::isfinite(first_metadata.magnification) &&
+                                         std::isfinite(first_metadata.working_distance_m)),
+                 "--camera perspective needs --focal-length, or SEM metadata with the "
+                 "magnification and working distance in " << paths[0]);
     if (std::isfinite(first_metadata.magnification))
       options.magnification = first_metadata.magnification;
     if (std::isfinite(first_metadata.working_distance_m))
