@@ -318,13 +318,19 @@ PointCloudView RenderPointCloud(const std::vector<Eigen::Vector3d>& points,
   std::vector<Eigen::Vector3d> in_view(points.size());
   PointCloudView view;
   view.centre = centre;
-  double extent = 0, z_min = std::numeric_limits<double>::infinity(), z_max = -z_min;
+  double z_min = std::numeric_limits<double>::infinity(), z_max = -z_min;
+  std::vector<double> radii(points.size());
   for (std::size_t i = 0; i < points.size(); ++i) {
     in_view[i] = view_from_world * (points[i] - centre);
-    extent = std::max(extent, in_view[i].head<2>().norm());
+    radii[i] = in_view[i].head<2>().norm();
     z_min = std::min(z_min, in_view[i].z());
     z_max = std::max(z_max, in_view[i].z());
   }
+  // The 99.5th percentile of the projected radii frames the view: a few stray points far out
+  // would otherwise shrink the object (they are clipped at the border instead).
+  const auto rank = static_cast<std::ptrdiff_t>(0.995 * (radii.size() - 1));
+  std::nth_element(radii.begin(), radii.begin() + rank, radii.end());
+  const double extent = radii[rank];
   view.image = ImageRgb8(size_px, size_px, kViewBackground);
   view.centre_px = Eigen::Vector2d::Constant(0.5 * (size_px - 1));
   view.pixels_per_unit = extent > 0 ? 0.45 * size_px / extent : 1.0;

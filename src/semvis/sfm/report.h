@@ -93,8 +93,8 @@ struct PointCloudView {
 inline constexpr Rgb8 kViewBackground{24, 32, 64};
 
 // Orthographic render: (u, v) = centre + pixels_per_unit * view_from_world.topRows<2>() (X - c),
-// depth = row 2 (looking along +z), c the centroid; the cloud's largest projected radius fills
-// 90% of half the image. grey: one value per point (empty: all 200).
+// depth = row 2 (looking along +z), c the centroid; the 99.5th percentile of the projected
+// radii fills 90% of half the image (points beyond the border are clipped). grey: one value per point (empty: all 200).
 PointCloudView RenderPointCloud(const std::vector<Eigen::Vector3d>& points,
                                 const std::vector<std::uint8_t>& grey,
                                 const Eigen::Matrix3d& view_from_world, int size_px);
