@@ -6,10 +6,12 @@
 #include <Eigen/SparseCholesky>
 #include <Eigen/SparseCore>
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <limits>
 #include <random>
 #include <sstream>
+#include <thread>
 #include <vector>
 
 #include "semvis/core/check.h"
@@ -143,15 +145,75 @@ class VarProblem {
 
   VarProblem(const SparseColumns& sc, int rank)
       : sc_(sc), rank_(rank), free_(rank - (kAffine ? 1 : 0)) {
-    z_.resize(sc.max_count);
-    e_.resize(sc.max_count);
-    ut_.resize(free_, sc.max_count);
+    // Fixed column ranges, summed in order: the result does not depend on the thread count.
+    const int chunks = std::max(1, std::min(kChunks, sc.cols));
+    for (int c = 0; c <= chunks; ++c) {
+      bounds_.push_back(static_cast<int>(static_cast<long>(sc.cols) * c / chunks));
+    }
+    partial_.resize(chunks);
+    for (Partial& part : partial_) {
+      part.z.resize(sc.max_count);
+      part.e.resize(sc.max_count);
+      part.ut.resize(free_, sc.max_count);
+    }
+    threads_ = std::max(
+        1, std::min<int>(chunks, static_cast<int>(std::thread::hardware_concurrency())));
   }
 
   // Cost at A given as at = A^T (R x rows). With g and h: gradient of cost/2 and the upper
-  // triangle of H (rows*R square).
+  // triangle of H (rows*R square). Column ranges run on up to kChunks threads.
   double Evaluate(const Eigen::MatrixXd& at, Eigen::VectorXd* g, Eigen::MatrixXd* h) {
+    const int chunks = static_cast<int>(partial_.size());
+    const auto run = [&](int c) {
+      Partial& part = partial_[c];
+      part.cost = EvaluateRange(at, bounds_[c], bounds_[c + 1], part, g != nullptr);
+    };
+    if (threads_ > 1) {
+      std::atomic<int> next{0};
+      const auto work = [&] {
+        for (int c = next++; c < chunks; c = next++) run(c);
+      };
+      std::vector<std::thread> workers;
+      for (int t = 1; t < threads_; ++t) workers.emplace_back(work);
+      work();
+      for (std::thread& worker : workers) worker.join();
+    } else {
+      for (int c = 0; c < chunks; ++c) run(c);
+    }
+    double cost = 0.0;
+    for (const Partial& part : partial_) cost += part.cost;
+    if (g) {
+      *g = partial_[0].g;
+      *h = partial_[0].h;
+      for (int c = 1; c < chunks; ++c) {
+        *g += partial_[c].g;
+        *h += partial_[c].h;
+      }
+    }
+    return cost;
+  }
+
+ private:
+  static constexpr int kChunks = 4;
+
+  // One column range's share of the cost, gradient and Gauss-Newton matrix, with its scratch.
+  struct Partial {
+    double cost = 0.0;
+    Eigen::VectorXd g;
+    Eigen::MatrixXd h;
+    std::vector<double> z;
+    std::vector<double> e;
+    Eigen::Matrix<double, kFree, Eigen::Dynamic> ut;
+  };
+
+  double EvaluateRange(const Eigen::MatrixXd& at, int first, int last, Partial& part,
+                       bool derivatives) const {
     const int num_params = sc_.rows * rank_;
+    Eigen::VectorXd* g = derivatives ? &part.g : nullptr;
+    Eigen::MatrixXd* h = derivatives ? &part.h : nullptr;
+    std::vector<double>& z = part.z;
+    std::vector<double>& e = part.e;
+    auto& ut = part.ut;
     if (g) {
       g->setZero(num_params);
       h->setZero(num_params, num_params);
@@ -165,7 +227,7 @@ class VarProblem {
     b.resize(rank_);
     MatR bb;
     bb.resize(rank_, rank_);
-    for (int j = 0; j < sc_.cols; ++j) {
+    for (int j = first; j < last; ++j) {
       const int begin = sc_.start[j];
       const int n = sc_.start[j + 1] - begin;
       // n <= free: the point fits its rows exactly whatever A is; it constrains nothing.
@@ -177,9 +239,9 @@ class VarProblem {
       for (int k = 0; k < n; ++k) {
         const double* a = at.data() + static_cast<Eigen::Index>(rows[k]) * rank_;
         const Eigen::Map<const VecF> af(a, free_);
-        z_[k] = values[k] - (kAffine ? a[rank_ - 1] : 0.0);
+        z[k] = values[k] - (kAffine ? a[rank_ - 1] : 0.0);
         gram.noalias() += af * af.transpose();
-        y.noalias() += af * z_[k];
+        y.noalias() += af * z[k];
       }
       Eigen::LLT<MatF> llt(gram);
       const double trace = gram.trace();
@@ -189,31 +251,31 @@ class VarProblem {
         good = min_pivot * min_pivot > 1e-12 * trace;
       }
       if (!good) {
-        cost += DegenerateColumnCost(at, rows, n);
+        cost += DegenerateColumnCost(at, rows, n, z);
         continue;
       }
       const VecF bf = llt.solve(y);
       for (int k = 0; k < n; ++k) {
         const Eigen::Map<const VecF> af(at.data() + static_cast<Eigen::Index>(rows[k]) * rank_,
                                         free_);
-        e_[k] = z_[k] - af.dot(bf);
-        cost += e_[k] * e_[k];
+        e[k] = z[k] - af.dot(bf);
+        cost += e[k] * e[k];
       }
       if (!g) continue;
       b.head(free_) = bf;
       if (kAffine) b(rank_ - 1) = 1.0;
       bb.noalias() = b * b.transpose();
       for (int k = 0; k < n; ++k) {
-        g->segment(static_cast<Eigen::Index>(rows[k]) * rank_, rank_).noalias() -= e_[k] * b;
+        g->segment(static_cast<Eigen::Index>(rows[k]) * rank_, rank_).noalias() -= e[k] * b;
         const Eigen::Map<const VecF> af(at.data() + static_cast<Eigen::Index>(rows[k]) * rank_,
                                         free_);
-        ut_.col(k) = llt.matrixL().solve(af);
+        ut.col(k) = llt.matrixL().solve(af);
       }
       // Block (i1, i2) += Q_j(i1, i2) b b^T for i1 <= i2: the upper triangle.
       for (int k1 = 0; k1 < n; ++k1) {
         const Eigen::Index r1 = static_cast<Eigen::Index>(rows[k1]) * rank_;
         for (int k2 = k1; k2 < n; ++k2) {
-          const double q = (k1 == k2 ? 1.0 : 0.0) - ut_.col(k1).dot(ut_.col(k2));
+          const double q = (k1 == k2 ? 1.0 : 0.0) - ut.col(k1).dot(ut.col(k2));
           const Eigen::Index r2 = static_cast<Eigen::Index>(rows[k2]) * rank_;
           h->template block<kR, kR>(r1, r2, rank_, rank_) += q * bb;
         }
@@ -222,15 +284,15 @@ class VarProblem {
     return cost;
   }
 
- private:
   // A point whose observed rows of A are (nearly) rank deficient: minimum-norm solution; it
   // adds to the cost but not to the derivatives (it is a measure-zero corner of the cost).
-  double DegenerateColumnCost(const Eigen::MatrixXd& at, const int* rows, int n) const {
+  double DegenerateColumnCost(const Eigen::MatrixXd& at, const int* rows, int n,
+                              const std::vector<double>& z) const {
     Eigen::MatrixXd as(n, free_);
     Eigen::VectorXd zs(n);
     for (int k = 0; k < n; ++k) {
       as.row(k) = at.col(rows[k]).head(free_).transpose();
-      zs(k) = z_[k];
+      zs(k) = z[k];
     }
     Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> cod(as);
     cod.setThreshold(1e-10);
@@ -240,9 +302,9 @@ class VarProblem {
   const SparseColumns& sc_;
   int rank_;
   int free_;
-  std::vector<double> z_;
-  std::vector<double> e_;
-  Eigen::Matrix<double, kFree, Eigen::Dynamic> ut_;
+  std::vector<int> bounds_;
+  std::vector<Partial> partial_;
+  int threads_ = 1;
 };
 
 template <int kR, bool kAffine>

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <exception>
+#include <thread>
 
 #include <opencv2/core.hpp>
 #include <opencv2/features2d.hpp>
@@ -39,6 +41,50 @@ void Append(const std::vector<cv::KeyPoint>& cv_keypoints, FeatureType type,
 
 }  // namespace
 
+namespace {
+
+// One detector's keypoints and descriptor rows (row-major, `width` per row).
+template <class T>
+struct DetectorOutput {
+  std::vector<cv::KeyPoint> keypoints;
+  std::vector<T> descriptors;
+};
+
+// Detection order is fixed (OpenCV gathers per-thread results in an order that can vary), so
+// that keypoint indices, and the RANSAC samples drawn from them, do not depend on timing.
+void SortKeypoints(std::vector<cv::KeyPoint>& keypoints) {
+  std::stable_sort(keypoints.begin(), keypoints.end(),
+                   [](const cv::KeyPoint& a, const cv::KeyPoint& b) {
+                     if (a.pt.y != b.pt.y) return a.pt.y < b.pt.y;
+                     if (a.pt.x != b.pt.x) return a.pt.x < b.pt.x;
+                     if (a.size != b.size) return a.size < b.size;
+                     if (a.response != b.response) return a.response > b.response;
+                     return a.angle < b.angle;
+                   });
+}
+
+template <class T>
+DetectorOutput<T> Detect(const cv::Ptr<cv::Feature2D>& detector, const cv::Mat& mat,
+                         int max_count, int width) {
+  DetectorOutput<T> out;
+  detector->detect(mat, out.keypoints);
+  KeepStrongest(out.keypoints, max_count);
+  SortKeypoints(out.keypoints);
+  cv::Mat descriptors;
+  // compute() may drop keypoints; descriptors follow the surviving list.
+  if (!out.keypoints.empty()) detector->compute(mat, out.keypoints, descriptors);
+  SEMVIS_CHECK_RUNTIME(out.keypoints.empty() || descriptors.cols == width,
+                       "descriptor has " << descriptors.cols << " columns, expected " << width);
+  out.descriptors.resize(out.keypoints.size() * static_cast<std::size_t>(width));
+  for (int i = 0; i < static_cast<int>(out.keypoints.size()); ++i) {
+    const T* row = descriptors.ptr<T>(i);
+    std::copy(row, row + width, out.descriptors.begin() + static_cast<std::ptrdiff_t>(i) * width);
+  }
+  return out;
+}
+
+}  // namespace
+
 FrameFeatures DetectFeatures(const ImageU8& image, const FeatureOptions& options) {
   SEMVIS_CHECK(!image.empty(), "DetectFeatures: empty image");
   SEMVIS_CHECK(options.Check(), "DetectFeatures: invalid FeatureOptions");
@@ -48,47 +94,45 @@ FrameFeatures DetectFeatures(const ImageU8& image, const FeatureOptions& options
   features.width = image.width();
   features.height = image.height();
 
-  if (options.sift) {
-    cv::Ptr<cv::SIFT> sift = cv::SIFT::create(0, 3, options.sift_contrast_threshold);
-    std::vector<cv::KeyPoint> keypoints;
-    sift->detect(mat, keypoints);
-    KeepStrongest(keypoints, options.max_sift);
-    cv::Mat descriptors;
-    if (!keypoints.empty()) sift->compute(mat, keypoints, descriptors);
-    // compute() may drop keypoints; descriptors follow the surviving list.
-    Append(keypoints, FeatureType::kSift, features.keypoints);
-    features.num_sift = static_cast<int>(keypoints.size());
-    features.sift_descriptors.resize(static_cast<std::size_t>(features.num_sift) *
-                                     FrameFeatures::kSiftDims);
-    for (int i = 0; i < features.num_sift; ++i) {
-      const float* row = descriptors.ptr<float>(i);
-      std::copy(row, row + FrameFeatures::kSiftDims,
-                features.sift_descriptors.begin() +
-                    static_cast<std::ptrdiff_t>(i) * FrameFeatures::kSiftDims);
+  DetectorOutput<float> sift;
+  DetectorOutput<std::uint8_t> akaze;
+  const auto run_sift = [&] {
+    sift = Detect<float>(cv::SIFT::create(0, 3, options.sift_contrast_threshold), mat,
+                         options.max_sift, FrameFeatures::kSiftDims);
+  };
+  std::exception_ptr akaze_error;
+  const auto run_akaze = [&] {
+    try {
+      akaze = Detect<std::uint8_t>(
+          cv::AKAZE::create(cv::AKAZE::DESCRIPTOR_MLDB, 0, 3,
+                            static_cast<float>(options.akaze_threshold)),
+          mat, options.max_akaze, FrameFeatures::kAkazeBytes);
+    } catch (...) {
+      akaze_error = std::current_exception();
     }
-  }
-  if (options.akaze) {
-    cv::Ptr<cv::AKAZE> akaze = cv::AKAZE::create(cv::AKAZE::DESCRIPTOR_MLDB, 0, 3,
-                                                 static_cast<float>(options.akaze_threshold));
-    std::vector<cv::KeyPoint> keypoints;
-    akaze->detect(mat, keypoints);
-    KeepStrongest(keypoints, options.max_akaze);
-    cv::Mat descriptors;
-    if (!keypoints.empty()) akaze->compute(mat, keypoints, descriptors);
-    SEMVIS_CHECK_RUNTIME(keypoints.empty() || descriptors.cols == FrameFeatures::kAkazeBytes,
-                         "AKAZE descriptor has " << descriptors.cols << " bytes, expected "
-                                                 << FrameFeatures::kAkazeBytes);
-    Append(keypoints, FeatureType::kAkaze, features.keypoints);
-    features.num_akaze = static_cast<int>(keypoints.size());
-    features.akaze_descriptors.resize(static_cast<std::size_t>(features.num_akaze) *
-                                      FrameFeatures::kAkazeBytes);
-    for (int i = 0; i < features.num_akaze; ++i) {
-      const std::uint8_t* row = descriptors.ptr<std::uint8_t>(i);
-      std::copy(row, row + FrameFeatures::kAkazeBytes,
-                features.akaze_descriptors.begin() +
-                    static_cast<std::ptrdiff_t>(i) * FrameFeatures::kAkazeBytes);
+  };
+  // The two detectors are independent: with both on, AKAZE runs on a second thread.
+  if (options.sift && options.akaze && options.parallel) {
+    std::thread akaze_thread(run_akaze);
+    try {
+      run_sift();
+    } catch (...) {
+      akaze_thread.join();
+      throw;
     }
+    akaze_thread.join();
+  } else {
+    if (options.sift) run_sift();
+    if (options.akaze) run_akaze();
   }
+  if (akaze_error) std::rethrow_exception(akaze_error);
+
+  Append(sift.keypoints, FeatureType::kSift, features.keypoints);
+  Append(akaze.keypoints, FeatureType::kAkaze, features.keypoints);
+  features.num_sift = static_cast<int>(sift.keypoints.size());
+  features.num_akaze = static_cast<int>(akaze.keypoints.size());
+  features.sift_descriptors = std::move(sift.descriptors);
+  features.akaze_descriptors = std::move(akaze.descriptors);
   return features;
 }
 

@@ -26,6 +26,7 @@ struct FeatureOptions {
       0.02;                         // OpenCV's 0.04 misses much of the low-contrast SEM texture
   double akaze_threshold = 0.0005;  // detector response threshold
   int max_akaze = 8000;             // strongest kept; 0: all
+  bool parallel = true;             // SIFT and AKAZE on two threads (same result either way)
   bool Check() const;
 };
 
@@ -49,8 +50,9 @@ struct FrameFeatures {
   int size() const { return static_cast<int>(keypoints.size()); }
 };
 
-// Detects and describes features in one grey image. Throws InvalidArgument for an empty image
-// or invalid options.
+// Detects and describes features in one grey image; each detector's keypoints in a fixed order
+// (by position), whatever the threads. Throws InvalidArgument for an empty image or invalid
+// options.
 FrameFeatures DetectFeatures(const ImageU8& image, const FeatureOptions& options);
 
 // 16-bit grey to 8 bits by a linear stretch between the low and high percentiles (of the

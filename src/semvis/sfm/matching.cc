@@ -1,13 +1,22 @@
 #include "semvis/sfm/matching.h"
 
 #include <algorithm>
+#include <atomic>
+#include <chrono>
 #include <cmath>
+#include <exception>
+#include <iomanip>
 #include <limits>
+#include <mutex>
+#include <numeric>
 #include <random>
+#include <sstream>
+#include <thread>
 
 #include <Eigen/SVD>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
+#include <opencv2/core/hal/hal.hpp>
 #include <opencv2/features2d.hpp>
 
 #include "semvis/core/check.h"
@@ -18,7 +27,10 @@ namespace semvis {
 bool MatchOptions::Check() const {
   return window >= 1 && ratio > 0 && ratio <= 1 && ransac_threshold_px > 0 &&
          ransac_confidence > 0 && ransac_confidence < 1 && ransac_max_iterations >= 1 &&
-         distance_filter_k >= 0 && distance_filter_min_sigma_px >= 0 && min_matches >= 4;
+         distance_filter_k >= 0 && distance_filter_min_sigma_px >= 0 && min_matches >= 4 &&
+         guide_features >= min_matches && guide_ratio > 0 && guide_ratio <= 1 &&
+         guide_band_factor >= 1 && guide_window_factor >= 1 &&
+         threads >= 0;
 }
 
 Eigen::Matrix3d FitAffineFundamental(const std::vector<Eigen::Vector2d>& x1,
@@ -182,15 +194,19 @@ RobustFitResult RansacFundamental(const std::vector<Eigen::Vector2d>& x1,
   return result;
 }
 
-std::vector<char> DistanceFilter(const std::vector<Eigen::Vector2d>& x1,
-                                 const std::vector<Eigen::Vector2d>& x2, double k,
-                                 double min_sigma_px) {
-  SEMVIS_CHECK(x1.size() == x2.size(),
-               "DistanceFilter: " << x1.size() << " and " << x2.size() << " points");
-  SEMVIS_CHECK(k > 0 && min_sigma_px >= 0, "DistanceFilter: k must be > 0, got " << k);
+namespace {
+
+// Displacements d_i = x2_i - x1_i: their median (per component), each one's distance from it,
+// and sigma = RMS of those distances (sec. 5.1.1). n > 0.
+struct DisplacementStats {
+  Eigen::Vector2d median = Eigen::Vector2d::Zero();
+  std::vector<double> residual;
+  double sigma = 0.0;
+};
+
+DisplacementStats Displacements(const std::vector<Eigen::Vector2d>& x1,
+                                const std::vector<Eigen::Vector2d>& x2) {
   const std::size_t n = x1.size();
-  std::vector<char> keep(n, 1);
-  if (n == 0) return keep;
   std::vector<double> du(n), dv(n);
   for (std::size_t i = 0; i < n; ++i) {
     du[i] = x2[i].x() - x1[i].x();
@@ -205,16 +221,44 @@ std::vector<char> DistanceFilter(const std::vector<Eigen::Vector2d>& x1,
     }
     return m;
   };
-  const double mu = median(du), mv = median(dv);
-  std::vector<double> r(n);
+  DisplacementStats stats;
+  stats.median = Eigen::Vector2d(median(du), median(dv));
+  stats.residual.resize(n);
   double sum_sq = 0;
   for (std::size_t i = 0; i < n; ++i) {
-    r[i] = std::hypot(du[i] - mu, dv[i] - mv);
-    sum_sq += r[i] * r[i];
+    stats.residual[i] = std::hypot(du[i] - stats.median.x(), dv[i] - stats.median.y());
+    sum_sq += stats.residual[i] * stats.residual[i];
   }
-  const double sigma = std::max(std::sqrt(sum_sq / n), min_sigma_px);
-  for (std::size_t i = 0; i < n; ++i) keep[i] = r[i] <= k * sigma ? 1 : 0;
+  stats.sigma = std::sqrt(sum_sq / static_cast<double>(n));
+  return stats;
+}
+
+}  // namespace
+
+std::vector<char> DistanceFilter(const std::vector<Eigen::Vector2d>& x1,
+                                 const std::vector<Eigen::Vector2d>& x2, double k,
+                                 double min_sigma_px) {
+  SEMVIS_CHECK(x1.size() == x2.size(),
+               "DistanceFilter: " << x1.size() << " and " << x2.size() << " points");
+  SEMVIS_CHECK(k > 0 && min_sigma_px >= 0, "DistanceFilter: k must be > 0, got " << k);
+  const std::size_t n = x1.size();
+  std::vector<char> keep(n, 1);
+  if (n == 0) return keep;
+  const DisplacementStats stats = Displacements(x1, x2);
+  const double sigma = std::max(stats.sigma, min_sigma_px);
+  for (std::size_t i = 0; i < n; ++i) keep[i] = stats.residual[i] <= k * sigma ? 1 : 0;
   return keep;
+}
+
+double SampsonDistance(const Eigen::Matrix3d& f, const Eigen::Vector2d& x1,
+                       const Eigen::Vector2d& x2) {
+  const Eigen::Vector3d p1(x1.x(), x1.y(), 1.0);
+  const Eigen::Vector3d p2(x2.x(), x2.y(), 1.0);
+  const Eigen::Vector3d line2 = f * p1;
+  const Eigen::Vector3d line1 = f.transpose() * p2;
+  const double norm2 = line2.head<2>().squaredNorm() + line1.head<2>().squaredNorm();
+  if (!(norm2 > 0)) return std::numeric_limits<double>::infinity();
+  return std::abs(p2.dot(line2)) / std::sqrt(norm2);
 }
 
 namespace {
@@ -260,11 +304,161 @@ std::vector<std::pair<int, int>> MatchDescriptors(const FrameFeatures& a, const 
   return out;
 }
 
-PairMatches MatchPair(const FrameFeatures& a, const FrameFeatures& b, const MatchOptions& options) {
-  SEMVIS_CHECK(options.Check(), "MatchPair: invalid MatchOptions");
-  PairMatches pair;
-  std::vector<std::pair<int, int>> matches = MatchDescriptors(a, b, options.ratio, options.mutual);
+namespace {
+
+// Keypoints [begin, end) of one detector bucketed into square cells, for disc queries.
+class KeypointGrid {
+ public:
+  KeypointGrid(const FrameFeatures& frame, int begin, int end, double cell_px)
+      : frame_(frame), cell_(std::max(cell_px, 1.0)) {
+    cols_ = std::max(1, static_cast<int>(std::ceil(frame.width / cell_)));
+    rows_ = std::max(1, static_cast<int>(std::ceil(frame.height / cell_)));
+    start_.assign(static_cast<std::size_t>(cols_) * rows_ + 1, 0);
+    std::vector<int> cell_of(end - begin);
+    for (int k = begin; k < end; ++k) {
+      cell_of[k - begin] = CellOf(frame.keypoints[k].xy);
+      ++start_[cell_of[k - begin] + 1];
+    }
+    std::partial_sum(start_.begin(), start_.end(), start_.begin());
+    index_.resize(end - begin);
+    std::vector<int> fill(start_.begin(), start_.end() - 1);
+    for (int k = begin; k < end; ++k) index_[fill[cell_of[k - begin]]++] = k;
+  }
+
+  // Calls fn(k) for every keypoint k within `radius` of `centre`, in a fixed order.
+  template <class Fn>
+  void ForEachWithin(const Eigen::Vector2d& centre, double radius, Fn&& fn) const {
+    const int c0 = Clamp((centre.x() - radius) / cell_, cols_);
+    const int c1 = Clamp((centre.x() + radius) / cell_, cols_);
+    const int r0 = Clamp((centre.y() - radius) / cell_, rows_);
+    const int r1 = Clamp((centre.y() + radius) / cell_, rows_);
+    const double radius2 = radius * radius;
+    for (int r = r0; r <= r1; ++r) {
+      for (int c = c0; c <= c1; ++c) {
+        const int cell = r * cols_ + c;
+        for (int i = start_[cell]; i < start_[cell + 1]; ++i) {
+          const int k = index_[i];
+          if ((frame_.keypoints[k].xy - centre).squaredNorm() <= radius2) fn(k);
+        }
+      }
+    }
+  }
+
+ private:
+  static int Clamp(double v, int n) {
+    return std::clamp(static_cast<int>(std::floor(v)), 0, n - 1);
+  }
+  int CellOf(const Eigen::Vector2d& xy) const {
+    return Clamp(xy.y() / cell_, rows_) * cols_ + Clamp(xy.x() / cell_, cols_);
+  }
+
+  const FrameFeatures& frame_;
+  double cell_;
+  int cols_ = 1;
+  int rows_ = 1;
+  std::vector<int> start_;
+  std::vector<int> index_;
+};
+
+// Ratio + mutual test over the guided candidates of one detector block; dist(ka, kb) takes
+// keypoint indices. Every keypoint of b inside the displacement window is compared; the
+// nearest descriptor must lie in the epipolar band, and the ratio test takes the second
+// nearest from the whole window, so a repeated structure nearby still makes a match ambiguous.
+// The mutual check runs over the in-band pairs.
+template <class Distance>
+void MatchBlockGuided(const FrameFeatures& a, const FrameFeatures& b, int begin_a, int end_a,
+                      int begin_b, int end_b, const MatchGuide& guide, double ratio, bool mutual,
+                      Distance&& dist, std::vector<std::pair<int, int>>& out) {
+  if (end_a <= begin_a || end_b <= begin_b) return;
+  const KeypointGrid grid(b, begin_b, end_b, std::max(8.0, guide.radius_px / 2));
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  std::vector<double> back_distance(end_b - begin_b, kInf);
+  std::vector<int> back_best(end_b - begin_b, -1);
+  for (int ka = begin_a; ka < end_a; ++ka) {
+    const Eigen::Vector2d& xa = a.keypoints[ka].xy;
+    double d1 = kInf, d2 = kInf;
+    int best = -1;  // -1 also when the nearest lies off the band
+    grid.ForEachWithin(xa + guide.displacement, guide.radius_px, [&](int kb) {
+      const bool in_band = SampsonDistance(guide.f, xa, b.keypoints[kb].xy) <= guide.band_px;
+      const double d = dist(ka, kb);
+      if (d < d1) {
+        d2 = d1;
+        d1 = d;
+        best = in_band ? kb : -1;
+      } else if (d < d2) {
+        d2 = d;
+      }
+      if (in_band && d < back_distance[kb - begin_b]) {
+        back_distance[kb - begin_b] = d;
+        back_best[kb - begin_b] = ka;
+      }
+    });
+    if (best >= 0 && d1 < ratio * d2) out.emplace_back(ka, best);
+  }
+  if (!mutual) return;
+  std::erase_if(out, [&](const std::pair<int, int>& m) {
+    return m.first >= begin_a && m.first < end_a && back_best[m.second - begin_b] != m.first;
+  });
+}
+
+// Indices (ascending) of the `count` keypoints of [begin, end) with the highest response.
+std::vector<int> Strongest(const FrameFeatures& frame, int begin, int end, int count) {
+  std::vector<int> order(end - begin);
+  std::iota(order.begin(), order.end(), begin);
+  if (static_cast<int>(order.size()) > count) {
+    std::nth_element(order.begin(), order.begin() + count, order.end(), [&](int i, int j) {
+      const float ri = frame.keypoints[i].response, rj = frame.keypoints[j].response;
+      return ri != rj ? ri > rj : i < j;
+    });
+    order.resize(count);
+    std::sort(order.begin(), order.end());
+  }
+  return order;
+}
+
+template <class T>
+cv::Mat SelectRows(const std::vector<T>& descriptors, int width, int offset,
+                   const std::vector<int>& rows, int type) {
+  cv::Mat out(static_cast<int>(rows.size()), width, type);
+  for (int r = 0; r < out.rows; ++r) {
+    const T* src = descriptors.data() + static_cast<std::ptrdiff_t>(rows[r] - offset) * width;
+    std::copy(src, src + width, out.ptr<T>(r));
+  }
+  return out;
+}
+
+// Exhaustive ratio + mutual matching among the strongest `count` keypoints per detector.
+std::vector<std::pair<int, int>> MatchStrongest(const FrameFeatures& a, const FrameFeatures& b,
+                                                int count, double ratio, bool mutual) {
+  std::vector<std::pair<int, int>> out;
+  const auto match = [&](int begin_a, int end_a, int begin_b, int end_b, bool sift) {
+    const std::vector<int> ia = Strongest(a, begin_a, end_a, count);
+    const std::vector<int> ib = Strongest(b, begin_b, end_b, count);
+    const cv::Mat da =
+        sift ? SelectRows(a.sift_descriptors, FrameFeatures::kSiftDims, begin_a, ia, CV_32F)
+             : SelectRows(a.akaze_descriptors, FrameFeatures::kAkazeBytes, begin_a, ia, CV_8U);
+    const cv::Mat db =
+        sift ? SelectRows(b.sift_descriptors, FrameFeatures::kSiftDims, begin_b, ib, CV_32F)
+             : SelectRows(b.akaze_descriptors, FrameFeatures::kAkazeBytes, begin_b, ib, CV_8U);
+    std::vector<std::pair<int, int>> local;
+    MatchBlock(da, db, sift ? cv::NORM_L2 : cv::NORM_HAMMING, ratio, mutual, 0, 0, local);
+    for (const auto& [i, j] : local) out.emplace_back(ia[i], ib[j]);
+  };
+  match(0, a.num_sift, 0, b.num_sift, true);
+  match(a.num_sift, a.size(), b.num_sift, b.size(), false);
+  return out;
+}
+
+// RANSAC on the two-view model, then the distance filter; fills the pair's counts, F and
+// ok, and returns the surviving matches (empty when the pair is not ok). With `guide`, also the
+// guide the survivors imply for a full pass.
+std::vector<std::pair<int, int>> FilterMatches(const FrameFeatures& a, const FrameFeatures& b,
+                                               std::vector<std::pair<int, int>> matches,
+                                               const MatchOptions& options, PairMatches& pair,
+                                               MatchGuide* guide) {
   pair.putative = static_cast<int>(matches.size());
+  pair.after_ransac = pair.after_distance = 0;
+  pair.ok = false;
   const auto points = [&](std::vector<Eigen::Vector2d>& x1, std::vector<Eigen::Vector2d>& x2) {
     x1.clear();
     x2.clear();
@@ -290,7 +484,7 @@ PairMatches MatchPair(const FrameFeatures& a, const FrameFeatures& b, const Matc
                               options.ransac_max_iterations);
   if (!fit.ok) {
     pair.message = "no two-view model from " + std::to_string(pair.putative) + " putative matches";
-    return pair;
+    return {};
   }
   pair.f = fit.f;
   keep_where(fit.inliers);
@@ -305,32 +499,134 @@ PairMatches MatchPair(const FrameFeatures& a, const FrameFeatures& b, const Matc
   if (!pair.ok) {
     pair.message = std::to_string(pair.after_distance) + " matches survive filtering, fewer than " +
                    std::to_string(options.min_matches);
-    return pair;
+    return {};
   }
-  pair.matches = std::move(matches);
+  if (guide) {
+    points(x1, x2);
+    const DisplacementStats stats = Displacements(x1, x2);
+    double window = *std::max_element(stats.residual.begin(), stats.residual.end());
+    if (options.distance_filter_k > 0) {
+      window = std::max(window, options.distance_filter_k *
+                                    std::max(stats.sigma, options.distance_filter_min_sigma_px));
+    }
+    guide->f = fit.f;
+    guide->displacement = stats.median;
+    guide->band_px = options.guide_band_factor * options.ransac_threshold_px;
+    guide->radius_px = options.guide_window_factor * window + guide->band_px;
+  }
+  return matches;
+}
+
+}  // namespace
+
+std::vector<std::pair<int, int>> MatchDescriptorsGuided(const FrameFeatures& a,
+                                                        const FrameFeatures& b,
+                                                        const MatchGuide& guide, double ratio,
+                                                        bool mutual) {
+  SEMVIS_CHECK(ratio > 0 && ratio <= 1,
+               "MatchDescriptorsGuided: ratio must be in (0, 1], got " << ratio);
+  SEMVIS_CHECK(guide.radius_px > 0 && guide.band_px > 0,
+               "MatchDescriptorsGuided: radius and band must be > 0, got " << guide.radius_px
+                                                                           << ", " << guide.band_px);
+  std::vector<std::pair<int, int>> out;
+  constexpr int kSift = FrameFeatures::kSiftDims;
+  constexpr int kAkaze = FrameFeatures::kAkazeBytes;
+  MatchBlockGuided(a, b, 0, a.num_sift, 0, b.num_sift, guide, ratio, mutual,
+                   [&](int ka, int kb) {
+                     return std::sqrt(static_cast<double>(cv::hal::normL2Sqr_(
+                         a.sift_descriptors.data() + static_cast<std::ptrdiff_t>(ka) * kSift,
+                         b.sift_descriptors.data() + static_cast<std::ptrdiff_t>(kb) * kSift,
+                         kSift)));
+                   },
+                   out);
+  MatchBlockGuided(a, b, a.num_sift, a.size(), b.num_sift, b.size(), guide, ratio, mutual,
+                   [&](int ka, int kb) {
+                     return static_cast<double>(cv::hal::normHamming(
+                         a.akaze_descriptors.data() +
+                             static_cast<std::ptrdiff_t>(ka - a.num_sift) * kAkaze,
+                         b.akaze_descriptors.data() +
+                             static_cast<std::ptrdiff_t>(kb - b.num_sift) * kAkaze,
+                         kAkaze));
+                   },
+                   out);
+  return out;
+}
+
+PairMatches MatchPair(const FrameFeatures& a, const FrameFeatures& b, const MatchOptions& options) {
+  SEMVIS_CHECK(options.Check(), "MatchPair: invalid MatchOptions");
+  PairMatches pair;
+  if (options.guided) {
+    MatchGuide guide;
+    const std::vector<std::pair<int, int>> coarse =
+        FilterMatches(a, b, MatchStrongest(a, b, options.guide_features, options.ratio,
+                                           options.mutual),
+                      options, pair, &guide);
+    if (pair.ok) {
+      pair.matches = FilterMatches(
+          a, b, MatchDescriptorsGuided(a, b, guide, options.guide_ratio, options.mutual), options,
+          pair, nullptr);
+      return pair;
+    }
+    pair = PairMatches();
+  }
+  pair.matches = FilterMatches(a, b, MatchDescriptors(a, b, options.ratio, options.mutual),
+                               options, pair, nullptr);
   return pair;
 }
 
 std::vector<PairMatches> MatchSeries(const std::vector<FrameFeatures>& frames,
                                      const MatchOptions& options) {
   SEMVIS_CHECK(options.Check(), "MatchSeries: invalid MatchOptions");
-  std::vector<PairMatches> pairs;
+  const auto start = std::chrono::steady_clock::now();
   const int n = static_cast<int>(frames.size());
-  long total = 0;
-  for (int i = 0; i < n; ++i) total += std::min(options.window, n - 1 - i);
-  long done = 0;
+  std::vector<std::pair<int, int>> jobs;
   for (int i = 0; i < n; ++i) {
-    for (int j = i + 1; j <= std::min(n - 1, i + options.window); ++j) {
-      MatchOptions pair_options = options;
-      pair_options.seed = options.seed + static_cast<std::uint64_t>(i) * 1000003u + j;
-      PairMatches pair = MatchPair(frames[i], frames[j], pair_options);
-      pair.frame_a = i;
-      pair.frame_b = j;
-      pairs.push_back(std::move(pair));
-      LogProgress("matching", ++done, total);
-    }
+    for (int j = i + 1; j <= std::min(n - 1, i + options.window); ++j) jobs.emplace_back(i, j);
   }
+  std::vector<PairMatches> pairs(jobs.size());
+  std::atomic<std::size_t> next{0};
+  std::atomic<long> done{0};
+  std::vector<std::exception_ptr> errors;
+  std::mutex error_mutex;
+  const auto work = [&] {
+    for (std::size_t k = next++; k < jobs.size(); k = next++) {
+      try {
+        const auto [i, j] = jobs[k];
+        MatchOptions pair_options = options;
+        pair_options.seed = options.seed + static_cast<std::uint64_t>(i) * 1000003u + j;
+        pairs[k] = MatchPair(frames[i], frames[j], pair_options);
+        pairs[k].frame_a = i;
+        pairs[k].frame_b = j;
+      } catch (...) {
+        const std::lock_guard<std::mutex> lock(error_mutex);
+        errors.push_back(std::current_exception());
+      }
+      LogProgress("matching", ++done, static_cast<long>(jobs.size()));
+    }
+  };
+  const int threads = std::max(
+      1, std::min<int>(static_cast<int>(jobs.size()),
+                       options.threads > 0
+                           ? options.threads
+                           : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()))));
+  std::vector<std::thread> workers;
+  for (int t = 1; t < threads; ++t) workers.emplace_back(work);
+  work();
+  for (std::thread& worker : workers) worker.join();
   EndProgress();
+  if (!errors.empty()) std::rethrow_exception(errors.front());
+  long matches = 0, usable = 0;
+  for (const PairMatches& pair : pairs) {
+    matches += static_cast<long>(pair.matches.size());
+    usable += pair.ok;
+  }
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::ostringstream line;
+  line << "matching: " << pairs.size() << " pairs (" << usable << " usable), " << matches
+       << " matches, " << (options.guided ? "guided" : "exhaustive") << ", " << threads
+       << " thread(s) in " << std::fixed << std::setprecision(2) << seconds << " s";
+  LogInfo(line.str());
   return pairs;
 }
 

@@ -2,6 +2,16 @@
 //
 // Pairs: every frame with the next `window` frames. Putative matches: nearest descriptor with
 // Lowe's ratio test and a mutual (cross) check, per detector (SIFT by L2, AKAZE by Hamming).
+// Guided matching (default): a coarse pass matches only the strongest `guide_features`
+// keypoints of each detector exhaustively and fits the two-view model and the displacement
+// statistics to them; the full pass then compares a keypoint only with the keypoints of the
+// other frame inside a displacement window (`guide_window_factor` times the coarse distance-
+// filter bound, about the median displacement): the nearest must lie within
+// `guide_band_factor` RANSAC thresholds of the epipolar line, and the ratio test (guide_ratio,
+// stricter than `ratio` since the second nearest comes from the window, not the whole frame)
+// and the mutual check run over the window, so thousands of descriptors per frame cost a few
+// hundred comparisons each instead of all of them. A pair whose coarse pass finds no model is
+// matched exhaustively.
 // Filtering: RANSAC on the fundamental matrix — the AFFINE fundamental matrix for parallel
 // projection (Hartley & Zisserman 2003, sec. 14.2), the general one (cv::findFundamentalMat,
 // USAC) for perspective — then the distance filter of sec. 5.1.1: a match whose displacement
@@ -36,6 +46,12 @@ struct MatchOptions {
   double distance_filter_k = 2.5;             // 0: no distance filter
   double distance_filter_min_sigma_px = 1.0;  // floor on the standard deviation
   int min_matches = 12;                       // a pair with fewer surviving matches is dropped
+  bool guided = true;           // coarse pass + guided full pass (see above); false: exhaustive
+  int guide_features = 600;     // strongest keypoints per detector in the coarse pass
+  double guide_ratio = 0.7;          // ratio test of the full pass (see above)
+  double guide_band_factor = 2.0;    // epipolar band of the full pass, in RANSAC thresholds
+  double guide_window_factor = 2.5;  // displacement window, in the coarse distance-filter bound
+  int threads = 0;              // MatchSeries worker threads; 0: hardware concurrency
   std::uint64_t seed = 1;
   bool Check() const;
 };
@@ -91,11 +107,32 @@ struct PairMatches {
 std::vector<std::pair<int, int>> MatchDescriptors(const FrameFeatures& a, const FrameFeatures& b,
                                                   double ratio, bool mutual);
 
+// Sampson distance of (x1, x2) to F, pixels; for an affine F it equals AffineEpipolarDistance.
+double SampsonDistance(const Eigen::Matrix3d& f, const Eigen::Vector2d& x1,
+                       const Eigen::Vector2d& x2);
+
+// Where the full pass looks for x1's partner: within `radius_px` of x1 + displacement, and
+// within `band_px` (Sampson) of F.
+struct MatchGuide {
+  Eigen::Matrix3d f = Eigen::Matrix3d::Zero();
+  Eigen::Vector2d displacement = Eigen::Vector2d::Zero();
+  double radius_px = 0.0;
+  double band_px = 0.0;
+};
+
+// Putative matches restricted by a guide (see the file comment; per detector); keypoint indices.
+std::vector<std::pair<int, int>> MatchDescriptorsGuided(const FrameFeatures& a,
+                                                        const FrameFeatures& b,
+                                                        const MatchGuide& guide, double ratio,
+                                                        bool mutual);
+
 // Putative matching, robust two-view filtering and the distance filter for one pair.
 PairMatches MatchPair(const FrameFeatures& a, const FrameFeatures& b, const MatchOptions& options);
 
 // Every pair (i, j), i < j <= i + window, in order; pairs that are not ok are kept with their
-// counts but an empty match list. Throws InvalidArgument for invalid options.
+// counts but an empty match list. Pairs run on `threads` workers; each pair's result depends
+// only on its frames and seed, so the output does not depend on the thread count or timing.
+// Logs one line with the counts and the time. Throws InvalidArgument for invalid options.
 std::vector<PairMatches> MatchSeries(const std::vector<FrameFeatures>& frames,
                                      const MatchOptions& options);
 

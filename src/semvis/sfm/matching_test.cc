@@ -141,5 +141,103 @@ TEST(DistanceFilter, SigmaFloorKeepsExactTranslations) {
   for (char k : keep) EXPECT_EQ(k, 1);
 }
 
+TEST(Sampson, EqualsTheAffineDistanceForAnAffineF) {
+  const AffinePair pair = MakeAffinePair(30, 5);
+  const Eigen::Matrix3d f = FitAffineFundamental(pair.x1, pair.x2);
+  for (int i = 0; i < 30; ++i) {
+    const Eigen::Vector2d off = pair.x2[i] + Eigen::Vector2d(0.3 * i, -0.2 * i);
+    EXPECT_NEAR(SampsonDistance(f, pair.x1[i], off), AffineEpipolarDistance(f, pair.x1[i], off),
+                1e-9);
+  }
+}
+
+// Frames with SIFT-like random descriptors: frame b holds a's keypoints moved by the affine
+// pair's motion (descriptors slightly perturbed), plus for every fourth keypoint a decoy with
+// almost its partner's descriptor 40 px along the epipolar line (ambiguous: must not match),
+// and keypoints with fresh descriptors.
+struct GuidedFrames {
+  FrameFeatures a, b;
+  std::vector<int> partner;  // of a's keypoint k in b
+  std::vector<char> ambiguous;
+};
+
+GuidedFrames MakeGuidedFrames(std::uint64_t seed) {
+  const AffinePair pair = MakeAffinePair(400, seed);
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<float> value(0.0f, 1.0f);
+  GuidedFrames g;
+  for (FrameFeatures* f : {&g.a, &g.b}) f->width = f->height = 512;
+  const auto add = [](FrameFeatures& f, const Eigen::Vector2d& xy, const std::vector<float>& d) {
+    Keypoint k;
+    k.xy = xy;
+    k.response = 1.0f;
+    f.keypoints.push_back(k);
+    f.sift_descriptors.insert(f.sift_descriptors.end(), d.begin(), d.end());
+    ++f.num_sift;
+  };
+  const Eigen::Matrix3d f = FitAffineFundamental(pair.x1, pair.x2);
+  const Eigen::Vector2d along = Eigen::Vector2d(f(0, 2), f(1, 2)).unitOrthogonal();
+  for (int i = 0; i < 400; ++i) {
+    std::vector<float> d(FrameFeatures::kSiftDims), moved(d.size());
+    for (float& v : d) v = value(rng);
+    for (std::size_t k = 0; k < d.size(); ++k) moved[k] = d[k] + 0.05f * value(rng);
+    add(g.a, pair.x1[i], d);
+    g.partner.push_back(g.b.size());
+    add(g.b, pair.x2[i], moved);
+    g.ambiguous.push_back(i % 4 == 0);
+    if (g.ambiguous.back()) {
+      std::vector<float> decoy(d.size());
+      for (std::size_t k = 0; k < d.size(); ++k) decoy[k] = moved[k] + 0.002f * value(rng);
+      add(g.b, pair.x2[i] + 40.0 * along, decoy);
+    }
+  }
+  for (int i = 0; i < 200; ++i) {
+    std::vector<float> d(FrameFeatures::kSiftDims);
+    for (float& v : d) v = value(rng);
+    add(g.b, Eigen::Vector2d(256 + 100 * value(rng), 256 + 100 * value(rng)), d);
+  }
+  return g;
+}
+
+TEST(GuidedMatching, FindsTheTrueMatchesAndRejectsDecoysInTheWindow) {
+  const GuidedFrames g = MakeGuidedFrames(11);
+  MatchGuide guide;
+  const AffinePair pair = MakeAffinePair(400, 11);
+  guide.f = FitAffineFundamental(pair.x1, pair.x2);
+  guide.displacement = pair.x2[0] - pair.x1[0];
+  double radius = 0;
+  for (int i = 0; i < 400; ++i) {
+    radius = std::max(radius, (pair.x2[i] - pair.x1[i] - guide.displacement).norm());
+  }
+  guide.radius_px = radius + 50;  // wide enough that every decoy lies in the window
+  guide.band_px = 3.0;
+  const auto matches = MatchDescriptorsGuided(g.a, g.b, guide, 0.8, true);
+  int right = 0, wrong = 0;
+  for (const auto& [i, j] : matches) (g.partner[i] == j && !g.ambiguous[i] ? right : wrong)++;
+  EXPECT_EQ(wrong, 0);
+  EXPECT_EQ(right, 300);  // every keypoint without a decoy
+  // A window too small to hold the partner finds nothing for it.
+  guide.radius_px = 1e-3;
+  guide.displacement = Eigen::Vector2d(1000, 1000);
+  EXPECT_TRUE(MatchDescriptorsGuided(g.a, g.b, guide, 0.8, true).empty());
+}
+
+TEST(GuidedMatching, MatchPairAgreesWithExhaustiveOnAnEasyPair) {
+  GuidedFrames g = MakeGuidedFrames(12);
+  MatchOptions options;
+  options.guide_features = 150;
+  const PairMatches guided = MatchPair(g.a, g.b, options);
+  options.guided = false;
+  const PairMatches exhaustive = MatchPair(g.a, g.b, options);
+  ASSERT_TRUE(guided.ok) << guided.message;
+  ASSERT_TRUE(exhaustive.ok) << exhaustive.message;
+  int right = 0;
+  for (const auto& [i, j] : guided.matches) right += g.partner[i] == j && !g.ambiguous[i];
+  EXPECT_EQ(right, static_cast<int>(guided.matches.size()));
+  EXPECT_GE(right, 290);
+  EXPECT_NEAR(static_cast<double>(guided.matches.size()),
+              static_cast<double>(exhaustive.matches.size()), 5.0);
+}
+
 }  // namespace
 }  // namespace semvis
