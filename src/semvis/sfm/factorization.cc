@@ -63,18 +63,16 @@ void CheckRank(const MeasurementMatrix& data, const FactorizationOptions& option
 
 // B = argmin ||W .* (M - A B^T)|| column by column, using only rows with row_usable (all when
 // null). Returns in `counts` the usable observed rows of each point.
-Eigen::MatrixXd SolveStructureRows(const MeasurementMatrix& data, const Eigen::MatrixXd& a,
-                                   bool affine, const std::vector<char>* row_usable,
-                                   std::vector<int>* counts) {
+// Columns [first, last) of SolveStructureRows.
+void SolveStructureRange(const MeasurementMatrix& data, const Eigen::MatrixXd& a, bool affine,
+                         const std::vector<char>* row_usable, std::vector<int>* counts, int first,
+                         int last, Eigen::MatrixXd& b) {
   const int rank = static_cast<int>(a.cols());
   const int num_free = rank - (affine ? 1 : 0);
-  Eigen::MatrixXd b = Eigen::MatrixXd::Zero(data.Cols(), rank);
-  if (affine) b.col(rank - 1).setOnes();
-  if (counts) counts->assign(data.Cols(), 0);
   std::vector<int> rows;
   Eigen::MatrixXd g(num_free, num_free);
   Eigen::VectorXd y(num_free);
-  for (int j = 0; j < data.Cols(); ++j) {
+  for (int j = first; j < last; ++j) {
     rows.clear();
     for (int i = 0; i < data.Rows(); ++i) {
       if (data.w(i, j) != 0.0 && (!row_usable || (*row_usable)[i])) rows.push_back(i);
@@ -111,6 +109,44 @@ Eigen::MatrixXd SolveStructureRows(const MeasurementMatrix& data, const Eigen::M
     cod.setThreshold(1e-10);
     b.row(j).head(num_free) = cod.solve(zs).transpose();
   }
+}
+
+// Runs fn(c) for c in [0, chunks) on up to hardware-concurrency threads; the caller combines
+// per-chunk results in chunk order, so results do not depend on the thread count.
+template <class Fn>
+void RunChunks(int chunks, Fn&& fn) {
+  const int threads = std::max(
+      1, std::min<int>(chunks, static_cast<int>(std::thread::hardware_concurrency())));
+  if (threads == 1) {
+    for (int c = 0; c < chunks; ++c) fn(c);
+    return;
+  }
+  std::atomic<int> next{0};
+  const auto work = [&] {
+    for (int c = next++; c < chunks; c = next++) fn(c);
+  };
+  std::vector<std::thread> workers;
+  for (int t = 1; t < threads; ++t) workers.emplace_back(work);
+  work();
+  for (std::thread& worker : workers) worker.join();
+}
+
+Eigen::MatrixXd SolveStructureRows(const MeasurementMatrix& data, const Eigen::MatrixXd& a,
+                                   bool affine, const std::vector<char>* row_usable,
+                                   std::vector<int>* counts) {
+  const int rank = static_cast<int>(a.cols());
+  Eigen::MatrixXd b = Eigen::MatrixXd::Zero(data.Cols(), rank);
+  if (affine) b.col(rank - 1).setOnes();
+  if (counts) counts->assign(data.Cols(), 0);
+  // Columns are independent: fixed ranges on threads, each writing only its own rows of b.
+  constexpr int kChunks = 4;
+  const int chunks = std::max(1, std::min(kChunks, data.Cols() / 256));
+  RunChunks(chunks, [&](int chunk) {
+    SolveStructureRange(data, a, affine, row_usable, counts,
+                        static_cast<int>(static_cast<long>(data.Cols()) * chunk / chunks),
+                        static_cast<int>(static_cast<long>(data.Cols()) * (chunk + 1) / chunks),
+                        b);
+  });
   return b;
 }
 
@@ -156,8 +192,6 @@ class VarProblem {
       part.e.resize(sc.max_count);
       part.ut.resize(free_, sc.max_count);
     }
-    threads_ = std::max(
-        1, std::min<int>(chunks, static_cast<int>(std::thread::hardware_concurrency())));
   }
 
   // Cost at A given as at = A^T (R x rows). With g and h: gradient of cost/2 and the upper
@@ -168,18 +202,7 @@ class VarProblem {
       Partial& part = partial_[c];
       part.cost = EvaluateRange(at, bounds_[c], bounds_[c + 1], part, g != nullptr);
     };
-    if (threads_ > 1) {
-      std::atomic<int> next{0};
-      const auto work = [&] {
-        for (int c = next++; c < chunks; c = next++) run(c);
-      };
-      std::vector<std::thread> workers;
-      for (int t = 1; t < threads_; ++t) workers.emplace_back(work);
-      work();
-      for (std::thread& worker : workers) worker.join();
-    } else {
-      for (int c = 0; c < chunks; ++c) run(c);
-    }
+    RunChunks(chunks, run);
     double cost = 0.0;
     for (const Partial& part : partial_) cost += part.cost;
     if (g) {
@@ -304,7 +327,6 @@ class VarProblem {
   int free_;
   std::vector<int> bounds_;
   std::vector<Partial> partial_;
-  int threads_ = 1;
 };
 
 template <int kR, bool kAffine>
