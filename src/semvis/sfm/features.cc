@@ -50,26 +50,12 @@ struct DetectorOutput {
   std::vector<T> descriptors;
 };
 
-// Detection order is fixed (OpenCV gathers per-thread results in an order that can vary), so
-// that keypoint indices, and the RANSAC samples drawn from them, do not depend on timing.
-void SortKeypoints(std::vector<cv::KeyPoint>& keypoints) {
-  std::stable_sort(keypoints.begin(), keypoints.end(),
-                   [](const cv::KeyPoint& a, const cv::KeyPoint& b) {
-                     if (a.pt.y != b.pt.y) return a.pt.y < b.pt.y;
-                     if (a.pt.x != b.pt.x) return a.pt.x < b.pt.x;
-                     if (a.size != b.size) return a.size < b.size;
-                     if (a.response != b.response) return a.response > b.response;
-                     return a.angle < b.angle;
-                   });
-}
-
 template <class T>
 DetectorOutput<T> Detect(const cv::Ptr<cv::Feature2D>& detector, const cv::Mat& mat,
                          int max_count, int width) {
   DetectorOutput<T> out;
   detector->detect(mat, out.keypoints);
   KeepStrongest(out.keypoints, max_count);
-  SortKeypoints(out.keypoints);
   cv::Mat descriptors;
   // compute() may drop keypoints; descriptors follow the surviving list.
   if (!out.keypoints.empty()) detector->compute(mat, out.keypoints, descriptors);

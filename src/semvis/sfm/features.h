@@ -50,9 +50,8 @@ struct FrameFeatures {
   int size() const { return static_cast<int>(keypoints.size()); }
 };
 
-// Detects and describes features in one grey image; each detector's keypoints in a fixed order
-// (by position), whatever the threads. Throws InvalidArgument for an empty image or invalid
-// options.
+// Detects and describes features in one grey image. Throws InvalidArgument for an empty image
+// or invalid options.
 FrameFeatures DetectFeatures(const ImageU8& image, const FeatureOptions& options);
 
 // 16-bit grey to 8 bits by a linear stretch between the low and high percentiles (of the

@@ -28,7 +28,8 @@ bool MatchOptions::Check() const {
   return window >= 1 && ratio > 0 && ratio <= 1 && ransac_threshold_px > 0 &&
          ransac_confidence > 0 && ransac_confidence < 1 && ransac_max_iterations >= 1 &&
          distance_filter_k >= 0 && distance_filter_min_sigma_px >= 0 && min_matches >= 4 &&
-         guide_features >= min_matches && guide_ratio > 0 && guide_ratio <= 1 &&
+         guide_features >= min_matches && guide_min_keypoints >= 0 && guide_ratio > 0 &&
+         guide_ratio <= 1 &&
          guide_band_factor >= 1 && guide_window_factor >= 1 &&
          threads >= 0;
 }
@@ -555,7 +556,8 @@ std::vector<std::pair<int, int>> MatchDescriptorsGuided(const FrameFeatures& a,
 PairMatches MatchPair(const FrameFeatures& a, const FrameFeatures& b, const MatchOptions& options) {
   SEMVIS_CHECK(options.Check(), "MatchPair: invalid MatchOptions");
   PairMatches pair;
-  if (options.guided) {
+  if (options.guided && options.model == TwoViewModel::kAffine &&
+      std::min(a.size(), b.size()) > options.guide_min_keypoints) {
     MatchGuide guide;
     const std::vector<std::pair<int, int>> coarse =
         FilterMatches(a, b, MatchStrongest(a, b, options.guide_features, options.ratio,

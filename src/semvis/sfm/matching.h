@@ -10,8 +10,9 @@
 // `guide_band_factor` RANSAC thresholds of the epipolar line, and the ratio test (guide_ratio,
 // stricter than `ratio` since the second nearest comes from the window, not the whole frame)
 // and the mutual check run over the window, so thousands of descriptors per frame cost a few
-// hundred comparisons each instead of all of them. A pair whose coarse pass finds no model is
-// matched exhaustively.
+// hundred comparisons each instead of all of them. Guided matching is for the affine model
+// (parallel projection); the perspective model, a pair whose coarse pass finds no model, and
+// frames with at most `guide_min_keypoints` keypoints are matched exhaustively.
 // Filtering: RANSAC on the fundamental matrix — the AFFINE fundamental matrix for parallel
 // projection (Hartley & Zisserman 2003, sec. 14.2), the general one (cv::findFundamentalMat,
 // USAC) for perspective — then the distance filter of sec. 5.1.1: a match whose displacement
@@ -46,8 +47,11 @@ struct MatchOptions {
   double distance_filter_k = 2.5;             // 0: no distance filter
   double distance_filter_min_sigma_px = 1.0;  // floor on the standard deviation
   int min_matches = 12;                       // a pair with fewer surviving matches is dropped
-  bool guided = true;           // coarse pass + guided full pass (see above); false: exhaustive
+  bool guided = true;           // coarse pass + guided full pass (affine model; see above)
   int guide_features = 600;     // strongest keypoints per detector in the coarse pass
+  // Pairs whose smaller frame has at most this many keypoints are matched exhaustively: cheap
+  // there, and a little more selective than the guided pass.
+  int guide_min_keypoints = 3000;
   double guide_ratio = 0.7;          // ratio test of the full pass (see above)
   double guide_band_factor = 2.0;    // epipolar band of the full pass, in RANSAC thresholds
   double guide_window_factor = 2.5;  // displacement window, in the coarse distance-filter bound

@@ -226,6 +226,7 @@ TEST(GuidedMatching, MatchPairAgreesWithExhaustiveOnAnEasyPair) {
   GuidedFrames g = MakeGuidedFrames(12);
   MatchOptions options;
   options.guide_features = 150;
+  options.guide_min_keypoints = 0;
   const PairMatches guided = MatchPair(g.a, g.b, options);
   options.guided = false;
   const PairMatches exhaustive = MatchPair(g.a, g.b, options);
