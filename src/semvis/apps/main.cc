@@ -31,15 +31,6 @@ constexpr Command kCommands[] = {
 };
 
 // Library errors read "semvis/<module>/<file>.cc:<line>: <message>"; users get the message.
-const char* WithoutLocation(const char* what) {
-  if (std::strncmp(what, "semvis/", 7) != 0) return what;
-  const char* colon = std::strstr(what, ".cc:");
-  if (!colon) colon = std::strstr(what, ".h:");
-  if (!colon) return what;
-  const char* rest = std::strstr(colon, ": ");
-  return rest ? rest + 2 : what;
-}
-
 void PrintUsage(std::FILE* out) {
   std::fprintf(out, "usage: semvis COMMAND [options]   (semvis COMMAND --help)\n\ncommands:\n");
   for (const Command& c : kCommands) std::fprintf(out, "  %-12s %s\n", c.name, c.help);
@@ -63,13 +54,13 @@ int main(int argc, char** argv) {
     try {
       return c.run(argc - 1, argv + 1);
     } catch (const semvis::InvalidArgument& e) {
-      std::fprintf(stderr, "%s: %s\n", name.c_str(), WithoutLocation(e.what()));
+      std::fprintf(stderr, "%s: %s\n", name.c_str(), semvis::WithoutLocation(e.what()));
       return kExitUsage;
     } catch (const semvis::IoError& e) {
-      std::fprintf(stderr, "%s: %s\n", name.c_str(), WithoutLocation(e.what()));
+      std::fprintf(stderr, "%s: %s\n", name.c_str(), semvis::WithoutLocation(e.what()));
       return kExitUsage;
     } catch (const std::exception& e) {
-      std::fprintf(stderr, "%s: %s\n", name.c_str(), WithoutLocation(e.what()));
+      std::fprintf(stderr, "%s: %s\n", name.c_str(), semvis::WithoutLocation(e.what()));
       return kExitFailure;
     }
   }

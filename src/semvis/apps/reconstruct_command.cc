@@ -16,6 +16,7 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <numbers>
+#include <utility>
 #include <string>
 #include <vector>
 
@@ -35,31 +36,48 @@ namespace semvis::apps {
 
 namespace {
 
-// Poisson surface of the cloud, normals oriented toward the camera of each point's first
-// observation (a point is seen from its outer side; optical axis -R^T e_z).
-SurfaceMeshResult MeshCloud(const Reconstruction& rec, const std::filesystem::path& path,
-                            PlyFormat format) {
-  std::vector<Eigen::Vector3d> positions, toward_viewer;
-  for (const ReconstructedPoint& p : rec.points) {
-    positions.push_back(p.position);
-    toward_viewer.push_back(-rec.frames.at(p.first_frame).camera_from_world.row(2).transpose());
-  }
+// Poisson surface of the cloud, normals oriented toward the cameras that observed each point.
+SurfaceMeshResult MeshCloud(const Reconstruction& rec) {
+  std::vector<Eigen::Vector3d> positions;
+  for (const ReconstructedPoint& p : rec.points) positions.push_back(p.position);
   SurfaceMeshResult mesh;
   try {
-    mesh = ReconstructSurfaceMesh(positions, toward_viewer, SurfaceMeshOptions{});
+    mesh = ReconstructSurfaceMesh(positions, TowardViewerDirections(rec, rec.observations),
+                                  SurfaceMeshOptions{});
   } catch (const InvalidArgument& e) {
-    mesh.message = e.what();
+    mesh.message = WithoutLocation(e.what());
   } catch (const RuntimeError& e) {
-    mesh.message = e.what();
+    mesh.message = WithoutLocation(e.what());
   }
-  if (mesh.ok) {
-    WriteMeshPly(path, mesh.mesh, format);
-    LogInfo("mesh: " + std::to_string(mesh.triangles) + " triangles" +
-            (mesh.watertight ? ", closed" : ", not closed") + " -> " + path.string());
-  } else {
-    LogWarning("no mesh: " + mesh.message);
-  }
+  if (!mesh.ok) LogWarning("no mesh: " + mesh.message);
   return mesh;
+}
+
+// The same mirror as MirrorDepth on the mesh: z negated, winding reversed (still outward).
+void MirrorMeshDepth(TriangleMesh& mesh) {
+  for (Eigen::Vector3d& v : mesh.vertices) v.z() = -v.z();
+  for (Eigen::Vector3i& t : mesh.triangles) std::swap(t[1], t[2]);
+}
+
+// Affine cameras cannot tell the cloud from its depth-reversed mirror (Necker), but occlusion
+// can: points seen by a camera must lie on the mesh surface nearest to it. When fewer than half
+// do, the mirror is the solution that explains the images, so take it.
+DepthOrder ResolveDepthReversal(Reconstruction& rec, SurfaceMeshResult& mesh, int width, int height) {
+  DepthOrder order = CheckDepthOrder(mesh.mesh, rec, &rec.observations, width, height);
+  if (order.tested == 0 || order.Fraction() >= 0.5) return order;
+  const double before = order.Fraction();
+  MirrorDepth(rec);
+  MirrorMeshDepth(mesh.mesh);
+  order = CheckDepthOrder(mesh.mesh, rec, &rec.observations, width, height);
+  LogInfo("depth reversal (affine Necker ambiguity) resolved by occlusion: " +
+          std::to_string(static_cast<int>(std::lround(100 * before))) + "% -> " +
+          std::to_string(static_cast<int>(std::lround(100 * order.Fraction()))) +
+          "% of the observed points on the surface nearest their camera");
+  if (order.Fraction() < 0.5) {
+    LogWarning("neither depth order puts most observed points in front: the depth order is "
+               "uncertain");
+  }
+  return order;
 }
 
 }  // namespace
@@ -153,9 +171,20 @@ int RunReconstruct(int argc, char** argv) {
   }
   LogInfo("reconstructing " + std::to_string(images.size()) + " images of " +
           std::to_string(images[0].width()) + "x" + std::to_string(images[0].height()));
-  const Reconstruction rec = Reconstruct(images, options);
+  Reconstruction rec = Reconstruct(images, options);
   SEMVIS_CHECK(!rec.no_overlap, rec.message);
   SEMVIS_CHECK_RUNTIME(rec.ok, "reconstruction failed: " << rec.message);
+
+  // Mesh and depth order first: resolving the depth reversal changes every output.
+  SurfaceMeshResult mesh;
+  DepthOrder depth_order;
+  if (!no_mesh) {
+    LogInfo("meshing " + std::to_string(rec.points.size()) + " points (Poisson)");
+    mesh = MeshCloud(rec);
+    if (mesh.ok && rec.camera_model != "perspective") {
+      depth_order = ResolveDepthReversal(rec, mesh, images[0].width(), images[0].height());
+    }
+  }
 
   const std::filesystem::path dir(out_dir);
   CreateDirectories(dir);
@@ -164,27 +193,19 @@ int RunReconstruct(int argc, char** argv) {
   ColmapExportOptions colmap_options;
   colmap_options.image_width = images[0].width();
   colmap_options.image_height = images[0].height();
-  const ColmapModel colmap = MakeColmapModel(rec, nullptr, paths, colmap_options);
+  const ColmapModel colmap = MakeColmapModel(rec, &rec.observations, paths, colmap_options);
   WriteColmapModel(dir / "colmap", colmap);
-  LogInfo("wrote points.ply, cameras.json, colmap/ to " + dir.string());
-
-  SurfaceMeshResult mesh;
-  DepthOrder depth_order;
-  if (!no_mesh) {
-    LogInfo("meshing " + std::to_string(rec.points.size()) + " points (Poisson)");
-    mesh = MeshCloud(rec, dir / "mesh.ply", ascii_mesh ? PlyFormat::kAscii : PlyFormat::kBinary);
-    if (mesh.ok && rec.camera_model != "perspective") {
-      depth_order = CheckDepthOrder(mesh.mesh, rec, nullptr, images[0].width(), images[0].height());
-      if (depth_order.tested > 0 && depth_order.Fraction() < 0.5) {
-        LogWarning("only " + std::to_string(static_cast<int>(100 * depth_order.Fraction())) +
-                   "% of the points lie on the mesh surface nearest the first camera: the "
-                   "reconstruction looks depth-reversed (affine Necker ambiguity)");
-      }
-    }
+  if (mesh.ok) {
+    WriteMeshPly(dir / "mesh.ply", mesh.mesh, ascii_mesh ? PlyFormat::kAscii : PlyFormat::kBinary);
+    LogInfo("mesh: " + std::to_string(mesh.triangles) + " triangles" +
+            (mesh.watertight ? ", closed" : ", not closed"));
   }
+  LogInfo("wrote points.ply, cameras.json, colmap/" + std::string(mesh.ok ? ", mesh.ply" : "") +
+          " to " + dir.string());
   if (!no_report) {
     LogInfo("drawing the report");
     ReportExtras extras;
+    extras.observations = &rec.observations;
     extras.image_names = paths;
     if (!no_mesh) {
       extras.mesh = &mesh;

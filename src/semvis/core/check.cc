@@ -2,7 +2,18 @@
 
 #include <cstring>
 
-namespace semvis::internal {
+namespace semvis {
+
+const char* WithoutLocation(const char* what) {
+  if (std::strncmp(what, "semvis/", 7) != 0) return what;
+  const char* colon = std::strstr(what, ".cc:");
+  if (!colon) colon = std::strstr(what, ".h:");
+  if (!colon) return what;
+  const char* rest = std::strstr(colon, ": ");
+  return rest ? rest + 2 : what;
+}
+
+namespace internal {
 namespace {
 
 std::string Where(const char* file, int line, const std::string& message) {
@@ -25,4 +36,5 @@ void ThrowRuntimeError(const char* file, int line, const std::string& message) {
   throw RuntimeError(Where(file, line, message));
 }
 
-}  // namespace semvis::internal
+}  // namespace internal
+}  // namespace semvis

@@ -27,6 +27,10 @@ class RuntimeError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+// The message of a semvis exception without its "semvis/x.cc:NN: " prefix (for people: one
+// line naming the input and the problem); other messages unchanged. Points into `what`.
+const char* WithoutLocation(const char* what);
+
 namespace internal {
 
 [[noreturn]] void ThrowInvalidArgument(const char* file, int line, const std::string& message);

@@ -17,6 +17,19 @@ TEST(Check, ThrowsInvalidArgumentWithLocationAndMessage) {
   }
 }
 
+TEST(Check, WithoutLocationStripsOnlyOurPrefix) {
+  EXPECT_STREQ(WithoutLocation("semvis/sfm/surface_mesh.cc:73: surface mesh: too few points"),
+               "surface mesh: too few points");
+  EXPECT_STREQ(WithoutLocation("semvis/core/image.h:12: empty image"), "empty image");
+  EXPECT_STREQ(WithoutLocation("frame.tif: cannot open"), "frame.tif: cannot open");
+  EXPECT_STREQ(WithoutLocation("semvis/no location here"), "semvis/no location here");
+  try {
+    SEMVIS_CHECK(false, "x.json: bad");
+  } catch (const InvalidArgument& e) {
+    EXPECT_STREQ(WithoutLocation(e.what()), "x.json: bad");
+  }
+}
+
 TEST(Check, PassingCheckDoesNotEvaluateMessage) {
   int evaluated = 0;
   auto side_effect = [&] { return ++evaluated; };

@@ -23,13 +23,6 @@ constexpr double kUm = 1e-6;
 constexpr double kDeg = kPi / 180.0;
 
 // The message of a library error without its "semvis/<file>.cc:<line>: " prefix.
-std::string WithoutLocation(const std::exception& e) {
-  const std::string what = e.what();
-  if (what.rfind("semvis/", 0) != 0) return what;
-  const std::size_t colon = what.find(": ");
-  return colon == std::string::npos ? what : what.substr(colon + 2);
-}
-
 // A JSON value with its path, for messages "source: path: problem".
 class Node {
  public:
@@ -278,7 +271,7 @@ std::vector<Motion> ParseMotions(const Node& parent, const std::string& key,
     try {
       CheckMotion(motions.back());
     } catch (const InvalidArgument& e) {
-      list.Item(i).Fail(WithoutLocation(e));
+      list.Item(i).Fail(std::string(WithoutLocation(e.what())));
     }
   }
   return motions;
@@ -440,10 +433,10 @@ void ParseBodies(const Node& root, const std::filesystem::path& base_dir,
         stl = ReadStl(file);
       } catch (const IoError& e) {
         internal::ThrowIoError(__FILE__, __LINE__,
-                               *b.source() + ": " + b.ChildPath("stl") + ": " + WithoutLocation(e));
+                               *b.source() + ": " + b.ChildPath("stl") + ": " + std::string(WithoutLocation(e.what())));
       } catch (const InvalidArgument& e) {
         internal::ThrowIoError(__FILE__, __LINE__,
-                               *b.source() + ": " + b.ChildPath("stl") + ": " + WithoutLocation(e));
+                               *b.source() + ": " + b.ChildPath("stl") + ": " + std::string(WithoutLocation(e.what())));
       }
       for (const std::string& w : stl.warnings) LogWarning(file.string() + ": " + w);
       if (stl.mesh.empty()) {

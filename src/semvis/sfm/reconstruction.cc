@@ -285,6 +285,17 @@ void FitRotationAxis(Reconstruction& reconstruction) {
   reconstruction.axis_rms_rad = std::sqrt(off_axis_sq / steps.size());
 }
 
+void MirrorDepth(Reconstruction& reconstruction) {
+  SEMVIS_CHECK(reconstruction.camera_model != "perspective",
+               "MirrorDepth: a perspective reconstruction has no depth-reversed twin");
+  const Eigen::Matrix3d d = Eigen::Vector3d(1, 1, -1).asDiagonal();
+  for (ReconstructedPoint& point : reconstruction.points) point.position = d * point.position;
+  for (ReconstructedFrame& frame : reconstruction.frames) {
+    frame.camera_from_world = d * frame.camera_from_world * d;
+  }
+  FitRotationAxis(reconstruction);
+}
+
 Reconstruction ReconstructFromMeasurements(const MeasurementMatrix& data,
                                            const ReconstructionOptions& options) {
   SEMVIS_CHECK(options.Check(), "ReconstructFromMeasurements: invalid ReconstructionOptions");
@@ -444,6 +455,7 @@ Reconstruction ReconstructFromMeasurements(const MeasurementMatrix& data,
     }
   }
   rec.point_columns = columns;
+  rec.observations = std::move(current);
   rec.ok = true;
   if (unit_m <= 0) {
     rec.message = "no pixel size known: positions are in pixels at the mean magnification";

@@ -136,6 +136,9 @@ struct Reconstruction {
   int tracks_rejected_conflicting = 0;
   double missing_fraction = 0.0;
   std::vector<StageTime> stage_times;  // in pipeline order
+  // The kept observations (after the outlier loop), pixels: rows 2f, 2f+1 are frames[f],
+  // column k is points[k]; for the report, the COLMAP tracks and the depth-order check.
+  MeasurementMatrix observations;
 };
 
 // The back half, from a measurement matrix: factorization, outlier loop, metric upgrade,
@@ -150,6 +153,13 @@ Reconstruction ReconstructFromMeasurements(const MeasurementMatrix& data,
 // the largest connected part are left out and named in `left_out_frames` and `message`.
 Reconstruction Reconstruct(const std::vector<ImageU8>& images,
                            const ReconstructionOptions& options);
+
+// The other solution of the affine depth-reversal (Necker) ambiguity, with D = diag(1, 1, -1):
+// X -> D X, R_f -> D R_f D (the image rows of R_f X are unchanged, so every reprojection error
+// is too); then the axis is refitted (the series turns the other way). Applying it twice restores
+// the reconstruction. Scaled-orthographic reconstructions only: perspective cameras see the
+// difference, so a perspective reconstruction throws InvalidArgument.
+void MirrorDepth(Reconstruction& reconstruction);
 
 // Fits the rotation axis to a series of camera_from_world rotations (see the file comment);
 // fills axis, axis_rms_rad and every frame's angle_rad.

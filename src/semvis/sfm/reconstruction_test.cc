@@ -78,13 +78,19 @@ TEST(ReconstructFromMeasurements, OutlierLoopRemovesPlantedOutliers) {
   EXPECT_LT(rec.axis_rms_rad, 0.1 * kDeg);
 }
 
+// 8 frames over 40 degrees, 200 points, 30% missing.
+SyntheticSeriesOptions SmallSeries() {
+  SyntheticSeriesOptions o;
+  o.frames = 8;
+  o.points = 200;
+  o.total_angle_rad = 40 * kDeg;
+  o.missing_fraction = 0.3;
+  o.min_track_frames = 3;
+  return o;
+}
+
 TEST(ReconstructFromMeasurements, PixelSizeGivesMetres) {
-  SyntheticSeriesOptions series_options;
-  series_options.frames = 8;
-  series_options.points = 200;
-  series_options.total_angle_rad = 40 * kDeg;
-  series_options.missing_fraction = 0.3;
-  series_options.min_track_frames = 3;
+  SyntheticSeriesOptions series_options = SmallSeries();
   series_options.scale_jitter = 0.0;
   const SyntheticSeries series = MakeSyntheticRotationSeries(series_options);
   ReconstructionOptions options;
@@ -104,6 +110,41 @@ TEST(ReconstructFromMeasurements, PixelSizeGivesMetres) {
     EXPECT_NEAR((m.points[k].position - m.points[0].position).norm(), 40e-9 * want.norm(), 1e-12);
   }
   EXPECT_NEAR(m.frames[0].scale, 1.0 / 40e-9, 0.01 / 40e-9);
+}
+
+// The depth-reversed twin reprojects every kept observation identically, turns the other way
+// about the mirrored axis, and mirroring twice restores the reconstruction.
+TEST(MirrorDepth, KeepsReprojectionsAndIsAnInvolution) {
+  SyntheticSeriesOptions series_options = SmallSeries();
+  series_options.noise_px = 0.2;
+  const SyntheticSeries series = MakeSyntheticRotationSeries(series_options);
+  const Reconstruction rec = ReconstructFromMeasurements(series.data, ReconstructionOptions{});
+  ASSERT_TRUE(rec.ok);
+  ASSERT_EQ(rec.observations.Cols(), static_cast<int>(rec.points.size()));
+  ASSERT_EQ(rec.observations.Frames(), static_cast<int>(rec.frames.size()));
+  Reconstruction mirrored = rec;
+  MirrorDepth(mirrored);
+  double max_change_px = 0;
+  for (std::size_t f = 0; f < rec.frames.size(); ++f) {
+    for (std::size_t k = 0; k < rec.points.size(); ++k) {
+      if (rec.observations.w(2 * f, k) == 0) continue;
+      const auto project = [&](const Reconstruction& r) -> Eigen::Vector2d {
+        const ReconstructedFrame& frame = r.frames[f];
+        return frame.scale * (frame.camera_from_world * r.points[k].position).head<2>() +
+               frame.translation_px;
+      };
+      max_change_px = std::max(max_change_px, (project(mirrored) - project(rec)).norm());
+    }
+  }
+  EXPECT_LT(max_change_px, 1e-9);
+  EXPECT_GT((mirrored.points[0].position - rec.points[0].position).norm(), 0.0);
+  EXPECT_NEAR(mirrored.points[0].position.z(), -rec.points[0].position.z(), 1e-12);
+  // Same angles (FitRotationAxis orients the axis so that the series turns positively).
+  EXPECT_NEAR(mirrored.frames.back().angle_rad, rec.frames.back().angle_rad, 1e-9);
+  MirrorDepth(mirrored);
+  for (std::size_t f = 0; f < rec.frames.size(); ++f) {
+    EXPECT_LT((mirrored.frames[f].camera_from_world - rec.frames[f].camera_from_world).norm(), 1e-12);
+  }
 }
 
 TEST(ReconstructFromMeasurements, RejectsTooFewFrames) {
