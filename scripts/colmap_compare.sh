@@ -8,7 +8,7 @@
 # usage: scripts/colmap_compare.sh [--build DIR] [--work DIR] [SCENARIO.json ...]
 #   --build DIR  Release build with the semvis executable (default build; built when missing)
 #   --work DIR   simulated frames, COLMAP workspaces and outputs (default <build>/colmap_compare)
-#   scenarios    default scenarios/bench_pollen_rotation_36.json scenarios/bench_pollen_tilt_pm60.json
+#   scenarios    default scenarios/pollen_nanohelix_36.json scenarios/pollen_tilt_60.json
 set -euo pipefail
 
 root=$(cd "$(dirname "$0")/.." && pwd)
@@ -29,8 +29,8 @@ if ! command -v colmap >/dev/null 2>&1; then
 fi
 case "$build" in /*) ;; *) build="$root/$build" ;; esac
 [ -n "$work" ] || work="$build/colmap_compare"
-[ ${#scenarios[@]} -gt 0 ] || scenarios=("$root/scenarios/bench_pollen_rotation_36.json"
-                                         "$root/scenarios/bench_pollen_tilt_pm60.json")
+[ ${#scenarios[@]} -gt 0 ] || scenarios=("$root/scenarios/pollen_nanohelix_36.json"
+                                         "$root/scenarios/pollen_tilt_60.json")
 for s in "${scenarios[@]}"; do
   [ -f "$s" ] || { echo "colmap_compare.sh: $s: no such scenario" >&2; exit 2; }
 done

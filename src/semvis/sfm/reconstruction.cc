@@ -99,6 +99,14 @@ double RefineMetricCameras(const MeasurementMatrix& data, std::vector<Eigen::Mat
                            std::vector<double>& scales, std::vector<Eigen::Vector2d>& translations,
                            int max_iterations) {
   const int frames = data.Frames();
+  // Each frame's observed columns, listed once: scanning a row of the column-major mask costs a
+  // cache miss per entry, and a 100-frame series has ~100,000 columns but ~4 observations each.
+  std::vector<std::vector<int>> observed(frames);
+  for (int p = 0; p < data.Cols(); ++p) {
+    for (int f = 0; f < frames; ++f) {
+      if (data.w(2 * f, p) != 0) observed[f].push_back(p);
+    }
+  }
   double cost = std::numeric_limits<double>::infinity();
   for (int it = 0; it < max_iterations; ++it) {
     const Eigen::MatrixXd b =
@@ -109,8 +117,7 @@ double RefineMetricCameras(const MeasurementMatrix& data, std::vector<Eigen::Mat
         Eigen::Matrix<double, 6, 6> h = Eigen::Matrix<double, 6, 6>::Zero();
         Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
         double frame_cost = 0;
-        for (int p = 0; p < data.Cols(); ++p) {
-          if (data.w(2 * f, p) == 0) continue;
+        for (const int p : observed[f]) {
           const Eigen::Vector3d rx = rotations[f] * b.row(p).head<3>().transpose();
           const Eigen::Vector2d r =
               scales[f] * rx.head<2>() + translations[f] - data.m.block<2, 1>(2 * f, p);
