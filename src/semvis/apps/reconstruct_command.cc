@@ -1,6 +1,7 @@
 // `semvis reconstruct [--camera parallel|perspective|auto] [--pixel-size M] [--focal-length PX]
-// [--window W] [--no-mesh] [--no-report] [--ascii-mesh] -o DIR IMAGES...`: structure from
-// motion of an SEM series (thesis secs. 5.1, 5.3; sfm/reconstruction.h). Writes, atomically:
+// [--window W] [--no-mesh] [--mesh-points N] [--no-report] [--ascii-mesh] -o DIR IMAGES...`:
+// structure from motion of an SEM series (thesis secs. 5.1, 5.3; sfm/reconstruction.h). Writes,
+// atomically:
 //   DIR/points.ply, DIR/cameras.json         (sfm/export.h)
 //   DIR/colmap/{cameras,images,points3D}.txt  COLMAP text model (sfm/export.h)
 //   DIR/mesh.ply                              Poisson surface (sfm/surface_mesh.h), unless --no-mesh
@@ -37,13 +38,13 @@ namespace semvis::apps {
 namespace {
 
 // Poisson surface of the cloud, normals oriented toward the cameras that observed each point.
-SurfaceMeshResult MeshCloud(const Reconstruction& rec) {
+SurfaceMeshResult MeshCloud(const Reconstruction& rec, const SurfaceMeshOptions& options) {
   std::vector<Eigen::Vector3d> positions;
   for (const ReconstructedPoint& p : rec.points) positions.push_back(p.position);
   SurfaceMeshResult mesh;
   try {
     mesh = ReconstructSurfaceMesh(positions, TowardViewerDirections(rec, rec.observations),
-                                  SurfaceMeshOptions{});
+                                  options);
   } catch (const InvalidArgument& e) {
     mesh.message = WithoutLocation(e.what());
   } catch (const RuntimeError& e) {
@@ -95,6 +96,7 @@ int RunReconstruct(int argc, char** argv) {
   double focal_length_px = 0;
   int window = 3;
   bool no_mesh = false, no_report = false, ascii_mesh = false;
+  SurfaceMeshOptions mesh_options;
   std::string out_dir;
   std::vector<std::string> paths;
   app.add_option("--camera", camera,
@@ -112,6 +114,9 @@ int RunReconstruct(int argc, char** argv) {
   app.add_option("--window", window, "match each image with the next W images")
       ->capture_default_str();
   app.add_flag("--no-mesh", no_mesh, "do not compute DIR/mesh.ply");
+  app.add_option("--mesh-points", mesh_options.max_points,
+                 "thin the cloud to at most N points (grid) before the Poisson surface; 0: all")
+      ->capture_default_str();
   app.add_flag("--no-report", no_report, "do not write DIR/report/");
   app.add_flag("--ascii-mesh", ascii_mesh, "write mesh.ply as ASCII (default: binary)");
   app.add_option("-o,--output", out_dir, "output folder")->required();
@@ -119,6 +124,9 @@ int RunReconstruct(int argc, char** argv) {
   if (const auto exit_code = Parse(app, argc, argv)) return *exit_code;
 
   SEMVIS_CHECK(window >= 1, "--window must be >= 1, got " << window);
+  SEMVIS_CHECK(mesh_options.Check(), "--mesh-points must be 0 or at least "
+                                         << mesh_options.min_points << ", got "
+                                         << mesh_options.max_points);
   SEMVIS_CHECK(pixel_size_m >= 0 && std::isfinite(pixel_size_m),
                "--pixel-size must be a positive number of metres, got " << pixel_size_m);
   SEMVIS_CHECK(paths.size() >= 3, "need at least 3 images, got " << paths.size());
@@ -180,7 +188,7 @@ int RunReconstruct(int argc, char** argv) {
   DepthOrder depth_order;
   if (!no_mesh) {
     LogInfo("meshing " + std::to_string(rec.points.size()) + " points (Poisson)");
-    mesh = MeshCloud(rec);
+    mesh = MeshCloud(rec, mesh_options);
     if (mesh.ok && rec.camera_model != "perspective") {
       depth_order = ResolveDepthReversal(rec, mesh, images[0].width(), images[0].height());
     }

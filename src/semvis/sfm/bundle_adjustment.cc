@@ -408,6 +408,10 @@ BundleAdjustmentResult BundleAdjust(const std::vector<BaObservation>& observatio
                                        point_count.begin());
     const int coordinate = GaugeCoordinate(model, gauge, pts[point]);
     problem.SetManifold(pts[point].data(), new ceres::SubsetManifold(3, {coordinate}));
+    // Eliminated with the cameras, not with the points: one point block of another tangent
+    // size makes Ceres' Schur eliminator fall back from its fixed-size point kernels (<2, 3, d>)
+    // to dynamic ones (100-frame bench series: linear solver 14.4 s -> 8.8 s for 7 iterations).
+    ordering->AddElementToGroup(pts[point].data(), 1);
   }
 
   ceres::Solver::Options solver_options;

@@ -31,6 +31,17 @@ bool ReconstructionOptions::Check() const {
 
 namespace {
 
+// See coarse_options in ReconstructFromMeasurements.
+constexpr double kOutlierRoundTolerance = 1e-6;
+// RefineMetricCameras' relative cost decrease at which it stops: before bundle adjustment
+// (which finishes the joint solve) and without it.
+constexpr double kMetricToleranceBeforeBa = 1e-4;
+constexpr double kMetricToleranceAlone = 1e-7;
+// Relative cost change at which the affine BA stops. It starts at the refined metric cameras,
+// a few iterations from the minimum; at 1e-10 it spent 7 iterations (18 s on the 100-frame
+// bench series) on changes in the 6th digit of the cost, 1e-6 reaches the same cost in 3.
+constexpr double kAffineBaFunctionTolerance = 1e-6;
+
 // Wall-clock seconds since the last call (or construction), for the per-stage times.
 class StageClock {
  public:
@@ -45,14 +56,23 @@ class StageClock {
   std::chrono::steady_clock::time_point last_ = std::chrono::steady_clock::now();
 };
 
-// Per observation (frame f, column p): |m - a b^T| over the frame's two rows.
+// |m - a b^T| over frame f's two rows of column p (an observed entry).
+double ObservationError(const MeasurementMatrix& data, const Eigen::MatrixXd& a,
+                        const Eigen::MatrixXd& b, int f, int p) {
+  const double du = data.m(2 * f, p) - a.row(2 * f).dot(b.row(p));
+  const double dv = data.m(2 * f + 1, p) - a.row(2 * f + 1).dot(b.row(p));
+  return std::sqrt(du * du + dv * dv);
+}
+
+// Per observation (frame f, column p): ObservationError; 0 where unobserved. Only observed
+// entries are evaluated: a dense W .* (M - A B^T) of a 100-frame series is 185 MB.
 Eigen::MatrixXd ObservationErrors(const MeasurementMatrix& data, const Eigen::MatrixXd& a,
                                   const Eigen::MatrixXd& b) {
-  const Eigen::MatrixXd residual = data.w.cwiseProduct(data.m - a * b.transpose());
-  Eigen::MatrixXd errors(data.Frames(), data.Cols());
-  for (int f = 0; f < data.Frames(); ++f) {
-    errors.row(f) =
-        (residual.row(2 * f).cwiseAbs2() + residual.row(2 * f + 1).cwiseAbs2()).cwiseSqrt();
+  Eigen::MatrixXd errors = Eigen::MatrixXd::Zero(data.Frames(), data.Cols());
+  for (int p = 0; p < data.Cols(); ++p) {
+    for (int f = 0; f < data.Frames(); ++f) {
+      if (data.w(2 * f, p) != 0) errors(f, p) = ObservationError(data, a, b, f, p);
+    }
   }
   return errors;
 }
@@ -68,12 +88,28 @@ MeasurementMatrix KeepColumns(const MeasurementMatrix& data, const std::vector<i
   return out;
 }
 
-// Frames with fewer than `min_points` observed points, as text ("" when none).
+// KeepColumns in place (`columns` ascending): no second copy of the two dense matrices.
+void KeepColumnsInPlace(MeasurementMatrix& data, const std::vector<int>& columns) {
+  for (int k = 0; k < static_cast<int>(columns.size()); ++k) {
+    if (columns[k] == k) continue;
+    data.m.col(k) = data.m.col(columns[k]);
+    data.w.col(k) = data.w.col(columns[k]);
+  }
+  data.m.conservativeResize(Eigen::NoChange, static_cast<Eigen::Index>(columns.size()));
+  data.w.conservativeResize(Eigen::NoChange, static_cast<Eigen::Index>(columns.size()));
+}
+
+// Frames with fewer than `min_points` observed points, as text ("" when none). Counted column
+// by column: a row of the column-major mask is a cache miss per entry.
 std::string SparseFrames(const MeasurementMatrix& data, int min_points) {
+  std::vector<int> seen(data.Frames(), 0);
+  for (int p = 0; p < data.Cols(); ++p) {
+    for (int f = 0; f < data.Frames(); ++f) seen[f] += data.w(2 * f, p) != 0;
+  }
   std::ostringstream out;
   for (int f = 0; f < data.Frames(); ++f) {
-    const int seen = static_cast<int>(data.w.row(2 * f).sum());
-    if (seen < min_points) out << (out.tellp() > 0 ? ", " : "") << f << " (" << seen << " points)";
+    if (seen[f] >= min_points) continue;
+    out << (out.tellp() > 0 ? ", " : "") << f << " (" << seen[f] << " points)";
   }
   return out.str();
 }
@@ -93,11 +129,12 @@ Eigen::MatrixXd MetricCameras(const std::vector<Eigen::Matrix3d>& rotations,
 // Scaled-orthographic refinement of the upgraded cameras: alternate the points (linear, given
 // the cameras) and every frame's (R_f, s_f, t_f) (Gauss-Newton, given the points), since the
 // nearest scaled rotation to each upgraded affine camera is not the least-squares metric
-// camera. Returns the sum of squared residuals. The gauge is restored afterwards (R_0 = I,
-// mean scale 1).
+// camera. Stops when an alternation lowers the cost by less than `tolerance` (relative).
+// Returns the sum of squared residuals; `iterations` gets the alternations run. The gauge is
+// restored afterwards (R_0 = I, mean scale 1).
 double RefineMetricCameras(const MeasurementMatrix& data, std::vector<Eigen::Matrix3d>& rotations,
                            std::vector<double>& scales, std::vector<Eigen::Vector2d>& translations,
-                           int max_iterations) {
+                           int max_iterations, double tolerance, int* iterations) {
   const int frames = data.Frames();
   // Each frame's observed columns, listed once: scanning a row of the column-major mask costs a
   // cache miss per entry, and a 100-frame series has ~100,000 columns but ~4 observations each.
@@ -108,7 +145,9 @@ double RefineMetricCameras(const MeasurementMatrix& data, std::vector<Eigen::Mat
     }
   }
   double cost = std::numeric_limits<double>::infinity();
+  *iterations = 0;
   for (int it = 0; it < max_iterations; ++it) {
+    ++*iterations;
     const Eigen::MatrixXd b =
         SolveStructure(data, MetricCameras(rotations, scales, translations), true);
     double new_cost = 0;
@@ -148,7 +187,7 @@ double RefineMetricCameras(const MeasurementMatrix& data, std::vector<Eigen::Mat
         translations[f] += delta.tail<2>();
       }
     }
-    const bool converged = new_cost > (1 - 1e-7) * cost;
+    const bool converged = new_cost > (1 - tolerance) * cost;
     cost = new_cost;
     if (converged) break;
   }
@@ -180,6 +219,7 @@ void BundleAdjustAffine(const MeasurementMatrix& data, const ReconstructionOptio
   for (std::size_t k = 0; k < rec.points.size(); ++k) rec.point_columns[k] = static_cast<int>(k);
   BundleAdjustmentOptions ba = BaOptions(options.bundle);
   ba.model = BundleAdjustmentOptions::Model::kScaledOrthographic;
+  ba.function_tolerance = kAffineBaFunctionTolerance;
   const BundleAdjustmentResult result = BundleAdjustReconstruction(data, ba, rec);
   rec.point_columns = columns;
   rec.bundle_adjustment_message = result.message;
@@ -328,25 +368,37 @@ Reconstruction ReconstructFromMeasurements(const MeasurementMatrix& data,
   FactorizationOptions factor_options = options.factorization;
   factor_options.rank = 4;
   factor_options.affine = true;
+  // Every fit but the last only decides which observations exceed a threshold of pixels: a
+  // relative cost decrease of 1e-6 moves the errors by ~1e-6 of their size, so those fits stop
+  // there and only the last one runs to options.factorization.tolerance.
+  FactorizationOptions coarse_options = factor_options;
+  coarse_options.tolerance = std::max(factor_options.tolerance, kOutlierRoundTolerance);
   StageClock clock;
   LogInfo("factorization: " + std::to_string(frames) + " frames, " +
           std::to_string(current.Cols()) + " tracks, " +
           std::to_string(static_cast<int>(100 * current.MissingFraction() + 0.5)) + "% missing");
-  FactorizationResult fact = Factorize(current, factor_options);
+  FactorizationResult fact = Factorize(
+      current, options.outlier_thresholds_px.empty() ? factor_options : coarse_options);
   if (!std::isfinite(fact.rms)) {
     rec.message = "factorization failed: " + fact.message;
     return rec;
   }
 
   rec.stage_times.push_back({"factorization", clock.Lap()});
+  LogInfo("factorization: start rms " + std::to_string(fact.start_rms) + " px -> " +
+          std::to_string(fact.rms) + " px, " + std::to_string(fact.iterations) +
+          " LM iterations in " + std::to_string(rec.stage_times.back().seconds) + " s");
   // Sec. 5.3: shrinking reprojection threshold, refit from the previous cameras.
-  for (double threshold : options.outlier_thresholds_px) {
+  bool fit_is_coarse = !options.outlier_thresholds_px.empty();
+  for (std::size_t k = 0; k < options.outlier_thresholds_px.size(); ++k) {
+    const double threshold = options.outlier_thresholds_px[k];
+    const bool last = k + 1 == options.outlier_thresholds_px.size();
     OutlierRound round;
     round.threshold_px = threshold;
-    const Eigen::MatrixXd errors = ObservationErrors(current, fact.a, fact.b);
     for (int p = 0; p < current.Cols(); ++p) {
       for (int f = 0; f < frames; ++f) {
-        if (current.w(2 * f, p) != 0 && errors(f, p) > threshold) {
+        if (current.w(2 * f, p) != 0 &&
+            ObservationError(current, fact.a, fact.b, f, p) > threshold) {
           current.w(2 * f, p) = current.w(2 * f + 1, p) = 0;
           current.m(2 * f, p) = current.m(2 * f + 1, p) = 0;
           ++round.observations_removed;
@@ -362,8 +414,8 @@ Reconstruction ReconstructFromMeasurements(const MeasurementMatrix& data,
         ++round.points_removed;
       }
     }
-    if (round.observations_removed > 0) {
-      current = KeepColumns(current, keep);
+    if (round.observations_removed > 0 || (last && fit_is_coarse)) {
+      KeepColumnsInPlace(current, keep);
       columns = std::move(kept_columns);
       if (const std::string sparse = SparseFrames(current, options.min_frame_points);
           !sparse.empty()) {
@@ -371,14 +423,15 @@ Reconstruction ReconstructFromMeasurements(const MeasurementMatrix& data,
                       " px outlier round, too few points in frame(s) " + sparse;
         return rec;
       }
-      fact = RefineFactorization(current, fact.a, factor_options);
+      fact = RefineFactorization(current, fact.a, last ? factor_options : coarse_options);
+      fit_is_coarse = !last;
     }
     round.rms_px = fact.rms;
     rec.rounds.push_back(round);
     LogInfo("outlier round " + std::to_string(threshold) + " px: removed " +
             std::to_string(round.observations_removed) + " observations, " +
             std::to_string(round.points_removed) + " points; rms " + std::to_string(fact.rms) +
-            " px");
+            " px (" + std::to_string(fact.iterations) + " LM iterations)");
   }
   rec.affine_rms_px = fact.rms;
   rec.stage_times.push_back({"outlier loop", clock.Lap()});
@@ -393,8 +446,21 @@ Reconstruction ReconstructFromMeasurements(const MeasurementMatrix& data,
   std::vector<double> scales = upgrade.scales;
   std::vector<Eigen::Vector2d> translations = upgrade.translations;
   if (options.metric_refinement_iterations > 0) {
-    RefineMetricCameras(current, rotations, scales, translations,
-                        options.metric_refinement_iterations);
+    // The alternation is block coordinate descent: its first steps remove most of the error of
+    // the upgrade, later ones creep (200 of them bought the last 0.03% of the cost on the
+    // 100-frame bench series). Bundle adjustment minimises the same error jointly, with
+    // second-order steps, so with it the alternation stops early and leaves the rest to BA.
+    const double tolerance =
+        options.bundle_adjustment ? kMetricToleranceBeforeBa : kMetricToleranceAlone;
+    int iterations = 0;
+    const double cost = RefineMetricCameras(current, rotations, scales, translations,
+                                            options.metric_refinement_iterations, tolerance,
+                                            &iterations);
+    long observed = 0;
+    for (int p = 0; p < current.Cols(); ++p) observed += static_cast<long>(current.w.col(p).sum());
+    const double rms = std::sqrt(cost / static_cast<double>(std::max(1L, observed / 2)));
+    LogInfo("metric refinement: rms " + std::to_string(rms) + " px in " +
+            std::to_string(iterations) + " alternations");
   }
   rec.stage_times.push_back({"metric upgrade + refinement", clock.Lap()});
   const Eigen::MatrixXd a_metric = MetricCameras(rotations, scales, translations);

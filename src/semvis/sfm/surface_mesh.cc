@@ -14,6 +14,7 @@
 #include <CGAL/Random.h>
 #include <CGAL/Surface_mesh.h>
 #include <CGAL/compute_average_spacing.h>
+#include <CGAL/grid_simplify_point_set.h>
 #include <CGAL/jet_estimate_normals.h>
 #include <CGAL/mst_orient_normals.h>
 #include <CGAL/poisson_surface_reconstruction.h>
@@ -23,6 +24,8 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <unordered_set>
 #include <utility>
 
 #include "semvis/core/check.h"
@@ -79,11 +82,9 @@ Normalisation CheckCloud(const std::vector<Eigen::Vector3d>& points,
 }
 
 // Drops at most outlier_percent of the points, those whose mean distance to their k nearest
-// neighbours exceeds outlier_spacing x the cloud's average (CGAL::remove_outliers).
-int RemoveOutliers(std::vector<PointNormal>& cloud, const SurfaceMeshOptions& options) {
-  const double spacing = CGAL::compute_average_spacing<CGAL::Sequential_tag>(
-      cloud, options.outlier_neighbours,
-      CGAL::parameters::point_map(CGAL::First_of_pair_property_map<PointNormal>()));
+// neighbours exceeds outlier_spacing x the cloud's average `spacing` (CGAL::remove_outliers).
+int RemoveOutliers(std::vector<PointNormal>& cloud, double spacing,
+                   const SurfaceMeshOptions& options) {
   const auto first_removed = CGAL::remove_outliers<CGAL::Sequential_tag>(
       cloud, options.outlier_neighbours,
       CGAL::parameters::point_map(CGAL::First_of_pair_property_map<PointNormal>())
@@ -92,6 +93,45 @@ int RemoveOutliers(std::vector<PointNormal>& cloud, const SurfaceMeshOptions& op
   const int removed = static_cast<int>(cloud.end() - first_removed);
   cloud.erase(first_removed, cloud.end());
   return removed;
+}
+
+// Cells of side `cell` that hold a point: the cells of CGAL::grid_simplify_point_set (floor of
+// coordinate / cell), so this is the count it leaves.
+long OccupiedCells(const std::vector<PointNormal>& cloud, double cell) {
+  std::unordered_set<std::uint64_t> cells;
+  cells.reserve(cloud.size());
+  // 21 bits per axis: the cloud is normalised to unit RMS radius and a thinning cell is wider
+  // than the average spacing, so the indices stay far inside +-2^20.
+  const auto index = [cell](double x) {
+    return static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(x / cell)) + (1 << 20)) &
+           0x1fffff;
+  };
+  for (const PointNormal& pn : cloud) {
+    const Point& p = pn.first;
+    cells.insert(index(p.x()) << 42 | index(p.y()) << 21 | index(p.z()));
+  }
+  return static_cast<long>(cells.size());
+}
+
+// Keeps one point per cell of the coarsest grid that leaves at most max_points (see
+// SurfaceMeshOptions::max_points). On a surface the occupied cells fall as 1 / cell^2, which
+// gives the first guess from the average spacing and each correction.
+void ThinCloud(std::vector<PointNormal>& cloud, int max_points, double spacing) {
+  const long n = static_cast<long>(cloud.size());
+  if (max_points == 0 || n <= max_points) return;
+  double cell = spacing * std::sqrt(static_cast<double>(n) / max_points);
+  long count = OccupiedCells(cloud, cell);
+  for (int round = 0; round < 3 && count > 0; ++round) {
+    cell *= std::sqrt(static_cast<double>(count) / max_points);
+    count = OccupiedCells(cloud, cell);
+  }
+  while (count > max_points) {
+    cell *= 1.03;
+    count = OccupiedCells(cloud, cell);
+  }
+  const auto first_removed = CGAL::grid_simplify_point_set(
+      cloud, cell, CGAL::parameters::point_map(CGAL::First_of_pair_property_map<PointNormal>()));
+  cloud.erase(first_removed, cloud.end());
 }
 
 // Jet normals, then their sign: toward the viewers where known, else by MST propagation.
@@ -153,7 +193,8 @@ TriangleMesh ToTriangleMesh(const Mesh& mesh, const Normalisation& n) {
 }  // namespace
 
 bool SurfaceMeshOptions::Check() const {
-  return min_points >= 10 && outlier_neighbours >= 3 && outlier_percent >= 0 &&
+  return min_points >= 10 && (max_points == 0 || max_points >= min_points) &&
+         outlier_neighbours >= 3 && outlier_percent >= 0 &&
          outlier_percent < 100 && outlier_spacing > 0 && normal_neighbours >= 6 &&
          mesh_angle_deg > 0 && mesh_angle_deg <= 30 && mesh_radius_spacing > 0 &&
          mesh_distance_spacing > 0;
@@ -173,7 +214,15 @@ SurfaceMeshResult ReconstructSurfaceMesh(const std::vector<Eigen::Vector3d>& poi
     const Eigen::Vector3d q = (points[i] - n.centre) / n.scale;
     cloud[i] = {Point(q.x(), q.y(), q.z()), Vector(static_cast<double>(i), 0, 0)};
   }
-  result.outliers_removed = RemoveOutliers(cloud, options);
+  const auto point_map = CGAL::First_of_pair_property_map<PointNormal>();
+  const double outlier_spacing = CGAL::compute_average_spacing<CGAL::Sequential_tag>(
+      cloud, options.outlier_neighbours, CGAL::parameters::point_map(point_map));
+  result.outliers_removed = RemoveOutliers(cloud, outlier_spacing, options);
+  // The mean distance to the k-th neighbours over-estimates the spacing by about sqrt(k / 6)
+  // on a surface; the thinning only needs a first guess.
+  ThinCloud(cloud, options.max_points,
+            outlier_spacing * std::sqrt(6.0 / options.outlier_neighbours));
+  result.thinned_points = static_cast<int>(cloud.size());
   std::vector<Eigen::Vector3d> toward_viewer_of;
   if (!toward_viewer.empty()) {
     for (const PointNormal& pn : cloud) {
@@ -186,10 +235,14 @@ SurfaceMeshResult ReconstructSurfaceMesh(const std::vector<Eigen::Vector3d>& poi
                                              << " points left after outlier removal");
 
   const double spacing = CGAL::compute_average_spacing<CGAL::Sequential_tag>(
-      cloud, 6, CGAL::parameters::point_map(CGAL::First_of_pair_property_map<PointNormal>()));
+      cloud, 6, CGAL::parameters::point_map(point_map));
   result.average_spacing = spacing * n.scale;
-  LogInfo("surface mesh: Poisson on " + std::to_string(cloud.size()) + " points (" +
-          std::to_string(result.outliers_removed) + " outliers removed)");
+  LogInfo("surface mesh: Poisson on " + std::to_string(cloud.size()) + " of " +
+          std::to_string(points.size()) + " points (" + std::to_string(result.outliers_removed) +
+          " outliers removed" +
+          (options.max_points > 0 ? ", thinned to at most " + std::to_string(options.max_points)
+                                  : std::string()) +
+          ")");
   // The surface mesher draws its initial points from CGAL's thread-local default generator,
   // seeded from the clock: fix the seed so that runs repeat. (Two calls in one process can
   // still differ slightly: the mesher breaks ties by cell addresses.)

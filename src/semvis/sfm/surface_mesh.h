@@ -1,7 +1,9 @@
 // Closed surface mesh from a reconstructed point cloud (issue #5 item 9).
 //
 // Pipeline (CGAL 5.5, all inside surface_mesh.cc): outlier removal by the distance to the k-th
-// neighbours -> jet-fitted normals (a local quadric through k neighbours, robust to noise) ->
+// neighbours -> thinning to at most max_points (one point per occupied cell of a cubic grid,
+// CGAL::grid_simplify_point_set; the cell size found by a few counting passes) -> jet-fitted
+// normals (a local quadric through k neighbours, robust to noise) ->
 // orientation toward the cameras that observed each point (or, without view directions, by
 // propagation over a minimum spanning tree) -> Poisson surface reconstruction (Kazhdan, Bolitho
 // and Hoppe 2006; CGAL solves it on a refined Delaunay triangulation and meshes the level set
@@ -28,10 +30,20 @@ struct SurfaceMeshOptions {
   int outlier_neighbours = 24;     // k of the outlier test
   double outlier_percent = 2.0;    // at most this % of the points are dropped as outliers,
   double outlier_spacing = 3.0;    // and only those farther than this x the mean k-NN distance
+  // Poisson and its mesher cost grow with the points (113k points of a 100-frame series gave a
+  // 791k-triangle mesh in ~150 s), but the surface they describe does not: its detail is set by
+  // the points' precision (a few tenths of a pixel) and by Poisson's smoothing, not by the
+  // sampling density. Above this count the cloud is thinned on a grid first; 0: never thin.
+  // 30,000 leaves a grain of ~600 px diameter a point every ~6 px.
+  int max_points = 30000;
   int normal_neighbours = 24;      // k of the jet fit and of the orientation tree
   double mesh_angle_deg = 20.0;    // Poisson surface mesher: minimum facet angle
-  double mesh_radius_spacing = 2.0;     // largest Delaunay-ball radius, in average spacings
-  double mesh_distance_spacing = 0.1;   // largest facet-to-surface distance, average spacings
+  // Mesher bounds in average spacings of the cloud Poisson sees (after thinning). On the
+  // 100-frame bench cloud thinned to 30k points (spacing ~7 px) these give ~35k triangles, the
+  // volume of the unthinned 791k-triangle mesh within 0.2%, in ~5 s; 2 and 0.1 took 2.5x longer
+  // for twice the triangles and the same volume.
+  double mesh_radius_spacing = 3.0;     // largest Delaunay-ball radius
+  double mesh_distance_spacing = 0.15;  // largest facet-to-surface distance
   bool Check() const;
 };
 
@@ -41,6 +53,7 @@ struct SurfaceMeshResult {
   TriangleMesh mesh;              // outward winding; world units of the input
   int input_points = 0;
   int outliers_removed = 0;
+  int thinned_points = 0;         // points Poisson saw (after outliers and thinning)
   int unoriented_removed = 0;     // points whose normal the orientation could not fix
   double average_spacing = 0.0;   // world units, before meshing
   int vertices = 0;

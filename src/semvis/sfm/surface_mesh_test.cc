@@ -10,6 +10,7 @@
 #include <gtest/gtest.h>
 
 #include "semvis/core/check.h"
+#include "semvis/render/bvh.h"
 
 namespace semvis {
 namespace {
@@ -105,6 +106,77 @@ TEST(SurfaceMesh, NoisySphereOrientedByPropagation) {
   ExpectSphereMesh(result);
 }
 
+// Radius of a star-shaped test surface in direction d (unit): a sphere with four bumps of
+// +-10% about the z axis, r = R (1 + 0.1 Re((d_x + i d_y)^4)), smooth everywhere.
+double BumpyRadius(const Eigen::Vector3d& d) {
+  const double x2 = d.x() * d.x(), y2 = d.y() * d.y();
+  return kRadius * (1.0 + 0.1 * (x2 * x2 - 6 * x2 * y2 + y2 * y2));
+}
+
+std::vector<Eigen::Vector3d> NoisyBumpySphere(int points, double noise_fraction, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  std::vector<Eigen::Vector3d> cloud;
+  for (int i = 0; i < points; ++i) {
+    const Eigen::Vector3d dir =
+        Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+    cloud.push_back(dir * BumpyRadius(dir) * (1.0 + noise_fraction * normal(rng)));
+  }
+  return cloud;
+}
+
+// Per vertex of `mesh`: |distance along its ray from the origin to `reference`| (the surfaces
+// are star-shaped about the origin, so this bounds the distance between them from above).
+std::vector<double> RadialGaps(const TriangleMesh& mesh, const TriangleMesh& reference) {
+  const Bvh bvh(reference);
+  std::vector<double> gaps;
+  for (const Eigen::Vector3d& v : mesh.vertices) {
+    Bvh::Hit hit;
+    // Unit-length direction: t is the radius of the reference surface along it.
+    const bool found = bvh.Intersect(Eigen::Vector3d::Zero(), v.normalized(), 0.0, 1e9, &hit);
+    gaps.push_back(found ? std::abs(hit.t - v.norm()) : 1e9);
+  }
+  return gaps;
+}
+
+TEST(SurfaceMesh, ThinnedCloudGivesNearlyTheSameSurface) {
+  const std::vector<Eigen::Vector3d> cloud = NoisyBumpySphere(24000, 0.004, 5);
+  SurfaceMeshOptions full_options;
+  full_options.max_points = 0;
+  const SurfaceMeshResult full = ReconstructSurfaceMesh(cloud, {}, full_options);
+  SurfaceMeshOptions thin_options;
+  thin_options.max_points = 4000;
+  const SurfaceMeshResult thin = ReconstructSurfaceMesh(cloud, {}, thin_options);
+  ASSERT_TRUE(full.ok) << full.message;
+  ASSERT_TRUE(thin.ok) << thin.message;
+  EXPECT_TRUE(thin.watertight);
+  EXPECT_GT(full.thinned_points, 23000);  // not thinned: all but outliers / unoriented
+  EXPECT_LE(thin.thinned_points, 4000);
+  EXPECT_GE(thin.thinned_points, 3000);  // the grid search lands near the target
+  // Thin to full, per vertex of the thinned mesh; and both to the true surface.
+  const std::vector<double> gaps = RadialGaps(thin.mesh, full.mesh);
+  double worst = 0, sum = 0;
+  for (double g : gaps) worst = std::max(worst, g), sum += g;
+  const double mean = sum / gaps.size();
+  const auto truth_error = [](const SurfaceMeshResult& r) {
+    double total = 0;
+    for (const Eigen::Vector3d& v : r.mesh.vertices) {
+      total += std::abs(v.norm() - BumpyRadius(v.normalized()));
+    }
+    return total / r.mesh.vertices.size();
+  };
+  const double full_truth = truth_error(full), thin_truth = truth_error(thin);
+  std::printf("full: %d points, %d triangles; thinned: %d points, %d triangles; thin to full "
+              "max %.4f r mean %.4f r; to truth: full %.4f r, thin %.4f r\n",
+              full.thinned_points, full.triangles, thin.thinned_points, thin.triangles,
+              worst / kRadius, mean / kRadius, full_truth / kRadius, thin_truth / kRadius);
+  EXPECT_LT(worst, 0.02 * kRadius);
+  EXPECT_LT(mean, 0.004 * kRadius);
+  EXPECT_LT(thin_truth, 0.005 * kRadius);
+  EXPECT_NEAR(thin.area, full.area, 0.01 * full.area);
+  EXPECT_NEAR(thin.volume, full.volume, 0.01 * full.volume);
+}
+
 TEST(SurfaceMesh, ScaleDoesNotMatter) {
   std::vector<Eigen::Vector3d> cloud = NoisySphere(2000, 0.01, 0, 3);
   for (Eigen::Vector3d& p : cloud) p = p * 1e-8 + Eigen::Vector3d(2e-6, 0, 0);  // metres
@@ -144,6 +216,9 @@ TEST(SurfaceMesh, DegenerateInputIsAClearError) {
   SurfaceMeshOptions bad;
   bad.normal_neighbours = 2;
   EXPECT_FALSE(bad.Check());
+  SurfaceMeshOptions too_few;
+  too_few.max_points = too_few.min_points - 1;  // thinning below what the mesher needs
+  EXPECT_FALSE(too_few.Check());
   EXPECT_THROW(ReconstructSurfaceMesh(NoisySphere(500, 0.01, 0, 1), {}, bad), InvalidArgument);
 }
 
