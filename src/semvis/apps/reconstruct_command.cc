@@ -95,6 +95,8 @@ int RunReconstruct(int argc, char** argv) {
   double pixel_size_m = 0;
   double focal_length_px = 0;
   int window = 3;
+  FeatureOptions features;
+  std::string decimate_sift = "auto", decimate_akaze = "auto";
   bool no_mesh = false, no_report = false, ascii_mesh = false;
   SurfaceMeshOptions mesh_options;
   std::string out_dir;
@@ -112,6 +114,21 @@ int RunReconstruct(int argc, char** argv) {
                  "perspective: focal length in pixels (default: from the SEM metadata's "
                  "magnification and working distance)");
   app.add_option("--window", window, "match each image with the next W images")
+      ->capture_default_str();
+  const auto add_decimate = [&](const char* flag, std::string& value, const char* detector) {
+    app.add_option(flag, value,
+                   std::string("detect ") + detector +
+                       " on the 2x decimated image (auto: when the shorter side has >= " +
+                       std::to_string(features.decimate_min_side_px) + " px)")
+        ->check(CLI::IsMember({"auto", "on", "off"}))
+        ->capture_default_str();
+  };
+  add_decimate("--decimate-sift", decimate_sift, "SIFT");
+  add_decimate("--decimate-akaze", decimate_akaze, "AKAZE");
+  app.add_option("--max-sift", features.max_sift, "strongest SIFT keypoints kept per image (0: all)")
+      ->capture_default_str();
+  app.add_option("--max-akaze", features.max_akaze,
+                 "strongest AKAZE keypoints kept per image (0: all)")
       ->capture_default_str();
   app.add_flag("--no-mesh", no_mesh, "do not compute DIR/mesh.ply");
   app.add_option("--mesh-points", mesh_options.max_points,
@@ -151,6 +168,13 @@ int RunReconstruct(int argc, char** argv) {
   EndProgress();
 
   ReconstructionOptions options;
+  const auto decimate = [](const std::string& v) { return v == "auto" ? 0 : v == "on" ? 2 : 1; };
+  features.sift_decimate = decimate(decimate_sift);
+  features.akaze_decimate = decimate(decimate_akaze);
+  SEMVIS_CHECK(features.max_sift >= 0 && features.max_akaze >= 0,
+               "--max-sift and --max-akaze must be >= 0, got " << features.max_sift << ", "
+                                                               << features.max_akaze);
+  options.features = features;
   const double metadata_pixel_size_m = first_metadata.pixel_size_m;
   options.camera = camera == "auto"          ? CameraChoice::kAuto
                    : camera == "perspective" ? CameraChoice::kPerspective

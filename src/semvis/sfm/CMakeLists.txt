@@ -24,6 +24,7 @@ target_include_directories(semvis_sfm SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 semvis_add_test(MODULE sfm NAME measurement_matrix SRCS measurement_matrix_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME factorization SRCS factorization_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME metric_upgrade SRCS metric_upgrade_test.cc DEPS semvis::sfm)
+semvis_add_test(MODULE sfm NAME features SRCS features_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME matching SRCS matching_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME tracks SRCS tracks_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME bundle_adjustment SRCS bundle_adjustment_test.cc DEPS semvis::sfm)
@@ -37,6 +38,9 @@ endif()
 
 semvis_add_benchmark(NAME factorization SRCS factorization_bench.cc DEPS semvis::sfm)
 semvis_add_benchmark(NAME bundle_adjustment SRCS bundle_adjustment_bench.cc DEPS semvis::sfm)
+if(TARGET semvis_microscope)
+  semvis_add_benchmark(NAME features SRCS features_bench.cc DEPS semvis::sfm semvis::microscope)
+endif()
 
 # Issue 5 acceptance figures on simulated series and the real ones (not a ctest: minutes).
 if(TARGET semvis_microscope)

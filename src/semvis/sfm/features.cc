@@ -1,20 +1,29 @@
 #include "semvis/sfm/features.h"
 
 #include <algorithm>
+#include <atomic>
+#include <chrono>
 #include <cmath>
 #include <exception>
+#include <iomanip>
+#include <mutex>
+#include <sstream>
 #include <thread>
 
 #include <opencv2/core.hpp>
 #include <opencv2/features2d.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "semvis/core/check.h"
+#include "semvis/core/log.h"
 
 namespace semvis {
 
 bool FeatureOptions::Check() const {
+  const auto decimate_ok = [](int d) { return d == 0 || d == 1 || d == 2; };
   return (sift || akaze) && max_sift >= 0 && max_akaze >= 0 && sift_contrast_threshold > 0 &&
-         akaze_threshold > 0;
+         akaze_threshold > 0 && decimate_ok(sift_decimate) && decimate_ok(akaze_decimate) &&
+         decimate_min_side_px >= 1 && threads >= 0;
 }
 
 namespace {
@@ -50,10 +59,19 @@ struct DetectorOutput {
   std::vector<T> descriptors;
 };
 
+// Where a keypoint detected at x on the pyrDown image lies on the input: pyrDown's pixel i is
+// centred on input pixel 2i, so x_in = 2 x + offset. SIFT reports positions on its doubled image
+// (INTER_LINEAR_EXACT, pixel j centred on j / 2 - 1/4) divided by two, 1/4 px off the pixel
+// centres; the offset keeps that convention of the undecimated path, so keypoints of both
+// paths coincide (features_test.cc). AKAZE works on the image's own grid (offset 0).
+constexpr float kSiftDecimatedOffsetPx = -0.25f;
+
 template <class T>
-DetectorOutput<T> Detect(const cv::Ptr<cv::Feature2D>& detector, const cv::Mat& mat,
-                         int max_count, int width) {
+DetectorOutput<T> Detect(const cv::Ptr<cv::Feature2D>& detector, const cv::Mat& full,
+                         bool decimate, float offset_px, int max_count, int width) {
   DetectorOutput<T> out;
+  cv::Mat mat = full;
+  if (decimate) cv::pyrDown(full, mat);
   detector->detect(mat, out.keypoints);
   KeepStrongest(out.keypoints, max_count);
   cv::Mat descriptors;
@@ -66,7 +84,18 @@ DetectorOutput<T> Detect(const cv::Ptr<cv::Feature2D>& detector, const cv::Mat& 
     const T* row = descriptors.ptr<T>(i);
     std::copy(row, row + width, out.descriptors.begin() + static_cast<std::ptrdiff_t>(i) * width);
   }
+  if (decimate) {
+    for (cv::KeyPoint& k : out.keypoints) {
+      k.pt = k.pt * 2.0f + cv::Point2f(offset_px, offset_px);
+      k.size *= 2.0f;
+    }
+  }
   return out;
+}
+
+bool Decimate(int setting, const ImageU8& image, const FeatureOptions& options) {
+  if (setting != 0) return setting == 2;
+  return std::min(image.width(), image.height()) >= options.decimate_min_side_px;
 }
 
 }  // namespace
@@ -84,6 +113,7 @@ FrameFeatures DetectFeatures(const ImageU8& image, const FeatureOptions& options
   DetectorOutput<std::uint8_t> akaze;
   const auto run_sift = [&] {
     sift = Detect<float>(cv::SIFT::create(0, 3, options.sift_contrast_threshold), mat,
+                         Decimate(options.sift_decimate, image, options), kSiftDecimatedOffsetPx,
                          options.max_sift, FrameFeatures::kSiftDims);
   };
   std::exception_ptr akaze_error;
@@ -92,7 +122,8 @@ FrameFeatures DetectFeatures(const ImageU8& image, const FeatureOptions& options
       akaze = Detect<std::uint8_t>(
           cv::AKAZE::create(cv::AKAZE::DESCRIPTOR_MLDB, 0, 3,
                             static_cast<float>(options.akaze_threshold)),
-          mat, options.max_akaze, FrameFeatures::kAkazeBytes);
+          mat, Decimate(options.akaze_decimate, image, options), 0.0f, options.max_akaze,
+          FrameFeatures::kAkazeBytes);
     } catch (...) {
       akaze_error = std::current_exception();
     }
@@ -119,6 +150,56 @@ FrameFeatures DetectFeatures(const ImageU8& image, const FeatureOptions& options
   features.num_akaze = static_cast<int>(akaze.keypoints.size());
   features.sift_descriptors = std::move(sift.descriptors);
   features.akaze_descriptors = std::move(akaze.descriptors);
+  return features;
+}
+
+std::vector<FrameFeatures> DetectSeriesFeatures(const std::vector<ImageU8>& images,
+                                                const FeatureOptions& options) {
+  SEMVIS_CHECK(options.Check(), "DetectSeriesFeatures: invalid FeatureOptions");
+  const auto start = std::chrono::steady_clock::now();
+  const int n = static_cast<int>(images.size());
+  const int threads = std::max(
+      1, std::min(n, options.threads > 0
+                         ? options.threads
+                         : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()))));
+  // With frames in parallel the cores are busy already; a detector thread per frame would only
+  // add switching.
+  FeatureOptions frame_options = options;
+  if (threads > 1) frame_options.parallel = false;
+  std::vector<FrameFeatures> features(n);
+  std::atomic<int> next{0};
+  std::atomic<long> done{0};
+  std::exception_ptr error;
+  std::mutex error_mutex;
+  const auto work = [&] {
+    for (int i = next++; i < n; i = next++) {
+      try {
+        features[i] = DetectFeatures(images[i], frame_options);
+      } catch (...) {
+        const std::lock_guard<std::mutex> lock(error_mutex);
+        if (!error) error = std::current_exception();
+      }
+      LogProgress("features", ++done, n);
+    }
+  };
+  std::vector<std::thread> workers;
+  for (int t = 1; t < threads; ++t) workers.emplace_back(work);
+  work();
+  for (std::thread& worker : workers) worker.join();
+  EndProgress();
+  if (error) std::rethrow_exception(error);
+  long sift = 0, akaze = 0;
+  for (const FrameFeatures& f : features) {
+    sift += f.num_sift;
+    akaze += f.num_akaze;
+  }
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::ostringstream line;
+  line << "features: " << n << " images, " << sift << " SIFT + " << akaze
+       << " AKAZE keypoints, " << threads << " thread(s) in " << std::fixed
+       << std::setprecision(2) << seconds << " s";
+  LogInfo(line.str());
   return features;
 }
 

@@ -26,7 +26,19 @@ struct FeatureOptions {
       0.02;                         // OpenCV's 0.04 misses much of the low-contrast SEM texture
   double akaze_threshold = 0.0005;  // detector response threshold
   int max_akaze = 8000;             // strongest kept; 0: all
-  bool parallel = true;             // SIFT and AKAZE on two threads (same result either way)
+  // Detect on a 2x decimated image (cv::pyrDown) and scale the keypoints back: 1 never, 2
+  // always, 0 when the shorter image side has at least `decimate_min_side_px` pixels. SIFT
+  // doubles its input before the first octave, so on a decimated frame it still starts at the
+  // input resolution and skips only the finest, doubled octave (4x the pixels of all others
+  // together); at 1024 px and 2000x the exine grain is ~9 px, far above that octave's scales.
+  int sift_decimate = 0;
+  // AKAZE has no doubled octave; decimating drops its finest octave (scales 1.6-3.2 px).
+  int akaze_decimate = 0;
+  int decimate_min_side_px = 1024;
+  bool parallel = true;  // DetectFeatures: SIFT and AKAZE on two threads (same result either way)
+  // DetectSeriesFeatures: frames on this many worker threads (0: hardware concurrency), each
+  // frame's detectors one after the other; the result does not depend on the count.
+  int threads = 0;
   bool Check() const;
 };
 
@@ -53,6 +65,12 @@ struct FrameFeatures {
 // Detects and describes features in one grey image. Throws InvalidArgument for an empty image
 // or invalid options.
 FrameFeatures DetectFeatures(const ImageU8& image, const FeatureOptions& options);
+
+// DetectFeatures for every image, frames on `options.threads` workers; logs progress and one
+// line with the keypoint counts and the time. Throws InvalidArgument for an empty image or
+// invalid options.
+std::vector<FrameFeatures> DetectSeriesFeatures(const std::vector<ImageU8>& images,
+                                                const FeatureOptions& options);
 
 // 16-bit grey to 8 bits by a linear stretch between the low and high percentiles (of the
 // pixels), so feature thresholds see the same contrast whatever the detector gain.

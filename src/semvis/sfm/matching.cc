@@ -264,25 +264,98 @@ double SampsonDistance(const Eigen::Matrix3d& f, const Eigen::Vector2d& x1,
 
 namespace {
 
-// Ratio + mutual test for one detector's descriptor block; indices local to the block.
-void MatchBlock(const cv::Mat& da, const cv::Mat& db, int norm, double ratio, bool mutual,
-                int offset_a, int offset_b, std::vector<std::pair<int, int>>& out) {
-  if (da.rows < 2 || db.rows < 2) return;
-  cv::BFMatcher matcher(norm, false);
-  std::vector<std::vector<cv::DMatch>> forward;
-  matcher.knnMatch(da, db, forward, 2);
-  std::vector<int> backward_best;
-  if (mutual) {
-    std::vector<cv::DMatch> backward;
-    matcher.match(db, da, backward);
-    backward_best.assign(db.rows, -1);
-    for (const cv::DMatch& m : backward) backward_best[m.queryIdx] = m.trainIdx;
+// The two nearest rows of b for every row of a (squared L2 or Hamming distance, ties to the
+// lower index as in cv::BFMatcher) and the nearest row of a for every row of b.
+struct Nearest {
+  std::vector<int> best;        // per row of a
+  std::vector<double> d1, d2;   // per row of a: nearest and second nearest distance
+  std::vector<int> back_best;   // per row of b
+  std::vector<double> back_d;   // per row of b
+};
+
+// dist_block(r0, r1, d) fills d ((r1 - r0) x db rows, row-major) with the distances of rows
+// [r0, r1) of a to every row of b; blocks of rows keep the matrix a few MB whatever the counts.
+template <class DistanceBlock>
+Nearest NearestNeighbours(int rows_a, int rows_b, DistanceBlock&& dist_block) {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  constexpr int kBlockRows = 256;
+  Nearest nn;
+  nn.best.assign(rows_a, -1);
+  nn.d1.assign(rows_a, kInf);
+  nn.d2.assign(rows_a, kInf);
+  nn.back_best.assign(rows_b, -1);
+  nn.back_d.assign(rows_b, kInf);
+  std::vector<double> d;
+  for (int r0 = 0; r0 < rows_a; r0 += kBlockRows) {
+    const int r1 = std::min(rows_a, r0 + kBlockRows);
+    d.resize(static_cast<std::size_t>(r1 - r0) * rows_b);
+    dist_block(r0, r1, d);
+    for (int i = r0; i < r1; ++i) {
+      const double* row = d.data() + static_cast<std::ptrdiff_t>(i - r0) * rows_b;
+      double d1 = kInf, d2 = kInf;
+      int best = -1;
+      for (int j = 0; j < rows_b; ++j) {
+        const double v = row[j];
+        if (v < d1) {
+          d2 = d1;
+          d1 = v;
+          best = j;
+        } else if (v < d2) {
+          d2 = v;
+        }
+        if (v < nn.back_d[j]) {
+          nn.back_d[j] = v;
+          nn.back_best[j] = i;
+        }
+      }
+      nn.best[i] = best;
+      nn.d1[i] = d1;
+      nn.d2[i] = d2;
+    }
   }
-  for (const auto& knn : forward) {
-    if (knn.size() < 2) continue;
-    if (!(knn[0].distance < ratio * knn[1].distance)) continue;
-    if (mutual && backward_best[knn[0].trainIdx] != knn[0].queryIdx) continue;
-    out.emplace_back(offset_a + knn[0].queryIdx, offset_b + knn[0].trainIdx);
+  return nn;
+}
+
+// Ratio + mutual test for one detector's descriptor block (CV_32F rows: L2; CV_8U: Hamming);
+// indices local to the block. The SIFT distances come from one matrix product,
+// |a|^2 + |b|^2 - 2 a.b, in blocks (Eigen's GEMM: several times cv::BFMatcher's pairwise loop,
+// which also runs twice for the mutual check); OpenCV's SIFT descriptors hold whole numbers
+// below 256, so the float sums are exact and the matches are BFMatcher's
+// (matching_test.cc).
+void MatchBlock(const cv::Mat& da, const cv::Mat& db, double ratio, bool mutual, int offset_a,
+                int offset_b, std::vector<std::pair<int, int>>& out) {
+  if (da.rows < 2 || db.rows < 2) return;
+  Nearest nn;
+  if (da.type() == CV_32F) {
+    using RowMajor = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+    const Eigen::Map<const RowMajor> a(da.ptr<float>(), da.rows, da.cols);
+    const Eigen::Map<const RowMajor> b(db.ptr<float>(), db.rows, db.cols);
+    const Eigen::VectorXf norm_a = a.rowwise().squaredNorm(), norm_b = b.rowwise().squaredNorm();
+    RowMajor dots;
+    nn = NearestNeighbours(da.rows, db.rows, [&](int r0, int r1, std::vector<double>& d) {
+      dots.noalias() = a.middleRows(r0, r1 - r0) * b.transpose();
+      for (int i = r0; i < r1; ++i) {
+        for (int j = 0; j < db.rows; ++j) {
+          d[static_cast<std::size_t>(i - r0) * db.rows + j] = std::max(
+              0.0, static_cast<double>(norm_a(i)) + norm_b(j) - 2.0 * dots(i - r0, j));
+        }
+      }
+    });
+    ratio *= ratio;  // squared distances
+  } else {
+    nn = NearestNeighbours(da.rows, db.rows, [&](int r0, int r1, std::vector<double>& d) {
+      for (int i = r0; i < r1; ++i) {
+        for (int j = 0; j < db.rows; ++j) {
+          d[static_cast<std::size_t>(i - r0) * db.rows + j] =
+              cv::hal::normHamming(da.ptr<std::uint8_t>(i), db.ptr<std::uint8_t>(j), da.cols);
+        }
+      }
+    });
+  }
+  for (int i = 0; i < da.rows; ++i) {
+    if (!(nn.d1[i] < ratio * nn.d2[i])) continue;
+    if (mutual && nn.back_best[nn.best[i]] != i) continue;
+    out.emplace_back(offset_a + i, offset_b + nn.best[i]);
   }
 }
 
@@ -296,12 +369,12 @@ std::vector<std::pair<int, int>> MatchDescriptors(const FrameFeatures& a, const 
                    const_cast<float*>(a.sift_descriptors.data()));
   const cv::Mat sb(b.num_sift, FrameFeatures::kSiftDims, CV_32F,
                    const_cast<float*>(b.sift_descriptors.data()));
-  MatchBlock(sa, sb, cv::NORM_L2, ratio, mutual, 0, 0, out);
+  MatchBlock(sa, sb, ratio, mutual, 0, 0, out);
   const cv::Mat ka(a.num_akaze, FrameFeatures::kAkazeBytes, CV_8U,
                    const_cast<std::uint8_t*>(a.akaze_descriptors.data()));
   const cv::Mat kb(b.num_akaze, FrameFeatures::kAkazeBytes, CV_8U,
                    const_cast<std::uint8_t*>(b.akaze_descriptors.data()));
-  MatchBlock(ka, kb, cv::NORM_HAMMING, ratio, mutual, a.num_sift, b.num_sift, out);
+  MatchBlock(ka, kb, ratio, mutual, a.num_sift, b.num_sift, out);
   return out;
 }
 
@@ -442,7 +515,7 @@ std::vector<std::pair<int, int>> MatchStrongest(const FrameFeatures& a, const Fr
         sift ? SelectRows(b.sift_descriptors, FrameFeatures::kSiftDims, begin_b, ib, CV_32F)
              : SelectRows(b.akaze_descriptors, FrameFeatures::kAkazeBytes, begin_b, ib, CV_8U);
     std::vector<std::pair<int, int>> local;
-    MatchBlock(da, db, sift ? cv::NORM_L2 : cv::NORM_HAMMING, ratio, mutual, 0, 0, local);
+    MatchBlock(da, db, ratio, mutual, 0, 0, local);
     for (const auto& [i, j] : local) out.emplace_back(ia[i], ib[j]);
   };
   match(0, a.num_sift, 0, b.num_sift, true);

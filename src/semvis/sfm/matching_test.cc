@@ -1,6 +1,9 @@
 #include "semvis/sfm/matching.h"
 
+#include <algorithm>
+#include <bit>
 #include <cmath>
+#include <limits>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -238,6 +241,103 @@ TEST(GuidedMatching, MatchPairAgreesWithExhaustiveOnAnEasyPair) {
   EXPECT_GE(right, 290);
   EXPECT_NEAR(static_cast<double>(guided.matches.size()),
               static_cast<double>(exhaustive.matches.size()), 5.0);
+}
+
+// Blurred random texture (3 box passes over uniform noise), the second view shifted by a few
+// pixels: thousands of SIFT and AKAZE keypoints with real descriptors.
+std::vector<FrameFeatures> TexturedPair() {
+  constexpr int kSize = 224;
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> noise(0.0, 255.0);
+  std::vector<double> v(kSize * kSize);
+  for (double& x : v) x = noise(rng);
+  for (int pass = 0; pass < 3; ++pass) {
+    std::vector<double> w(v.size(), 0.0);
+    for (int y = 2; y < kSize - 2; ++y) {
+      for (int x = 2; x < kSize - 2; ++x) {
+        for (int d = -2; d <= 2; ++d) w[y * kSize + x] += (v[(y + d) * kSize + x] + v[y * kSize + x + d]) / 10;
+      }
+    }
+    v = w;
+  }
+  std::vector<FrameFeatures> out;
+  for (int shift : {0, 3}) {
+    ImageU8 image(kSize - 8, kSize - 8);
+    for (int y = 0; y < image.height(); ++y) {
+      for (int x = 0; x < image.width(); ++x) {
+        image.data()[y * image.width() + x] = static_cast<std::uint8_t>(
+            std::clamp((v[(y + 4) * kSize + x + shift + 2] - 127.0) * 6 + 127, 0.0, 255.0));
+      }
+    }
+    out.push_back(DetectFeatures(image, FeatureOptions()));
+  }
+  return out;
+}
+
+// Reference: every distance in double, two nearest per row of a, nearest per row of b.
+template <class Distance>
+void BruteForce(int begin_a, int end_a, int begin_b, int end_b, Distance&& dist, double ratio,
+                std::vector<std::pair<int, int>>& out) {
+  for (int i = begin_a; i < end_a; ++i) {
+    double d1 = std::numeric_limits<double>::infinity(), d2 = d1;
+    int best = -1;
+    for (int j = begin_b; j < end_b; ++j) {
+      const double d = dist(i, j);
+      if (d < d1) {
+        d2 = d1;
+        d1 = d;
+        best = j;
+      } else if (d < d2) {
+        d2 = d;
+      }
+    }
+    if (!(d1 < ratio * d2)) continue;
+    int back = -1;
+    double back_d = std::numeric_limits<double>::infinity();
+    for (int k = begin_a; k < end_a; ++k) {
+      const double d = dist(k, best);
+      if (d < back_d) {
+        back_d = d;
+        back = k;
+      }
+    }
+    if (back == i) out.emplace_back(i, best);
+  }
+}
+
+TEST(ExhaustiveMatching, EqualsBruteForceOverAllDescriptors) {
+  const std::vector<FrameFeatures> f = TexturedPair();
+  const FrameFeatures& a = f[0];
+  const FrameFeatures& b = f[1];
+  ASSERT_GT(a.num_sift, 300);
+  ASSERT_GT(a.num_akaze, 100);
+  constexpr int kS = FrameFeatures::kSiftDims, kA = FrameFeatures::kAkazeBytes;
+  std::vector<std::pair<int, int>> expected;
+  BruteForce(0, a.num_sift, 0, b.num_sift,
+             [&](int i, int j) {
+               double sum = 0;
+               for (int k = 0; k < kS; ++k) {
+                 const double d = a.sift_descriptors[i * kS + k] - b.sift_descriptors[j * kS + k];
+                 sum += d * d;
+               }
+               return std::sqrt(sum);
+             },
+             0.8, expected);
+  const int sift_matches = static_cast<int>(expected.size());
+  BruteForce(a.num_sift, a.size(), b.num_sift, b.size(),
+             [&](int i, int j) {
+               int bits = 0;
+               for (int k = 0; k < kA; ++k) {
+                 bits += std::popcount(static_cast<unsigned>(
+                     a.akaze_descriptors[(i - a.num_sift) * kA + k] ^
+                     b.akaze_descriptors[(j - b.num_sift) * kA + k]));
+               }
+               return static_cast<double>(bits);
+             },
+             0.8, expected);
+  EXPECT_GT(sift_matches, 100);
+  EXPECT_GT(static_cast<int>(expected.size()) - sift_matches, 50);
+  EXPECT_EQ(MatchDescriptors(a, b, 0.8, true), expected);
 }
 
 }  // namespace

@@ -550,14 +550,9 @@ Reconstruction Reconstruct(const std::vector<ImageU8>& images,
   const int n = static_cast<int>(images.size());
   StageClock clock;
   std::vector<StageTime> front_times;
-  std::vector<FrameFeatures> features(n);
+  std::vector<FrameFeatures> features = DetectSeriesFeatures(images, options.features);
   std::vector<int> counts(n);
-  for (int i = 0; i < n; ++i) {
-    features[i] = DetectFeatures(images[i], options.features);
-    counts[i] = features[i].size();
-    LogProgress("features", i + 1, n);
-  }
-  EndProgress();
+  for (int i = 0; i < n; ++i) counts[i] = features[i].size();
   front_times.push_back({"features", clock.Lap()});
   MatchOptions match_options = options.matching;
   match_options.model = options.camera == CameraChoice::kParallel ? TwoViewModel::kAffine
