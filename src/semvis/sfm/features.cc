@@ -23,7 +23,7 @@ bool FeatureOptions::Check() const {
   const auto decimate_ok = [](int d) { return d == 0 || d == 1 || d == 2; };
   return (sift || akaze) && max_sift >= 0 && max_akaze >= 0 && sift_contrast_threshold > 0 &&
          akaze_threshold > 0 && decimate_ok(sift_decimate) && decimate_ok(akaze_decimate) &&
-         decimate_min_side_px >= 1 && threads >= 0;
+         decimate_min_side_px >= 1 && sift_decimated_sigma > 0 && threads >= 0;
 }
 
 namespace {
@@ -65,6 +65,9 @@ struct DetectorOutput {
 // centres; the offset keeps that convention of the undecimated path, so keypoints of both
 // paths coincide (features_test.cc). AKAZE works on the image's own grid (offset 0).
 constexpr float kSiftDecimatedOffsetPx = -0.25f;
+// OpenCV's defaults (Lowe 2004).
+constexpr double kSiftEdgeThreshold = 10.0;
+constexpr double kSiftSigma = 1.6;
 
 template <class T>
 DetectorOutput<T> Detect(const cv::Ptr<cv::Feature2D>& detector, const cv::Mat& full,
@@ -112,9 +115,11 @@ FrameFeatures DetectFeatures(const ImageU8& image, const FeatureOptions& options
   DetectorOutput<float> sift;
   DetectorOutput<std::uint8_t> akaze;
   const auto run_sift = [&] {
-    sift = Detect<float>(cv::SIFT::create(0, 3, options.sift_contrast_threshold), mat,
-                         Decimate(options.sift_decimate, image, options), kSiftDecimatedOffsetPx,
-                         options.max_sift, FrameFeatures::kSiftDims);
+    const bool decimate = Decimate(options.sift_decimate, image, options);
+    sift = Detect<float>(cv::SIFT::create(0, 3, options.sift_contrast_threshold, kSiftEdgeThreshold,
+                                          decimate ? options.sift_decimated_sigma : kSiftSigma),
+                         mat, decimate, kSiftDecimatedOffsetPx, options.max_sift,
+                         FrameFeatures::kSiftDims);
   };
   std::exception_ptr akaze_error;
   const auto run_akaze = [&] {

@@ -32,6 +32,12 @@ struct FeatureOptions {
   // input resolution and skips only the finest, doubled octave (4x the pixels of all others
   // together); at 1024 px and 2000x the exine grain is ~9 px, far above that octave's scales.
   int sift_decimate = 0;
+  // SIFT's base blur on a decimated image, in pixels of its doubled grid (= input pixels).
+  // Lowe's 1.6 there would start the search at 1.6 input px instead of the 0.8 px of the
+  // undecimated path; the pyrDown image holds no detail below ~1 input px, so 1.0 searches what
+  // it has: on the 1024 px pollen bench, 2,900 SIFT keypoints per frame instead of 1,750 (4,170
+  // undecimated) for the same time.
+  double sift_decimated_sigma = 1.0;
   // AKAZE has no doubled octave; decimating drops its finest octave (scales 1.6-3.2 px).
   int akaze_decimate = 0;
   int decimate_min_side_px = 1024;

@@ -45,22 +45,18 @@ bool HaveFrames(benchmark::State& state) {
   return !Frames().empty();
 }
 
-FeatureOptions Options(bool sift, bool akaze, int sift_decimate, int akaze_decimate) {
-  FeatureOptions options;
-  options.sift = sift;
-  options.akaze = akaze;
-  options.sift_decimate = sift_decimate;
-  options.akaze_decimate = akaze_decimate;
-  options.threads = 1;
-  return options;
-}
-
-// One frame after another, one detector each: args (sift, akaze, sift_decimate, akaze_decimate).
+// One detector on every frame, one after another. Args: sift (1) or akaze (0), decimate (1 or
+// 2), the detector's threshold in units of 1e-4 (0: default).
 void BM_DetectFeatures(benchmark::State& state) {
   if (!HaveFrames(state)) return;
-  const FeatureOptions options = Options(state.range(0) != 0, state.range(1) != 0,
-                                         static_cast<int>(state.range(2)),
-                                         static_cast<int>(state.range(3)));
+  FeatureOptions options;
+  const bool sift = state.range(0) != 0;
+  options.sift = sift;
+  options.akaze = !sift;
+  options.sift_decimate = options.akaze_decimate = static_cast<int>(state.range(1));
+  if (state.range(2) > 0) {
+    (sift ? options.sift_contrast_threshold : options.akaze_threshold) = 1e-4 * state.range(2);
+  }
   double keypoints = 0;
   for (auto _ : state) {
     keypoints = 0;
@@ -72,11 +68,11 @@ void BM_DetectFeatures(benchmark::State& state) {
       benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
 }
 BENCHMARK(BM_DetectFeatures)
-    ->ArgNames({"sift", "akaze", "sift_dec", "akaze_dec"})
-    ->Args({1, 0, 1, 1})
-    ->Args({1, 0, 2, 1})
-    ->Args({0, 1, 1, 1})
-    ->Args({0, 1, 1, 2})
+    ->ArgNames({"sift", "decimate", "threshold_1e-4"})
+    ->ArgsProduct({{1}, {1, 2}, {0}})
+    ->ArgsProduct({{1}, {2}, {100, 70, 50}})
+    ->ArgsProduct({{0}, {1, 2}, {0}})
+    ->ArgsProduct({{0}, {2}, {2, 1}})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
