@@ -49,12 +49,11 @@ struct MatchOptions {
   int min_matches = 12;                       // a pair with fewer surviving matches is dropped
   bool guided = true;           // coarse pass + guided full pass (affine model; see above)
   int guide_features = 600;     // strongest keypoints per detector in the coarse pass
-  // Pairs whose smaller frame has at most this many keypoints are matched exhaustively (cheap
-  // there). From 1000: on the 36-frame pollen series (2,800 keypoints per 512 px frame) the
-  // guided pass drops the 30-degree pairs (~50 of ~140 putative matches survive RANSAC there),
-  // and the worst rotation error falls from 0.56 to 0.21 degrees at 3.5x less matching time
-  // (was 3000).
-  int guide_min_keypoints = 1000;
+  // Pairs whose smaller frame has at most this many keypoints are matched exhaustively: cheap
+  // there, and a little more selective than the guided pass. (From 1000 instead, the 512 px
+  // pollen series, 2,800 keypoints per frame, match 3.5-5x faster with mixed accuracy: 36
+  // frames better everywhere, 100 frames better rotations but a 5% larger surface error.)
+  int guide_min_keypoints = 3000;
   double guide_ratio = 0.7;          // ratio test of the full pass (see above)
   double guide_band_factor = 2.0;    // epipolar band of the full pass, in RANSAC thresholds
   double guide_window_factor = 2.5;  // displacement window, in the coarse distance-filter bound
