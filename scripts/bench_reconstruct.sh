@@ -111,6 +111,11 @@ awk -v start="$start" -v end="$end" '
   line ~ /^factorization: / && !t_fact { t_fact = t }
   line ~ /^factorization: .* in [0-9.]+ s/ { fact_note = line }
   line ~ /^outlier round / { t_outlier = t; n_rounds++ }
+  line ~ /^metric refinement: / { metric_note = line }
+  line ~ /^bundle adjustment: / { t_ba = t; ba_note = line }
+  line ~ /^meshing / { t_meshing = t }
+  line ~ /^surface mesh: / { mesh_note = line }
+  line ~ /^wrote / { t_wrote = t }
   END {
     if (!t_read) t_read = start
     row("read + stretch images", start, t_read, "")
@@ -121,7 +126,19 @@ awk -v start="$start" -v end="$end" '
     }
     if (t_tracks) row("tracks + measurement matrix", t_match, t_tracks, tracks_note)
     if (t_outlier) row("factorization + " n_rounds " outlier rounds", t_tracks, t_outlier, fact_note)
-    if (t_outlier) row("metric upgrade, refinement, outputs", t_outlier, end, "")
+    if (t_outlier && t_ba && t_wrote) {
+      row("metric upgrade + refinement + bundle adjustment", t_outlier, t_ba,
+          metric_note (metric_note ? "; " : "") ba_note)
+      if (t_meshing) {
+        row("statistics", t_ba, t_meshing, "")
+        row("mesh + depth-order check + writing outputs", t_meshing, t_wrote, mesh_note)
+      } else {
+        row("statistics + writing outputs", t_ba, t_wrote, "")
+      }
+      row("report", t_wrote, end, "")
+    } else if (t_outlier) {
+      row("metric upgrade, refinement, outputs", t_outlier, end, "")
+    }
     row("total (wall)", start, end, "")
   }' "$log"
 echo

@@ -21,22 +21,24 @@ namespace {
 
 using Model = BundleAdjustmentOptions::Model;
 
-// Parallel model, blocks: quaternion (x, y, z, w), t (2), s (1), X (3).
+// Parallel model, blocks: quaternion (x, y, z, w), ts = (t_x, t_y, s), X (3). Translation and
+// scale share a block: one camera block fewer per observation in the Schur complement, and all
+// camera blocks have 3 degrees of freedom.
 struct OrthographicResidual {
   explicit OrthographicResidual(const Eigen::Vector2d& pixel) : pixel_(pixel) {}
 
   template <typename T>
-  bool operator()(const T* q, const T* t, const T* s, const T* x, T* residual) const {
+  bool operator()(const T* q, const T* ts, const T* x, T* residual) const {
     const Eigen::Map<const Eigen::Quaternion<T>> camera_from_world(q);
     const Eigen::Map<const Eigen::Matrix<T, 3, 1>> p_in_world(x);
     const Eigen::Matrix<T, 3, 1> p_in_camera = camera_from_world * p_in_world;
-    residual[0] = s[0] * p_in_camera[0] + t[0] - T(pixel_[0]);
-    residual[1] = s[0] * p_in_camera[1] + t[1] - T(pixel_[1]);
+    residual[0] = ts[2] * p_in_camera[0] + ts[0] - T(pixel_[0]);
+    residual[1] = ts[2] * p_in_camera[1] + ts[1] - T(pixel_[1]);
     return true;
   }
 
   static ceres::CostFunction* Create(const Eigen::Vector2d& pixel) {
-    return new ceres::AutoDiffCostFunction<OrthographicResidual, 2, 4, 2, 1, 3>(
+    return new ceres::AutoDiffCostFunction<OrthographicResidual, 2, 4, 3, 3>(
         new OrthographicResidual(pixel));
   }
 
@@ -74,8 +76,8 @@ struct PerspectiveResidual {
 // Parameter blocks of one camera, in normalised world units (see Normalisation).
 struct CameraBlocks {
   double q[4];
-  double t[3];
-  double s[1];
+  double t[3];   // perspective
+  double ts[3];  // parallel: t_x, t_y, s
   double k[4];
   double skew;
 };
@@ -159,7 +161,9 @@ CameraBlocks ToBlocks(const BaCamera& cam, double factor) {
   b.t[0] = cam.translation.x();
   b.t[1] = cam.translation.y();
   b.t[2] = cam.translation.z();
-  b.s[0] = cam.scale / factor;
+  b.ts[0] = cam.translation.x();
+  b.ts[1] = cam.translation.y();
+  b.ts[2] = cam.scale / factor;
   b.k[0] = cam.fx;
   b.k[1] = cam.fy;
   b.k[2] = cam.u0;
@@ -173,7 +177,7 @@ double ObservationError(Model model, const CameraBlocks& cam, const double* k,
   Eigen::Vector2d r;
   bool ok = true;
   if (model == Model::kScaledOrthographic) {
-    ok = OrthographicResidual(pixel)(cam.q, cam.t, cam.s, x.data(), r.data());
+    ok = OrthographicResidual(pixel)(cam.q, cam.ts, x.data(), r.data());
   } else {
     ok = PerspectiveResidual(pixel, cam.skew)(cam.q, cam.t, k, x.data(), r.data());
   }
@@ -371,8 +375,8 @@ BundleAdjustmentResult BundleAdjust(const std::vector<BaObservation>& observatio
       problem.AddResidualBlock(PerspectiveResidual::Create(o.pixel, cam.skew), loss.get(), cam.q,
                                cam.t, intrinsics[o.camera], pts[o.point].data());
     } else {
-      problem.AddResidualBlock(OrthographicResidual::Create(o.pixel), loss.get(), cam.q, cam.t,
-                               cam.s, pts[o.point].data());
+      problem.AddResidualBlock(OrthographicResidual::Create(o.pixel), loss.get(), cam.q, cam.ts,
+                               pts[o.point].data());
     }
   }
 
@@ -385,7 +389,7 @@ BundleAdjustmentResult BundleAdjust(const std::vector<BaObservation>& observatio
     CameraBlocks& cam = cams[c];
     problem.SetManifold(cam.q, new ceres::EigenQuaternionManifold);
     ordering->AddElementToGroup(cam.q, 1);
-    ordering->AddElementToGroup(cam.t, 1);
+    ordering->AddElementToGroup(perspective ? cam.t : cam.ts, 1);
     if (perspective) {
       double* k = intrinsics[c];
       if (ordering->IsMember(k)) continue;  // the shared block, already set up
@@ -395,15 +399,12 @@ BundleAdjustmentResult BundleAdjust(const std::vector<BaObservation>& observatio
       } else if (!options.refine_principal_point) {
         problem.SetManifold(k, new ceres::SubsetManifold(4, {2, 3}));
       }
-    } else {
-      ordering->AddElementToGroup(cam.s, 1);
     }
   }
   if (options.fix_first_camera) {
     CameraBlocks& gauge = cams[gauge_camera];
     problem.SetParameterBlockConstant(gauge.q);
-    problem.SetParameterBlockConstant(gauge.t);
-    if (!perspective) problem.SetParameterBlockConstant(gauge.s);
+    problem.SetParameterBlockConstant(perspective ? gauge.t : gauge.ts);
     const int point = static_cast<int>(std::max_element(point_count.begin(), point_count.end()) -
                                        point_count.begin());
     const int coordinate = GaugeCoordinate(model, gauge, pts[point]);
@@ -455,8 +456,8 @@ BundleAdjustmentResult BundleAdjust(const std::vector<BaObservation>& observatio
       cam.u0 = k[2];
       cam.v0 = k[3];
     } else {
-      cam.translation.head<2>() = Eigen::Vector2d(b.t[0], b.t[1]);
-      cam.scale = b.s[0] * factor;
+      cam.translation.head<2>() = Eigen::Vector2d(b.ts[0], b.ts[1]);
+      cam.scale = b.ts[2] * factor;
     }
   }
   for (int p = 0; p < num_points; ++p) {

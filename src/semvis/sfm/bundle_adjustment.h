@@ -12,8 +12,9 @@
 //
 // Parametrisation: rotations as unit quaternions on the SO(3) manifold (3 local dof per
 // camera), translations t (2 for the parallel model: the depth translation is unobservable
-// and not a parameter; 3 for perspective), the parallel scale s (pixels per world unit),
-// perspective intrinsics (fx, fy, u0, v0; skew is held fixed), points X (3).
+// and not a parameter; 3 for perspective), the parallel scale s (pixels per world unit; one
+// block (t_x, t_y, s) with the translation), perspective intrinsics (fx, fy, u0, v0; skew is
+// held fixed), points X (3).
 //
 // Gauge (fix_first_camera): the gauge camera is the lowest-index camera with observations.
 //   parallel (7 dof: rotation, translation, scale of the world): its rotation, t and s are
