@@ -447,8 +447,8 @@ Reconstruction ReconstructFromMeasurements(const MeasurementMatrix& data,
   std::vector<Eigen::Vector2d> translations = upgrade.translations;
   if (options.metric_refinement_iterations > 0) {
     // The alternation is block coordinate descent: its first steps remove most of the error of
-    // the upgrade, later ones creep (200 of them bought the last 0.03% of the cost on the
-    // 100-frame bench series). Bundle adjustment minimises the same error jointly, with
+    // the upgrade, later ones creep (on the 100-frame bench series alternations 20 to 191
+    // bought the last 0.03% of the cost). Bundle adjustment minimises the same error jointly, with
     // second-order steps, so with it the alternation stops early and leaves the rest to BA.
     const double tolerance =
         options.bundle_adjustment ? kMetricToleranceBeforeBa : kMetricToleranceAlone;

@@ -39,9 +39,9 @@ struct SurfaceMeshOptions {
   int normal_neighbours = 24;      // k of the jet fit and of the orientation tree
   double mesh_angle_deg = 20.0;    // Poisson surface mesher: minimum facet angle
   // Mesher bounds in average spacings of the cloud Poisson sees (after thinning). On the
-  // 100-frame bench cloud thinned to 30k points (spacing ~7 px) these give ~35k triangles, the
-  // volume of the unthinned 791k-triangle mesh within 0.2%, in ~5 s; 2 and 0.1 took 2.5x longer
-  // for twice the triangles and the same volume.
+  // 100-frame bench cloud thinned to 30k points (spacing ~7 px) these give 35k triangles with
+  // the volume of the unthinned 794k-triangle mesh to 0.2%, in 7.5 s on the loaded 2-core
+  // machine; 2 and 0.1 took 16.3 s for 67k triangles and the same volume.
   double mesh_radius_spacing = 3.0;     // largest Delaunay-ball radius
   double mesh_distance_spacing = 0.15;  // largest facet-to-surface distance
   bool Check() const;
