@@ -125,6 +125,11 @@ int RunReconstruct(int argc, char** argv) {
   };
   add_decimate("--decimate-sift", decimate_sift, "SIFT");
   add_decimate("--decimate-akaze", decimate_akaze, "AKAZE");
+  app.add_option("--sift-contrast", features.sift_contrast_threshold,
+                 "SIFT contrast threshold (OpenCV's contrastThreshold)")
+      ->capture_default_str();
+  app.add_option("--akaze-threshold", features.akaze_threshold, "AKAZE detector threshold")
+      ->capture_default_str();
   app.add_option("--max-sift", features.max_sift, "strongest SIFT keypoints kept per image (0: all)")
       ->capture_default_str();
   app.add_option("--max-akaze", features.max_akaze,
@@ -171,6 +176,9 @@ int RunReconstruct(int argc, char** argv) {
   const auto decimate = [](const std::string& v) { return v == "auto" ? 0 : v == "on" ? 2 : 1; };
   features.sift_decimate = decimate(decimate_sift);
   features.akaze_decimate = decimate(decimate_akaze);
+  SEMVIS_CHECK(features.sift_contrast_threshold > 0 && features.akaze_threshold > 0,
+               "--sift-contrast and --akaze-threshold must be > 0, got "
+                   << features.sift_contrast_threshold << ", " << features.akaze_threshold);
   SEMVIS_CHECK(features.max_sift >= 0 && features.max_akaze >= 0,
                "--max-sift and --max-akaze must be >= 0, got " << features.max_sift << ", "
                                                                << features.max_akaze);

@@ -23,7 +23,8 @@ bool FeatureOptions::Check() const {
   const auto decimate_ok = [](int d) { return d == 0 || d == 1 || d == 2; };
   return (sift || akaze) && max_sift >= 0 && max_akaze >= 0 && sift_contrast_threshold > 0 &&
          akaze_threshold > 0 && decimate_ok(sift_decimate) && decimate_ok(akaze_decimate) &&
-         decimate_min_side_px >= 1 && sift_decimated_sigma > 0 && threads >= 0;
+         decimate_min_side_px >= 1 && sift_decimated_sigma > 0 &&
+         decimated_threshold_factor > 0 && threads >= 0;
 }
 
 namespace {
@@ -116,7 +117,9 @@ FrameFeatures DetectFeatures(const ImageU8& image, const FeatureOptions& options
   DetectorOutput<std::uint8_t> akaze;
   const auto run_sift = [&] {
     const bool decimate = Decimate(options.sift_decimate, image, options);
-    sift = Detect<float>(cv::SIFT::create(0, 3, options.sift_contrast_threshold, kSiftEdgeThreshold,
+    const double factor = decimate ? options.decimated_threshold_factor : 1.0;
+    sift = Detect<float>(cv::SIFT::create(0, 3, factor * options.sift_contrast_threshold,
+                                          kSiftEdgeThreshold,
                                           decimate ? options.sift_decimated_sigma : kSiftSigma),
                          mat, decimate, kSiftDecimatedOffsetPx, options.max_sift,
                          FrameFeatures::kSiftDims);
@@ -124,11 +127,12 @@ FrameFeatures DetectFeatures(const ImageU8& image, const FeatureOptions& options
   std::exception_ptr akaze_error;
   const auto run_akaze = [&] {
     try {
+      const bool decimate = Decimate(options.akaze_decimate, image, options);
+      const double factor = decimate ? options.decimated_threshold_factor : 1.0;
       akaze = Detect<std::uint8_t>(
           cv::AKAZE::create(cv::AKAZE::DESCRIPTOR_MLDB, 0, 3,
-                            static_cast<float>(options.akaze_threshold)),
-          mat, Decimate(options.akaze_decimate, image, options), 0.0f, options.max_akaze,
-          FrameFeatures::kAkazeBytes);
+                            static_cast<float>(factor * factor * options.akaze_threshold)),
+          mat, decimate, 0.0f, options.max_akaze, FrameFeatures::kAkazeBytes);
     } catch (...) {
       akaze_error = std::current_exception();
     }

@@ -38,6 +38,13 @@ struct FeatureOptions {
   // it has: on the 1024 px pollen bench, 2,900 SIFT keypoints per frame instead of 1,750 (4,170
   // undecimated) for the same time.
   double sift_decimated_sigma = 1.0;
+  // Thresholds on a decimated image: SIFT's contrast times this, AKAZE's (a Hessian determinant,
+  // quadratic in contrast) times its square. pyrDown averages the pixel noise down (its 5x5
+  // kernel to 0.27 of the std), so the undecimated thresholds would discard structure that now
+  // stands above the noise. 0.5 on the 1024 px pollen bench: 4,800 instead of 4,100 keypoints
+  // per frame, 68,000 instead of 59,000 points, mean rotation error (vs frame 0) 0.018 instead
+  // of 0.020 degrees, features time within 3%.
+  double decimated_threshold_factor = 0.5;
   // AKAZE has no doubled octave; decimating drops its finest octave (scales 1.6-3.2 px).
   int akaze_decimate = 0;
   int decimate_min_side_px = 1024;
