@@ -407,9 +407,10 @@ void ParseBodies(const Node& root, const std::filesystem::path& base_dir,
   for (std::size_t i = 0; i < count; ++i) {
     const Node b = list.Item(i);
     b.ExpectObject({"name", "stl", "stl_unit", "generator", "options", "yield", "texture", "pose",
-                    "trajectory", "local", "opening"});
+                    "trajectory", "local", "opening", "smooth_shading"});
     const std::string name = b.String("name", "body" + std::to_string(i));
     const double yield = b.NonNegative("yield", 0.5);
+    const bool smooth_shading = b.Bool("smooth_shading", false);
     const BodyTexture texture = b.Has("texture") ? ParseBodyTexture(b.At("texture")) : BodyTexture();
     const SE3 pose = b.Has("pose") ? ParsePose(b.At("pose")) : SE3();
     const std::vector<Motion> base = ParseMotions(b, "trajectory", overrides);
@@ -456,6 +457,7 @@ void ParseBodies(const Node& root, const std::filesystem::path& base_dir,
       body.mesh = std::make_shared<const TriangleMesh>(std::move(part.mesh));
       body.yield = yield;
       body.texture = texture;
+      body.smooth_shading = smooth_shading;
       for (const Motion& m : base) body.trajectory.Then(m);
       body.trajectory.Then(StaticMotion{pose});
       for (const Motion& m : local) body.trajectory.Then(m);

@@ -21,7 +21,9 @@
 //   charging:   {enabled, gain_amplitude, offset_amplitude, time_scale_s, seed}
 //   sequence:   {frames (1), frame_interval_s (0: back to back), regions [[u0, v0, w, h], ...]}
 //   bodies*:    [{name, stl | generator*, stl_unit ("m" | "mm" | "um"), options {...},
-//                 yield (0.5), pose, trajectory [motion...], local [motion...], opening}]
+//                 yield (0.5), texture {amplitude, grain_um, seed}, smooth_shading (false:
+//                 facet normals; true: interpolated vertex normals, scene.h), pose,
+//                 trajectory [motion...], local [motion...], opening}]
 // A body's world_from_model(t) = trajectory motions * pose * local motions (trajectory.h);
 // world is the specimen frame of scene.h (origin at the working plane on the optical axis,
 // x right, y down, z along the beam). pose: {translation_um [x, y, z], rotation_deg

@@ -45,6 +45,12 @@ struct SceneBody {
   std::shared_ptr<const TriangleMesh> mesh;
   double yield = 0.5;      // SE yield delta0 of a face at normal incidence (contrast.h)
   BodyTexture texture;
+  // Shading normal for the tilt yield: false, the triangle's own normal (flat faces of CAD
+  // parts keep sharp edges); true, the vertex normals (area-weighted means of the adjacent
+  // triangles' normals) interpolated barycentrically over each triangle, for meshes that
+  // tessellate a smooth surface (a pollen grain): flat shading there draws every facet with
+  // its own view-dependent brightness, a pattern the real smooth surface does not have.
+  bool smooth_shading = false;
   Trajectory trajectory;   // world_from_model(t)
 };
 

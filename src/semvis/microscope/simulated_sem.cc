@@ -1,5 +1,6 @@
 #include "semvis/microscope/simulated_sem.h"
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -73,6 +74,45 @@ std::array<Eigen::Vector3d, 8> BoxCorners(const BoundingBox& box) {
   return c;
 }
 
+// Area-weighted vertex normals: the unnormalised cross product of a triangle is twice its
+// area times its normal, so summing it weights each triangle by its area.
+std::vector<Eigen::Vector3f> VertexNormals(const TriangleMesh& mesh) {
+  std::vector<Eigen::Vector3d> sum(mesh.vertices.size(), Eigen::Vector3d::Zero());
+  for (const Eigen::Vector3i& t : mesh.triangles) {
+    const Eigen::Vector3d& a = mesh.vertices[t[0]];
+    const Eigen::Vector3d n = (mesh.vertices[t[1]] - a).cross(mesh.vertices[t[2]] - a);
+    for (int k = 0; k < 3; ++k) sum[t[k]] += n;
+  }
+  std::vector<Eigen::Vector3f> out(sum.size(), Eigen::Vector3f::Zero());
+  for (std::size_t v = 0; v < sum.size(); ++v) {
+    const double norm = sum[v].norm();
+    if (norm > 0) out[v] = (sum[v] / norm).cast<float>();
+  }
+  return out;
+}
+
+// The shading normal at model-frame point p of triangle t: vertex normals interpolated with
+// p's barycentric coordinates (clamped into the triangle: p is a pixel centre's hit, inside
+// up to rounding); the face normal where the interpolation degenerates.
+Eigen::Vector3f SmoothNormal(const TriangleMesh& mesh, const std::vector<Eigen::Vector3f>& normals,
+                             int t, const Eigen::Vector3d& p, const Eigen::Vector3f& face_normal) {
+  const Eigen::Vector3i& tri = mesh.triangles[t];
+  const Eigen::Vector3d& a = mesh.vertices[tri[0]];
+  const Eigen::Vector3d e0 = mesh.vertices[tri[1]] - a, e1 = mesh.vertices[tri[2]] - a;
+  const Eigen::Vector3d e2 = p - a;
+  const double d00 = e0.dot(e0), d01 = e0.dot(e1), d11 = e1.dot(e1);
+  const double det = d00 * d11 - d01 * d01;
+  if (!(det > 0)) return face_normal;
+  const double d20 = e2.dot(e0), d21 = e2.dot(e1);
+  const double w1 = std::clamp((d11 * d20 - d01 * d21) / det, 0.0, 1.0);
+  const double w2 = std::clamp((d00 * d21 - d01 * d20) / det, 0.0, 1.0 - w1);
+  const Eigen::Vector3f n = static_cast<float>(1 - w1 - w2) * normals[tri[0]] +
+                            static_cast<float>(w1) * normals[tri[1]] +
+                            static_cast<float>(w2) * normals[tri[2]];
+  const float norm = n.norm();
+  return norm > 0 ? Eigen::Vector3f(n / norm) : face_normal;
+}
+
 }  // namespace
 
 struct SimulatedSem::Workspace {
@@ -116,6 +156,8 @@ SimulatedSem::SimulatedSem(Scene scene, SimulatedSemOptions options)
       normals[t] = TriangleNormal(*body.mesh, static_cast<int>(t)).cast<float>();
     }
     model_normals_.push_back(std::move(normals));
+    vertex_normals_.push_back(body.smooth_shading ? VertexNormals(*body.mesh)
+                                                  : std::vector<Eigen::Vector3f>());
     const auto corners = BoxCorners(ComputeBoundingBox(*body.mesh));
     model_corners_.emplace_back(corners.begin(), corners.end());
   }
@@ -284,7 +326,14 @@ ScanResult SimulatedSem::Scan(const ScanRequest& request) {
         const double substrate_depth = std::isfinite(s) ? ray.origin.z() + s * ray.direction.z() : kInf;
         const int id = ws.buffers.body_id(u, v);
         if (id >= 0 && id < num_bodies && ws.buffers.depth(u, v) < substrate_depth) {
-          Eigen::Vector3f n = rotations[id] * model_normals_[id][ws.buffers.triangle_id(u, v)];
+          const int t = ws.buffers.triangle_id(u, v);
+          Eigen::Vector3f n = model_normals_[id][t];
+          if (!vertex_normals_[id].empty()) {
+            const double s_hit = (ws.buffers.depth(u, v) - ray.origin.z()) / ray.direction.z();
+            n = SmoothNormal(*scene_.bodies[id].mesh, vertex_normals_[id], t,
+                             model_from_camera[id] * (ray.origin + s_hit * ray.direction), n);
+          }
+          n = rotations[id] * n;
           if (n.dot(ray.direction.cast<float>()) > 0) n = -n;
           ws.surface_id(u, v) = id;
           ws.normal(u, v) = n;

@@ -96,6 +96,8 @@ class SimulatedSem : public ScanController {
   std::uint64_t scan_index_ = 0;
   SimulatedScanStats stats_;
   std::vector<std::vector<Eigen::Vector3f>> model_normals_;     // per body, per triangle
+  // Per body with smooth_shading, per vertex (area-weighted, unit); empty otherwise.
+  std::vector<std::vector<Eigen::Vector3f>> vertex_normals_;
   std::vector<std::vector<Eigen::Vector3d>> model_corners_;     // bounding-box corners
   std::unique_ptr<Workspace> workspace_;  // render buffers reused between scans
 };

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "semvis/core/check.h"
+#include "semvis/mesh/generators.h"
 #include "semvis/microscope/timing.h"
 
 namespace semvis {
@@ -250,6 +251,51 @@ TEST(SimulatedSem, GroundTruthPoseProjectsOntoTheRenderedSilhouette) {
   }
   EXPECT_GT(area, 8000);
   EXPECT_GT(static_cast<double>(both) / either, 0.98);
+}
+
+// Smooth shading: on a coarse icosphere (1280 facets) the tilt yield with facet normals steps
+// at every facet edge; with interpolated vertex normals it follows the true sphere's
+// delta0 / cos(theta) closely (the vertex normals are the sphere's normals at the vertices).
+TEST(SimulatedSem, SmoothShadingFollowsTheTrueSurfaceTilt) {
+  Scene scene = MakeEmptyScene(SemOptics{}, 2000, 8e-3, 256, 256, Projection::kParallel);
+  scene.drift = DriftModel{};
+  scene.substrate.enabled = false;
+  SceneBody body;
+  body.name = "sphere";
+  body.mesh = std::make_shared<const TriangleMesh>(MakeSphere(SphereOptions{20e-6, 8}));
+  body.yield = 0.5;
+  body.trajectory = Trajectory(At(0, 0, -20));
+  scene.bodies.push_back(body);
+  SimulatedSemOptions options;
+  options.noise.shot_noise = false;
+  options.contrast.edge_gain = 0;
+  options.contrast.blur_sigma_px = 0;
+  // RMS of the rendered yield against delta0 / cos(theta) of the exact sphere, over pixels
+  // within 70% of the radius (away from the clamp at max_tilt).
+  const auto rms_error = [&](bool smooth) {
+    Scene s = scene;
+    s.bodies[0].smooth_shading = smooth;
+    SimulatedSem sem(s, options);
+    const ScanResult r = sem.Scan(sem.FullFrameRequest(500e-9));
+    const double radius_px = 10e-6 / s.pixel_size_m;
+    double sq = 0;
+    long n = 0;
+    for (int v = 0; v < 256; ++v) {
+      for (int u = 0; u < 256; ++u) {
+        const double x = (u - 127.5) / radius_px, y = (v - 127.5) / radius_px;
+        if (x * x + y * y > 0.49) continue;
+        const double cos_theta = std::sqrt(1 - x * x - y * y);
+        const double want = options.noise.offset_counts + options.noise.gain_counts_per_yield * 0.5 / cos_theta;
+        sq += std::pow((r.image(u, v) - want) / (want - options.noise.offset_counts), 2);
+        ++n;
+      }
+    }
+    return std::sqrt(sq / n);
+  };
+  const double flat = rms_error(false), smooth = rms_error(true);
+  std::printf("relative yield error: flat %.4f, smooth %.4f\n", flat, smooth);
+  EXPECT_LT(smooth, 0.25 * flat);
+  EXPECT_LT(smooth, 0.01);
 }
 
 TEST(SimulatedSem, MotionDuringTheScanShearsAVerticalEdge) {

@@ -12,11 +12,13 @@
 #include "semvis/core/log.h"
 #include "semvis/sfm/bundle_adjustment.h"
 #include "semvis/sfm/metric_upgrade.h"
+#include "semvis/sfm/track_completion.h"
 
 namespace semvis {
 
 bool ReconstructionOptions::Check() const {
-  if (!features.Check() || !matching.Check() || !tracks.Check() || !factorization.Check()) {
+  if (!features.Check() || !matching.Check() || !tracks.Check() || !factorization.Check() ||
+      !completion.Check()) {
     return false;
   }
   for (std::size_t k = 0; k < outlier_thresholds_px.size(); ++k) {
@@ -25,7 +27,8 @@ bool ReconstructionOptions::Check() const {
   const bool finite = std::isfinite(pixel_size_m) && std::isfinite(focal_length_px) &&
                       std::isfinite(magnification) && std::isfinite(working_distance_m);
   return finite && bundle.Check() && optics.Check() && image_width >= 0 && image_height >= 0 &&
-         min_point_frames >= 2 && min_frame_points >= 4 && metric_refinement_iterations >= 0 &&
+         min_point_frames >= 2 && max_keypoint_size_ratio >= 0 && min_frame_points >= 4 &&
+         metric_refinement_iterations >= 0 &&
          pixel_size_m >= 0 && focal_length_px >= 0 && magnification >= 0 && working_distance_m >= 0;
 }
 
@@ -273,6 +276,9 @@ bool RefinePerspective(const MeasurementMatrix& data, const ReconstructionOption
   }
   BundleAdjustmentOptions ba = BaOptions(options.bundle);
   ba.model = BundleAdjustmentOptions::Model::kPerspective;
+  // The start is the affine solution, several pixels off where the scene is nearly planar
+  // (its depth scale and rotation angles trade off): allow more steps than the affine BA.
+  ba.max_iterations = 4 * options.bundle.max_iterations;
   const BundleAdjustmentResult result = BundleAdjust(observations, ba, cameras, points);
   centroid.setZero();
   for (const Eigen::Vector3d& p : points) centroid += p / points.size();
@@ -343,9 +349,140 @@ void MirrorDepth(Reconstruction& reconstruction) {
   FitRotationAxis(reconstruction);
 }
 
-Reconstruction ReconstructFromMeasurements(const MeasurementMatrix& data,
-                                           const ReconstructionOptions& options) {
-  SEMVIS_CHECK(options.Check(), "ReconstructFromMeasurements: invalid ReconstructionOptions");
+namespace {
+
+// Points (triangulated with the metric cameras), per-frame statistics and the rotation axis of
+// rec from the kept observations `current` (pixel units); column k of `current` is point k.
+void FillAffine(const MeasurementMatrix& current, const std::vector<int>& columns,
+                const std::vector<Eigen::Matrix3d>& rotations, const std::vector<double>& scales,
+                const std::vector<Eigen::Vector2d>& translations, Reconstruction& rec) {
+  const int frames = current.Frames();
+  const Eigen::MatrixXd a_metric = MetricCameras(rotations, scales, translations);
+  const Eigen::MatrixXd b_metric = SolveStructure(current, a_metric, true);
+  const Eigen::MatrixXd errors = ObservationErrors(current, a_metric, b_metric);
+
+  // Statistics and points in pixel units first (BA works there); metres at the end.
+  std::vector<double> frame_sq(frames, 0.0);
+  std::vector<int> frame_count(frames, 0);
+  double total_sq = 0;
+  long total = 0;
+  rec.points.assign(current.Cols(), ReconstructedPoint());
+  for (int p = 0; p < current.Cols(); ++p) {
+    ReconstructedPoint& point = rec.points[p];
+    point.position = b_metric.row(p).head<3>().transpose();
+    double sq = 0;
+    for (int f = 0; f < frames; ++f) {
+      if (current.w(2 * f, p) == 0) continue;
+      if (point.track_length == 0) {
+        point.first_frame = f;
+        point.first_xy_px = current.m.block<2, 1>(2 * f, p);
+      }
+      const double e2 = errors(f, p) * errors(f, p);
+      sq += e2;
+      frame_sq[f] += e2;
+      ++frame_count[f];
+      ++point.track_length;
+    }
+    point.reprojection_error_px = std::sqrt(sq / std::max(1, point.track_length));
+    total_sq += sq;
+    total += point.track_length;
+  }
+  rec.point_columns = columns;
+  rec.rms_px = std::sqrt(total_sq / std::max<long>(1, total));
+  rec.metric_rms_px = rec.rms_px;
+  rec.frames.assign(frames, ReconstructedFrame());
+  for (int f = 0; f < frames; ++f) {
+    ReconstructedFrame& frame = rec.frames[f];
+    frame.image_index = f;
+    frame.camera_from_world = rotations[f];
+    frame.translation_px = translations[f];
+    frame.scale = scales[f];
+    frame.observations = frame_count[f];
+    frame.rms_px = std::sqrt(frame_sq[f] / std::max(1, frame_count[f]));
+  }
+  FitRotationAxis(rec);
+}
+
+// Drops the points of rec (and their columns of `current`) farther from the cloud's median
+// point than far_factor times the median such distance, and refills rec. Why: a track whose
+// frames nearly share a view direction has an unconstrained depth, and least squares puts it
+// anywhere (measured: one point 198,000 px deep in a cloud 5,000 px deep on the 100x specimen
+// tilt series); it says nothing about the surface and spoils a perspective start.
+void DropFarPoints(MeasurementMatrix& current, std::vector<int>& columns,
+                   const std::vector<Eigen::Matrix3d>& rotations, const std::vector<double>& scales,
+                   const std::vector<Eigen::Vector2d>& translations, Reconstruction& rec) {
+  constexpr double far_factor = 10.0;
+  const int n = static_cast<int>(rec.points.size());
+  if (n < 10) return;
+  Eigen::Vector3d median;
+  std::vector<double> values(n);
+  for (int axis = 0; axis < 3; ++axis) {
+    for (int k = 0; k < n; ++k) values[k] = rec.points[k].position[axis];
+    std::nth_element(values.begin(), values.begin() + n / 2, values.end());
+    median[axis] = values[n / 2];
+  }
+  std::vector<double> distance(n);
+  for (int k = 0; k < n; ++k) distance[k] = (rec.points[k].position - median).norm();
+  values = distance;
+  std::nth_element(values.begin(), values.begin() + n / 2, values.end());
+  const double limit = far_factor * values[n / 2];
+  std::vector<int> keep, kept_columns;
+  for (int k = 0; k < n; ++k) {
+    if (distance[k] <= limit) {
+      keep.push_back(k);
+      kept_columns.push_back(columns[k]);
+    }
+  }
+  if (static_cast<int>(keep.size()) == n) return;
+  LogInfo("dropped " + std::to_string(n - keep.size()) + " point(s) farther than " +
+          std::to_string(far_factor) + " median distances from the cloud's median");
+  current = KeepColumns(current, keep);
+  columns = std::move(kept_columns);
+  FillAffine(current, columns, rotations, scales, translations, rec);
+}
+
+// After the scaled-orthographic BA: the optional perspective refinement, then metres.
+void FinishReconstruction(const ReconstructionOptions& options, Reconstruction& rec) {
+  rec.scaled_orthographic_rms_px = rec.rms_px;
+  StageClock clock;
+  if (options.camera == CameraChoice::kPerspective) {
+    // The affine depth reversal is invisible to the scaled-orthographic cameras but not to
+    // perspective ones: refine from both solutions and keep the one that fits better (a
+    // start on the wrong side converges to a worse local minimum, measured 0.53 against
+    // 0.44 px on the 100x specimen tilt series).
+    Reconstruction mirrored = rec;
+    MirrorDepth(mirrored);
+    if (!RefinePerspective(rec.observations, options, rec)) {
+      rec.ok = false;
+      return;
+    }
+    bool mirrored_ok = false;
+    try {
+      mirrored_ok = RefinePerspective(mirrored.observations, options, mirrored);
+    } catch (const InvalidArgument& e) {  // a point behind a camera: that start is invalid
+      LogInfo(std::string("perspective refinement from the mirrored start skipped: ") +
+              WithoutLocation(e.what()));
+    }
+    if (mirrored_ok && mirrored.rms_px < rec.rms_px) rec = std::move(mirrored);
+    rec.stage_times.push_back({"perspective bundle adjustment", clock.Lap()});
+  }
+  const double unit_m = options.pixel_size_m;
+  rec.units = unit_m > 0 ? "m" : "px";
+  rec.world_unit_m = unit_m;
+  if (unit_m > 0) {
+    for (ReconstructedPoint& point : rec.points) point.position *= unit_m;
+    for (ReconstructedFrame& frame : rec.frames) {
+      frame.scale /= unit_m;
+      frame.translation *= unit_m;
+    }
+  }
+  if (unit_m <= 0) {
+    rec.message = "no pixel size known: positions are in pixels at the mean magnification";
+  }
+}
+
+// Everything up to the scaled-orthographic BA, in pixel units; ok when it got that far.
+Reconstruction ReconstructAffine(const MeasurementMatrix& data, const ReconstructionOptions& options) {
   CheckMeasurementMatrix(data, true);
   Reconstruction rec;
   rec.missing_fraction = data.MissingFraction();
@@ -463,76 +600,139 @@ Reconstruction ReconstructFromMeasurements(const MeasurementMatrix& data,
             std::to_string(iterations) + " alternations");
   }
   rec.stage_times.push_back({"metric upgrade + refinement", clock.Lap()});
-  const Eigen::MatrixXd a_metric = MetricCameras(rotations, scales, translations);
-  const Eigen::MatrixXd b_metric = SolveStructure(current, a_metric, true);
-  const Eigen::MatrixXd errors = ObservationErrors(current, a_metric, b_metric);
-
-  // Statistics and points in pixel units first (BA works there); metres at the end.
-  std::vector<double> frame_sq(frames, 0.0);
-  std::vector<int> frame_count(frames, 0);
-  double total_sq = 0;
-  long total = 0;
-  rec.points.resize(current.Cols());
-  for (int p = 0; p < current.Cols(); ++p) {
-    ReconstructedPoint& point = rec.points[p];
-    point.position = b_metric.row(p).head<3>().transpose();
-    double sq = 0;
-    for (int f = 0; f < frames; ++f) {
-      if (current.w(2 * f, p) == 0) continue;
-      if (point.track_length == 0) {
-        point.first_frame = f;
-        point.first_xy_px = current.m.block<2, 1>(2 * f, p);
-      }
-      const double e2 = errors(f, p) * errors(f, p);
-      sq += e2;
-      frame_sq[f] += e2;
-      ++frame_count[f];
-      ++point.track_length;
-    }
-    point.reprojection_error_px = std::sqrt(sq / std::max(1, point.track_length));
-    total_sq += sq;
-    total += point.track_length;
-  }
-  rec.point_columns = columns;
-  rec.rms_px = std::sqrt(total_sq / std::max<long>(1, total));
-  rec.metric_rms_px = rec.rms_px;
-  rec.frames.resize(frames);
-  for (int f = 0; f < frames; ++f) {
-    ReconstructedFrame& frame = rec.frames[f];
-    frame.image_index = f;
-    frame.camera_from_world = rotations[f];
-    frame.translation_px = translations[f];
-    frame.scale = scales[f];
-    frame.observations = frame_count[f];
-    frame.rms_px = std::sqrt(frame_sq[f] / std::max(1, frame_count[f]));
-  }
-  FitRotationAxis(rec);
+  FillAffine(current, columns, rotations, scales, translations, rec);
+  DropFarPoints(current, columns, rotations, scales, translations, rec);
   if (options.bundle_adjustment) {
     BundleAdjustAffine(current, options, rec);
     rec.stage_times.push_back({"bundle adjustment", clock.Lap()});
   }
-  rec.scaled_orthographic_rms_px = rec.rms_px;
-  if (options.camera == CameraChoice::kPerspective) {
-    if (!RefinePerspective(current, options, rec)) return rec;
-    rec.stage_times.push_back({"perspective bundle adjustment", clock.Lap()});
-  }
-
-  const double unit_m = options.pixel_size_m;
-  rec.units = unit_m > 0 ? "m" : "px";
-  rec.world_unit_m = unit_m;
-  if (unit_m > 0) {
-    for (ReconstructedPoint& point : rec.points) point.position *= unit_m;
-    for (ReconstructedFrame& frame : rec.frames) {
-      frame.scale /= unit_m;
-      frame.translation *= unit_m;
-    }
-  }
   rec.point_columns = columns;
   rec.observations = std::move(current);
   rec.ok = true;
-  if (unit_m <= 0) {
-    rec.message = "no pixel size known: positions are in pixels at the mean magnification";
+  return rec;
+}
+
+// After track completion: start from the cameras of `previous`, triangulate every completed
+// track, drop observations beyond the last outlier threshold (sec. 5.3's final 1 px) and
+// points left with too few frames, bundle adjust, then filter and triangulate once more with
+// the adjusted cameras. Keeps the earlier stages' statistics of `previous`.
+Reconstruction RefitWithCameras(const MeasurementMatrix& data, const Reconstruction& previous,
+                                const ReconstructionOptions& options) {
+  const int frames = data.Frames();
+  std::vector<Eigen::Matrix3d> rotations(frames);
+  std::vector<double> scales(frames);
+  std::vector<Eigen::Vector2d> translations(frames);
+  const auto take_cameras = [&](const Reconstruction& r) {
+    for (int f = 0; f < frames; ++f) {
+      rotations[f] = r.frames[f].camera_from_world;
+      scales[f] = r.frames[f].scale;
+      translations[f] = r.frames[f].translation_px;
+    }
+  };
+  take_cameras(previous);
+  Reconstruction rec;
+  rec.rounds = previous.rounds;
+  rec.affine_rms_px = previous.affine_rms_px;
+  rec.orthonormality_rms = previous.orthonormality_rms;
+  rec.missing_fraction = data.MissingFraction();
+  const double threshold = options.outlier_thresholds_px.empty()
+                               ? std::numeric_limits<double>::infinity()
+                               : options.outlier_thresholds_px.back();
+  MeasurementMatrix current = data;
+  std::vector<int> columns(data.Cols());
+  for (int p = 0; p < data.Cols(); ++p) columns[p] = p;
+  for (int pass = 0; pass < 2; ++pass) {
+    const Eigen::MatrixXd a = MetricCameras(rotations, scales, translations);
+    const Eigen::MatrixXd errors = ObservationErrors(current, a, SolveStructure(current, a, true));
+    std::vector<int> keep, kept_columns;
+    for (int p = 0; p < current.Cols(); ++p) {
+      for (int f = 0; f < frames; ++f) {
+        if (current.w(2 * f, p) != 0 && errors(f, p) > threshold) {
+          current.w(2 * f, p) = current.w(2 * f + 1, p) = 0;
+          current.m(2 * f, p) = current.m(2 * f + 1, p) = 0;
+        }
+      }
+      if (current.w.col(p).sum() >= 2 * options.min_point_frames) {
+        keep.push_back(p);
+        kept_columns.push_back(columns[p]);
+      }
+    }
+    current = KeepColumns(current, keep);
+    columns = std::move(kept_columns);
+    FillAffine(current, columns, rotations, scales, translations, rec);
+    DropFarPoints(current, columns, rotations, scales, translations, rec);
+    if (pass == 1 || !options.bundle_adjustment) break;
+    BundleAdjustAffine(current, options, rec);
+    take_cameras(rec);
   }
+  rec.observations = std::move(current);
+  rec.ok = true;
+  return rec;
+}
+
+// The observations of every point of rec that survived the filters: tracks[column] restricted
+// to the frames where rec.observations keeps it.
+std::vector<Track> KeptTracks(const Reconstruction& rec, const std::vector<Track>& tracks) {
+  std::vector<Track> kept(rec.points.size());
+  for (std::size_t k = 0; k < rec.points.size(); ++k) {
+    for (const Observation& o : tracks[rec.point_columns[k]].observations) {
+      if (rec.observations.w(2 * o.frame, static_cast<int>(k)) != 0) kept[k].observations.push_back(o);
+    }
+  }
+  return kept;
+}
+
+double MeanTrackLength(const Reconstruction& rec) {
+  double sum = 0;
+  for (const ReconstructedPoint& p : rec.points) sum += p.track_length;
+  return rec.points.empty() ? 0.0 : sum / rec.points.size();
+}
+
+// Keypoints whose region is larger than max_ratio times the median region size of their
+// detector in this frame, dropped with their descriptors. Why: a keypoint's localisation error
+// grows with its scale, and on a turning relief a large region spans ridges whose SE shading
+// follows the beam, not the surface, so its centre slides as the grain turns. They are ~2-3%
+// of the keypoints (simulated pollen, SIFT median diameter 2.5 px) but the worst frame's
+// rotation error falls from 0.25 to 0.13 degrees without them (docs/reconstruction_results.md).
+void DropLargeKeypoints(FrameFeatures& f, double max_ratio) {
+  double limit[2] = {0, 0};
+  for (int type = 0; type < 2; ++type) {
+    std::vector<float> sizes;
+    for (const Keypoint& k : f.keypoints) {
+      if (static_cast<int>(k.type) == type) sizes.push_back(k.size);
+    }
+    if (sizes.empty()) continue;
+    std::nth_element(sizes.begin(), sizes.begin() + sizes.size() / 2, sizes.end());
+    limit[type] = max_ratio * sizes[sizes.size() / 2];
+  }
+  FrameFeatures out;
+  out.width = f.width;
+  out.height = f.height;
+  for (int i = 0; i < f.size(); ++i) {
+    const Keypoint& k = f.keypoints[i];
+    if (k.size > limit[static_cast<int>(k.type)]) continue;
+    out.keypoints.push_back(k);
+    if (i < f.num_sift) {
+      ++out.num_sift;
+      const auto row = f.sift_descriptors.begin() + static_cast<std::ptrdiff_t>(i) * FrameFeatures::kSiftDims;
+      out.sift_descriptors.insert(out.sift_descriptors.end(), row, row + FrameFeatures::kSiftDims);
+    } else {
+      ++out.num_akaze;
+      const auto row = f.akaze_descriptors.begin() +
+                       static_cast<std::ptrdiff_t>(i - f.num_sift) * FrameFeatures::kAkazeBytes;
+      out.akaze_descriptors.insert(out.akaze_descriptors.end(), row, row + FrameFeatures::kAkazeBytes);
+    }
+  }
+  f = std::move(out);
+}
+
+}  // namespace
+
+Reconstruction ReconstructFromMeasurements(const MeasurementMatrix& data,
+                                           const ReconstructionOptions& options) {
+  SEMVIS_CHECK(options.Check(), "ReconstructFromMeasurements: invalid ReconstructionOptions");
+  Reconstruction rec = ReconstructAffine(data, options);
+  if (rec.ok) FinishReconstruction(options, rec);
   return rec;
 }
 
@@ -552,7 +752,12 @@ Reconstruction Reconstruct(const std::vector<ImageU8>& images,
   std::vector<StageTime> front_times;
   std::vector<FrameFeatures> features = DetectSeriesFeatures(images, options.features);
   std::vector<int> counts(n);
-  for (int i = 0; i < n; ++i) counts[i] = features[i].size();
+  for (int i = 0; i < n; ++i) {
+    if (options.max_keypoint_size_ratio > 0) {
+      DropLargeKeypoints(features[i], options.max_keypoint_size_ratio);
+    }
+    counts[i] = features[i].size();
+  }
   front_times.push_back({"features", clock.Lap()});
   MatchOptions match_options = options.matching;
   match_options.model = options.camera == CameraChoice::kParallel ? TwoViewModel::kAffine
@@ -633,14 +838,33 @@ Reconstruction Reconstruct(const std::vector<ImageU8>& images,
   ReconstructionOptions back_options = options;
   back_options.image_width = images[0].width();
   back_options.image_height = images[0].height();
-  rec = ReconstructFromMeasurements(data, back_options);
+  rec = ReconstructAffine(data, back_options);
+  std::vector<Track> final_tracks = tracks.tracks;  // column c of rec's data is final_tracks[c]
+  for (int round = 0; rec.ok && round < options.completion.rounds; ++round) {
+    StageClock round_clock;
+    const TrackCompletionResult completed =
+        CompleteTracks(rec, KeptTracks(rec, final_tracks), used, options.completion);
+    Reconstruction next =
+        RefitWithCameras(BuildMeasurementMatrix(completed.tracks, used), rec, back_options);
+    next.stage_times = rec.stage_times;
+    next.stage_times.push_back({"track completion " + std::to_string(round + 1), round_clock.Lap()});
+    LogInfo("track completion " + std::to_string(round + 1) + ": " +
+            std::to_string(completed.observations_added) + " observations added, " +
+            std::to_string(completed.points_merged) + " points merged; " +
+            std::to_string(next.points.size()) + " points, mean track " +
+            std::to_string(MeanTrackLength(next)) + " frames, rms " + std::to_string(next.rms_px) +
+            " px");
+    rec = std::move(next);
+    final_tracks = completed.tracks;
+  }
+  if (rec.ok) FinishReconstruction(back_options, rec);
   rec.stage_times.insert(rec.stage_times.begin(), front_times.begin(), front_times.end());
   keep_stats(rec);
   rec.tracks = static_cast<int>(tracks.tracks.size());
   rec.tracks_rejected_conflicting = tracks.rejected_conflicting;
   for (ReconstructedFrame& frame : rec.frames) frame.image_index = image_of[frame.image_index];
   for (std::size_t k = 0; k < rec.points.size(); ++k) {
-    const Track& track = tracks.tracks[rec.point_columns[k]];
+    const Track& track = final_tracks[rec.point_columns[k]];
     double sum = 0;
     for (const Observation& o : track.observations) {
       const Eigen::Vector2d& xy = used[o.frame].keypoints[o.keypoint].xy;

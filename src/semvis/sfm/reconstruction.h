@@ -49,13 +49,29 @@ struct BundleSettings {
   bool Check() const { return loss_scale_px > 0 && max_iterations >= 1 && threads >= 1; }
 };
 
+// Track completion and merging after the first BA (sfm/track_completion.h says why and how).
+struct TrackCompletionOptions {
+  int rounds = 2;                     // completion + refit rounds (Reconstruct); 0: off
+  double radius_px = 2.0;             // projection to keypoint, after the first BA
+  double search_factor = 2.5;         // the ratio test's neighbourhood, in radius_px
+  double max_view_angle_deg = 30.0;   // from the nearest observing frame (per round)
+  double ratio = 0.9;                 // best descriptor distance < ratio x second best
+  // and < distance_factor x the largest distance between consecutive observations of the track
+  double distance_factor = 1.5;
+  bool Check() const;
+};
+
 struct ReconstructionOptions {
   FeatureOptions features;
+  // Keypoints larger than this times their detector's median size in the frame are dropped
+  // (reconstruction.cc DropLargeKeypoints says why); 0 keeps all.
+  double max_keypoint_size_ratio = 3.0;
   MatchOptions matching;
   TrackOptions tracks;
   FactorizationOptions factorization;
   CameraChoice camera = CameraChoice::kParallel;
   bool match_wraparound = true;  // also match the last `window` frames with the first ones
+  TrackCompletionOptions completion;  // Reconstruct only (needs the keypoints)
   std::vector<double> outlier_thresholds_px = {8.0, 4.0, 2.0, 1.0};  // sec. 5.3
   int min_point_frames = 2;                // a point needs this many frames after filtering
   int min_frame_points = 8;                // a frame needs this many points

@@ -4,6 +4,7 @@
 // stdout, with --doc PATH also writes it there (atomically).
 //
 //   semvis_sfm_eval [--quick] [--no-ba] [--doc docs/reconstruction_results.md]
+//   semvis_sfm_eval --scenario PATH [--dump DIR]  (one scenario file, diagnostics as --only)
 //   semvis_sfm_eval --only NAME [--dump DIR]   (series whose name contains NAME, with per-frame
 //                                              and per-pair diagnostics; DIR: its frames as PNG)
 //
@@ -95,9 +96,13 @@ class SurfaceDistance {
 
   // Distance from p (model frame) to the surface; searches shells of cells until the best
   // distance found is below the shell's inner radius.
-  double operator()(const Eigen::Vector3d& p) const {
+  double operator()(const Eigen::Vector3d& p) const { return (p - Closest(p)).norm(); }
+
+  // The surface point nearest to p.
+  Eigen::Vector3d Closest(const Eigen::Vector3d& p) const {
     const Eigen::Vector3i c = Cell(p);
     double best = std::numeric_limits<double>::infinity();
+    Eigen::Vector3d nearest = p;
     const int max_ring = dims_.maxCoeff();
     for (int ring = 0; ring <= max_ring; ++ring) {
       if (best < (ring - 1) * cell_) break;
@@ -108,12 +113,19 @@ class SurfaceDistance {
               continue;
             if (x < 0 || y < 0 || z < 0 || x >= dims_.x() || y >= dims_.y() || z >= dims_.z())
               continue;
-            for (int t : cells_[Index({x, y, z})]) best = std::min(best, TriangleDistance(p, t));
+            for (int t : cells_[Index({x, y, z})]) {
+              const Eigen::Vector3d q = ClosestOnTriangle(p, t);
+              const double d = (p - q).norm();
+              if (d < best) {
+                best = d;
+                nearest = q;
+              }
+            }
           }
         }
       }
     }
-    return best;
+    return nearest;
   }
 
  private:
@@ -126,29 +138,29 @@ class SurfaceDistance {
   }
   // Closest point on a triangle by its Voronoi regions (Ericson, Real-Time Collision
   // Detection, sec. 5.1.5).
-  double TriangleDistance(const Eigen::Vector3d& p, int t) const {
+  Eigen::Vector3d ClosestOnTriangle(const Eigen::Vector3d& p, int t) const {
     const Eigen::Vector3d& a = mesh_.vertices[mesh_.triangles[t][0]];
     const Eigen::Vector3d& b = mesh_.vertices[mesh_.triangles[t][1]];
     const Eigen::Vector3d& c = mesh_.vertices[mesh_.triangles[t][2]];
     const Eigen::Vector3d ab = b - a, ac = c - a, ap = p - a;
     const double d1 = ab.dot(ap), d2 = ac.dot(ap);
-    if (d1 <= 0 && d2 <= 0) return ap.norm();
+    if (d1 <= 0 && d2 <= 0) return a;
     const Eigen::Vector3d bp = p - b;
     const double d3 = ab.dot(bp), d4 = ac.dot(bp);
-    if (d3 >= 0 && d4 <= d3) return bp.norm();
+    if (d3 >= 0 && d4 <= d3) return b;
     const double vc = d1 * d4 - d3 * d2;
-    if (vc <= 0 && d1 >= 0 && d3 <= 0) return (p - (a + d1 / (d1 - d3) * ab)).norm();
+    if (vc <= 0 && d1 >= 0 && d3 <= 0) return a + d1 / (d1 - d3) * ab;
     const Eigen::Vector3d cp = p - c;
     const double d5 = ab.dot(cp), d6 = ac.dot(cp);
-    if (d6 >= 0 && d5 <= d6) return cp.norm();
+    if (d6 >= 0 && d5 <= d6) return c;
     const double vb = d5 * d2 - d1 * d6;
-    if (vb <= 0 && d2 >= 0 && d6 <= 0) return (p - (a + d2 / (d2 - d6) * ac)).norm();
+    if (vb <= 0 && d2 >= 0 && d6 <= 0) return a + d2 / (d2 - d6) * ac;
     const double va = d3 * d6 - d5 * d4;
     if (va <= 0 && d4 - d3 >= 0 && d5 - d6 >= 0) {
-      return (p - (b + (d4 - d3) / ((d4 - d3) + (d5 - d6)) * (c - b))).norm();
+      return b + (d4 - d3) / ((d4 - d3) + (d5 - d6)) * (c - b);
     }
     const double denom = 1.0 / (va + vb + vc);
-    return (p - (a + ab * (vb * denom) + ac * (vc * denom))).norm();
+    return a + ab * (vb * denom) + ac * (vc * denom);
   }
 
   const TriangleMesh& mesh_;
@@ -205,6 +217,44 @@ Alignment FitSimilarity(const std::vector<Eigen::Vector3d>& world,
   return best;
 }
 
+// Trimmed ICP on the true surface: the similarity is refitted (Umeyama) to each point's nearest
+// surface point, over the points within 3 median distances, ten times. The ray-cast pairs of
+// FitSimilarity are a start only: near the limb a pixel ray grazes the surface, so a sub-pixel
+// offset moves its hit point by micrometres, and those pairs tilt the fit.
+void RefineOnSurface(const Reconstruction& rec, const SurfaceDistance& surface, Alignment& a) {
+  const Eigen::Matrix3d mirror = Eigen::Vector3d(1, 1, -1).asDiagonal();
+  std::vector<Eigen::Vector3d> x(rec.points.size());
+  for (std::size_t k = 0; k < x.size(); ++k) {
+    x[k] = a.mirrored ? Eigen::Vector3d(mirror * rec.points[k].position) : rec.points[k].position;
+  }
+  if (x.size() < 4) return;
+  for (int iteration = 0; iteration < 10; ++iteration) {
+    std::vector<Eigen::Vector3d> nearest(x.size());
+    std::vector<double> d(x.size());
+    for (std::size_t k = 0; k < x.size(); ++k) {
+      const Eigen::Vector3d y = a.scale * a.model_from_world * x[k] + a.translation;
+      nearest[k] = surface.Closest(y);
+      d[k] = (y - nearest[k]).norm();
+    }
+    const double limit = 3 * Percentile(d, 0.5);
+    std::vector<int> keep;
+    for (std::size_t k = 0; k < x.size(); ++k) {
+      if (d[k] <= limit) keep.push_back(static_cast<int>(k));
+    }
+    if (keep.size() < 4) return;
+    Eigen::Matrix3Xd src(3, keep.size()), dst(3, keep.size());
+    for (std::size_t k = 0; k < keep.size(); ++k) {
+      src.col(k) = x[keep[k]];
+      dst.col(k) = nearest[keep[k]];
+    }
+    const Eigen::Matrix4d t = Eigen::umeyama(src, dst, true);
+    const Eigen::Matrix3d sr = t.topLeftCorner<3, 3>();
+    a.scale = std::cbrt(sr.determinant());
+    a.model_from_world = sr / a.scale;
+    a.translation = t.topRightCorner<3, 1>();
+  }
+}
+
 struct SeriesSpec {
   std::string name;
   std::string scenario;  // path relative to the repository root
@@ -219,10 +269,12 @@ struct SeriesResult {
   Reconstruction rec;
   double simulate_s = 0;
   Alignment alignment;
-  std::vector<double> rotation_error_deg;           // aligned, per frame
+  std::vector<double> rotation_error_deg;           // cameras aligned to the truth, per frame
+  std::vector<double> cloud_rotation_error_deg;     // with the cloud's similarity instead
   std::vector<double> relative_rotation_error_deg;  // |angle(R_f R_0^T) - true|, per frame
   std::vector<double> surface_m;                    // per point
   double diameter_m = 0;
+  std::shared_ptr<const TriangleMesh> mesh;
   double mean_keypoints = 0;
   double mean_track_length = 0;
   std::string pair_lines;  // diagnostics
@@ -253,6 +305,7 @@ SeriesResult RunSeries(const SeriesSpec& spec, bool verbose, const std::string& 
   }
   const BoundingBox box = ComputeBoundingBox(*series.mesh);
   out.diameter_m = box.size().maxCoeff();
+  out.mesh = series.mesh;
 
   ReconstructionOptions options;
   options.pixel_size_m = series.pixel_size_m;
@@ -300,14 +353,32 @@ SeriesResult RunSeries(const SeriesSpec& spec, bool verbose, const std::string& 
   Alignment mirrored = FitSimilarity(world_mirrored, model);
   mirrored.mirrored = true;
   out.alignment = mirrored.residual_m < direct.residual_m ? mirrored : direct;
+  const SurfaceDistance distance(*series.mesh, 1e-6);
+  RefineOnSurface(rec, distance, out.alignment);
   const Alignment& a = out.alignment;
 
-  for (std::size_t f = 0; f < rec.frames.size(); ++f) {
+  // Rotation gauge from the cameras alone: Q = argmin sum_f ||R_f Q^T - T_f||_F^2, the
+  // projection onto SO(3) of sum_f R_f^T T_f (chordal mean), so that point errors do not leak
+  // into the rotation errors through the cloud's alignment.
+  auto frame_rotation = [&](std::size_t f) {
     Eigen::Matrix3d r = rec.frames[f].camera_from_world;
-    if (a.mirrored) r = mirror * r * mirror;
+    return a.mirrored ? Eigen::Matrix3d(mirror * r * mirror) : r;
+  };
+  Eigen::Matrix3d sum = Eigen::Matrix3d::Zero();
+  for (std::size_t f = 0; f < rec.frames.size(); ++f) {
+    sum += frame_rotation(f).transpose() *
+           series.camera_from_model[rec.frames[f].image_index].rotation().matrix();
+  }
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(sum, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
+  d(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1 : 1;
+  const Eigen::Matrix3d world_from_model = svd.matrixU() * d * svd.matrixV().transpose();
+  for (std::size_t f = 0; f < rec.frames.size(); ++f) {
+    const Eigen::Matrix3d r = frame_rotation(f);
     const Eigen::Matrix3d r_true =
         series.camera_from_model[rec.frames[f].image_index].rotation().matrix();
-    out.rotation_error_deg.push_back(
+    out.rotation_error_deg.push_back(RelativeRotationAngle(r * world_from_model, r_true) / kDeg);
+    out.cloud_rotation_error_deg.push_back(
         RelativeRotationAngle(r * a.model_from_world.transpose(), r_true) / kDeg);
     const Eigen::Matrix3d r_true0 =
         series.camera_from_model[rec.frames[0].image_index].rotation().matrix();
@@ -317,7 +388,6 @@ SeriesResult RunSeries(const SeriesSpec& spec, bool verbose, const std::string& 
                  RelativeRotationAngle(r_true, r_true0)) /
         kDeg);
   }
-  const SurfaceDistance distance(*series.mesh, 1e-6);
   for (const ReconstructedPoint& p : rec.points) {
     const Eigen::Vector3d x = a.mirrored ? Eigen::Vector3d(mirror * p.position) : p.position;
     out.surface_m.push_back(distance(a.scale * a.model_from_world * x + a.translation));
@@ -363,7 +433,7 @@ RealResult RunReal(const std::string& name, const std::filesystem::path& dir) {
 }
 
 int Main(int argc, char** argv) {
-  std::string doc, only, dump;
+  std::string doc, only, dump, scenario;
   bool quick = false;
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--doc") && i + 1 < argc) {
@@ -372,13 +442,16 @@ int Main(int argc, char** argv) {
       only = argv[++i];
     } else if (!std::strcmp(argv[i], "--dump") && i + 1 < argc) {
       dump = argv[++i];
+    } else if (!std::strcmp(argv[i], "--scenario") && i + 1 < argc) {
+      scenario = argv[++i];
     } else if (!std::strcmp(argv[i], "--no-ba")) {
       g_bundle_adjustment = false;
     } else if (!std::strcmp(argv[i], "--quick")) {
       quick = true;
     } else {
       std::cerr
-          << "usage: semvis_sfm_eval [--quick] [--doc PATH] [--no-ba] [--only NAME [--dump DIR]]\n";
+          << "usage: semvis_sfm_eval [--quick] [--doc PATH] [--no-ba] [--only NAME [--dump DIR]] "
+             "[--scenario PATH]\n";
       return 2;
     }
   }
@@ -389,6 +462,11 @@ int Main(int argc, char** argv) {
   };
   if (quick)
     specs = {{"rotation 12 x 10 deg (quick)", "scenarios/pollen_nanohelix_36.json", 12, ""}};
+  // One scenario file of the caller's (ablations: contrast, noise, resolution), with diagnostics.
+  if (!scenario.empty()) {
+    specs = {{scenario, scenario, 0, ""}};
+    only = scenario;
+  }
   std::ostringstream md;
   md << "# Reconstruction results (issue 5)\n\n"
      << "Generated by `semvis_sfm_eval --doc docs/reconstruction_results.md` (src/semvis/sfm/"
@@ -398,9 +476,9 @@ int Main(int argc, char** argv) {
      << "Acceptance: every frame's rotation within 0.1 deg; mean surface distance below 0.2% of "
         "the grain diameter; at least 20,000 points for the 100-frame series.\n\n"
      << "| series | frames (used) | step deg | keypoints/frame | tracks | points | mean track | "
-        "rms px | rot err max / mean deg | rel. rot err max deg | surface mean / median / 95% nm | "
-        "mean % diam. | scale | mirror | met |\n"
-     << "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+        "rms px | rot err max / mean deg | cloud-aligned rot err max deg | rel. rot err max deg | "
+        "surface mean / median / 95% nm | mean % diam. | scale | mirror | met |\n"
+     << "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   std::ostringstream times, diag;
   for (const SeriesSpec& spec : specs) {
     if (!only.empty() && spec.name.find(only) == std::string::npos) continue;
@@ -410,7 +488,7 @@ int Main(int argc, char** argv) {
     if (!rec.ok) {
       md << "| " << r.name << " | " << r.frames << " (0) | " << Fmt("%.1f", r.step_deg) << " | "
          << Fmt("%.0f", r.mean_keypoints) << " | " << rec.tracks << " | failed: " << rec.message
-         << " ||||||||| no |\n";
+         << " |||||||||| no |\n";
     } else {
       const double max_rot =
           *std::max_element(r.rotation_error_deg.begin(), r.rotation_error_deg.end());
@@ -424,7 +502,10 @@ int Main(int argc, char** argv) {
          << Fmt("%.1f", r.step_deg) << " | " << Fmt("%.0f", r.mean_keypoints) << " | " << rec.tracks
          << " | " << rec.points.size() << " | " << Fmt("%.1f", r.mean_track_length) << " | "
          << Fmt("%.3f", rec.rms_px) << " | " << Fmt("%.3f", max_rot) << " / "
-         << Fmt("%.3f", Mean(r.rotation_error_deg)) << " | " << Fmt("%.3f", max_rel) << " | "
+         << Fmt("%.3f", Mean(r.rotation_error_deg)) << " | "
+         << Fmt("%.3f", *std::max_element(r.cloud_rotation_error_deg.begin(),
+                                          r.cloud_rotation_error_deg.end()))
+         << " | " << Fmt("%.3f", max_rel) << " | "
          << Fmt("%.1f", mean_surface * 1e9) << " / "
          << Fmt("%.1f", Percentile(r.surface_m, 0.5) * 1e9) << " / "
          << Fmt("%.1f", Percentile(r.surface_m, 0.95) * 1e9) << " | " << Fmt("%.3f", percent)
@@ -443,6 +524,70 @@ int Main(int argc, char** argv) {
                << rec.frames[f].observations << ", rms " << Fmt("%.3f", rec.frames[f].rms_px);
         }
         diag << "\n";
+      }
+      // Surface distance by track length: where the mean's tail comes from.
+      const int bounds[] = {2, 3, 5, 10, 20, 1 << 30};
+      for (int b = 0; b + 1 < 6; ++b) {
+        std::vector<double> d;
+        for (std::size_t k = 0; k < rec.points.size(); ++k) {
+          const int len = rec.points[k].track_length;
+          if (len >= bounds[b] && len < bounds[b + 1]) d.push_back(r.surface_m[k]);
+        }
+        if (d.empty()) continue;
+        diag << "track length " << bounds[b] << "-" << std::min(bounds[b + 1] - 1, 9999) << ": "
+             << d.size() << " points, surface mean " << Fmt("%.1f", Mean(d) * 1e9) << " nm, median "
+             << Fmt("%.1f", Percentile(d, 0.5) * 1e9) << " nm, 95% "
+             << Fmt("%.1f", Percentile(d, 0.95) * 1e9) << " nm\n";
+      }
+      {
+        // Diagnostic: the same ICP with a general affine map; far below the similarity's mean,
+        // the cloud is globally distorted (cameras), not locally noisy (features).
+        const SurfaceDistance surface(*r.mesh, 1e-6);
+        const Eigen::Matrix3d mirror = Eigen::Vector3d(1, 1, -1).asDiagonal();
+        Eigen::Matrix3d lin = r.alignment.scale * r.alignment.model_from_world;
+        Eigen::Vector3d off = r.alignment.translation;
+        std::vector<Eigen::Vector3d> x;
+        for (const ReconstructedPoint& p : rec.points)
+          x.push_back(r.alignment.mirrored ? Eigen::Vector3d(mirror * p.position) : p.position);
+        std::vector<double> d(x.size());
+        for (int it = 0; it < 10; ++it) {
+          Eigen::MatrixXd A(x.size(), 4), B(x.size(), 3);
+          std::vector<Eigen::Vector3d> q(x.size());
+          for (std::size_t k = 0; k < x.size(); ++k) {
+            const Eigen::Vector3d y = lin * x[k] + off;
+            q[k] = surface.Closest(y);
+            d[k] = (y - q[k]).norm();
+          }
+          const double limit = 3 * Percentile(d, 0.5);
+          int n = 0;
+          for (std::size_t k = 0; k < x.size(); ++k) {
+            if (d[k] > limit) continue;
+            A.row(n) << x[k].transpose(), 1.0;
+            B.row(n) = q[k].transpose();
+            ++n;
+          }
+          const Eigen::MatrixXd sol = A.topRows(n).colPivHouseholderQr().solve(B.topRows(n));
+          lin = sol.topRows(3).transpose();
+          off = sol.row(3).transpose();
+        }
+        for (std::size_t k = 0; k < x.size(); ++k) d[k] = surface(lin * x[k] + off);
+        const Eigen::JacobiSVD<Eigen::Matrix3d> svd(lin);
+        diag << "affine-aligned surface mean " << Fmt("%.1f", Mean(d) * 1e9) << " nm, median "
+             << Fmt("%.1f", Percentile(d, 0.5) * 1e9) << " nm; singular values "
+             << Fmt("%.5f", svd.singularValues()(0)) << " " << Fmt("%.5f", svd.singularValues()(1))
+             << " " << Fmt("%.5f", svd.singularValues()(2)) << "\n";
+      }
+      const double error_bounds[] = {0, 0.15, 0.3, 0.45, 0.6, 1e9};
+      for (int b = 0; b + 1 < 6; ++b) {
+        std::vector<double> d;
+        for (std::size_t k = 0; k < rec.points.size(); ++k) {
+          const double e = rec.points[k].reprojection_error_px;
+          if (e >= error_bounds[b] && e < error_bounds[b + 1]) d.push_back(r.surface_m[k]);
+        }
+        if (d.empty()) continue;
+        diag << "point rms " << error_bounds[b] << "-" << std::min(error_bounds[b + 1], 99.0)
+             << " px: " << d.size() << " points, surface mean " << Fmt("%.1f", Mean(d) * 1e9)
+             << " nm, median " << Fmt("%.1f", Percentile(d, 0.5) * 1e9) << " nm\n";
       }
       diag << r.pair_lines << "```\n\n";
     }
