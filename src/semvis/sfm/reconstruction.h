@@ -57,7 +57,7 @@ struct TrackCompletionOptions {
   double max_view_angle_deg = 30.0;   // from the nearest observing frame (per round)
   double ratio = 0.9;                 // best descriptor distance < ratio x second best
   // and < distance_factor x the largest distance between consecutive observations of the track
-  double distance_factor = 1.5;
+  double distance_factor = 3.0;
   bool Check() const;
 };
 

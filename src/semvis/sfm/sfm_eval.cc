@@ -180,6 +180,21 @@ struct Alignment {
   double residual_m = 0;  // RMS over the kept pairs
 };
 
+// Umeyama's similarity (Eigen::umeyama) from world[keep] onto model[keep], into a.
+void FitUmeyama(const std::vector<Eigen::Vector3d>& world, const std::vector<Eigen::Vector3d>& model,
+                const std::vector<int>& keep, Alignment& a) {
+  Eigen::Matrix3Xd src(3, keep.size()), dst(3, keep.size());
+  for (std::size_t k = 0; k < keep.size(); ++k) {
+    src.col(k) = world[keep[k]];
+    dst.col(k) = model[keep[k]];
+  }
+  const Eigen::Matrix4d t = Eigen::umeyama(src, dst, true);
+  const Eigen::Matrix3d sr = t.topLeftCorner<3, 3>();
+  a.scale = std::cbrt(sr.determinant());
+  a.model_from_world = sr / a.scale;
+  a.translation = t.topRightCorner<3, 1>();
+}
+
 // Umeyama on (world point, true surface point) pairs, refitted on the inliers.
 Alignment FitSimilarity(const std::vector<Eigen::Vector3d>& world,
                         const std::vector<Eigen::Vector3d>& model) {
@@ -187,16 +202,8 @@ Alignment FitSimilarity(const std::vector<Eigen::Vector3d>& world,
   std::vector<int> keep(world.size());
   for (std::size_t k = 0; k < keep.size(); ++k) keep[k] = static_cast<int>(k);
   for (int round = 0; round < 3 && keep.size() >= 4; ++round) {
-    Eigen::Matrix3Xd src(3, keep.size()), dst(3, keep.size());
-    for (std::size_t k = 0; k < keep.size(); ++k) {
-      src.col(k) = world[keep[k]];
-      dst.col(k) = model[keep[k]];
-    }
-    const Eigen::Matrix4d t = Eigen::umeyama(src, dst, true);
-    const Eigen::Matrix3d sr = t.topLeftCorner<3, 3>();
-    best.scale = std::cbrt(sr.determinant());
-    best.model_from_world = sr / best.scale;
-    best.translation = t.topRightCorner<3, 1>();
+    FitUmeyama(world, model, keep, best);
+    const Eigen::Matrix3d sr = best.scale * best.model_from_world;
     best.ok = true;
     std::vector<double> residual(world.size());
     for (std::size_t k = 0; k < world.size(); ++k) {
@@ -242,16 +249,7 @@ void RefineOnSurface(const Reconstruction& rec, const SurfaceDistance& surface, 
       if (d[k] <= limit) keep.push_back(static_cast<int>(k));
     }
     if (keep.size() < 4) return;
-    Eigen::Matrix3Xd src(3, keep.size()), dst(3, keep.size());
-    for (std::size_t k = 0; k < keep.size(); ++k) {
-      src.col(k) = x[keep[k]];
-      dst.col(k) = nearest[keep[k]];
-    }
-    const Eigen::Matrix4d t = Eigen::umeyama(src, dst, true);
-    const Eigen::Matrix3d sr = t.topLeftCorner<3, 3>();
-    a.scale = std::cbrt(sr.determinant());
-    a.model_from_world = sr / a.scale;
-    a.translation = t.topRightCorner<3, 1>();
+    FitUmeyama(x, nearest, keep, a);
   }
 }
 
