@@ -457,6 +457,10 @@ int Main(int argc, char** argv) {
       {"rotation 36 x 10 deg", "scenarios/pollen_nanohelix_36.json", 0, ""},
       {"rotation 100 x 3.6 deg", "scenarios/pollen_nanohelix_100.json", 0, ""},
       {"tilt -60..+60 deg, 5 deg", "scenarios/pollen_tilt_60.json", 0, ""},
+      // The same series at 1024 x 1024 (56 nm pixels), a frame and a step every 9 s.
+      {"rotation 36 x 10 deg, 1024 px", "scenarios/pollen_nanohelix_36_1024.json", 0, ""},
+      {"rotation 100 x 3.6 deg, 1024 px", "scenarios/bench_pollen_100x1024.json", 0, ""},
+      {"tilt -60..+60 deg, 5 deg, 1024 px", "scenarios/pollen_tilt_60_1024.json", 0, ""},
   };
   if (quick)
     specs = {{"rotation 12 x 10 deg (quick)", "scenarios/pollen_nanohelix_36.json", 12, ""}};
