@@ -24,7 +24,7 @@ bool FeatureOptions::Check() const {
   return (sift || akaze) && max_sift >= 0 && max_akaze >= 0 && sift_contrast_threshold > 0 &&
          akaze_threshold > 0 && decimate_ok(sift_decimate) && decimate_ok(akaze_decimate) &&
          decimate_min_side_px >= 1 && sift_decimated_sigma > 0 &&
-         decimated_threshold_factor > 0 && threads >= 0;
+         decimated_threshold_factor > 0 && threads >= 0 && max_size_ratio >= 0;
 }
 
 namespace {
@@ -70,9 +70,31 @@ constexpr float kSiftDecimatedOffsetPx = -0.25f;
 constexpr double kSiftEdgeThreshold = 10.0;
 constexpr double kSiftSigma = 1.6;
 
+// Drops the keypoints (and descriptor rows) larger than max_ratio times the median size;
+// FeatureOptions::max_size_ratio says why. The ratio is scale-free, so decimated sizes do.
+template <class T>
+void DropLarge(DetectorOutput<T>& out, double max_ratio, int width) {
+  if (max_ratio <= 0 || out.keypoints.empty()) return;
+  std::vector<float> sizes;
+  for (const cv::KeyPoint& k : out.keypoints) sizes.push_back(k.size);
+  std::nth_element(sizes.begin(), sizes.begin() + sizes.size() / 2, sizes.end());
+  const double limit = max_ratio * sizes[sizes.size() / 2];
+  std::size_t kept = 0;
+  for (std::size_t i = 0; i < out.keypoints.size(); ++i) {
+    if (out.keypoints[i].size > limit) continue;
+    out.keypoints[kept] = out.keypoints[i];
+    std::copy_n(out.descriptors.begin() + static_cast<std::ptrdiff_t>(i * width), width,
+                out.descriptors.begin() + static_cast<std::ptrdiff_t>(kept * width));
+    ++kept;
+  }
+  out.keypoints.resize(kept);
+  out.descriptors.resize(kept * static_cast<std::size_t>(width));
+}
+
 template <class T>
 DetectorOutput<T> Detect(const cv::Ptr<cv::Feature2D>& detector, const cv::Mat& full,
-                         bool decimate, float offset_px, int max_count, int width) {
+                         bool decimate, float offset_px, int max_count, double max_size_ratio,
+                         int width) {
   DetectorOutput<T> out;
   cv::Mat mat = full;
   if (decimate) cv::pyrDown(full, mat);
@@ -88,6 +110,7 @@ DetectorOutput<T> Detect(const cv::Ptr<cv::Feature2D>& detector, const cv::Mat& 
     const T* row = descriptors.ptr<T>(i);
     std::copy(row, row + width, out.descriptors.begin() + static_cast<std::ptrdiff_t>(i) * width);
   }
+  DropLarge(out, max_size_ratio, width);
   if (decimate) {
     for (cv::KeyPoint& k : out.keypoints) {
       k.pt = k.pt * 2.0f + cv::Point2f(offset_px, offset_px);
@@ -121,7 +144,7 @@ FrameFeatures DetectFeatures(const ImageU8& image, const FeatureOptions& options
     sift = Detect<float>(cv::SIFT::create(0, 3, factor * options.sift_contrast_threshold,
                                           kSiftEdgeThreshold,
                                           decimate ? options.sift_decimated_sigma : kSiftSigma),
-                         mat, decimate, kSiftDecimatedOffsetPx, options.max_sift,
+                         mat, decimate, kSiftDecimatedOffsetPx, options.max_sift, options.max_size_ratio,
                          FrameFeatures::kSiftDims);
   };
   std::exception_ptr akaze_error;
@@ -132,7 +155,8 @@ FrameFeatures DetectFeatures(const ImageU8& image, const FeatureOptions& options
       akaze = Detect<std::uint8_t>(
           cv::AKAZE::create(cv::AKAZE::DESCRIPTOR_MLDB, 0, 3,
                             static_cast<float>(factor * factor * options.akaze_threshold)),
-          mat, decimate, 0.0f, options.max_akaze, FrameFeatures::kAkazeBytes);
+          mat, decimate, 0.0f, options.max_akaze, options.max_size_ratio,
+          FrameFeatures::kAkazeBytes);
     } catch (...) {
       akaze_error = std::current_exception();
     }

@@ -26,6 +26,13 @@ struct FeatureOptions {
       0.02;                         // OpenCV's 0.04 misses much of the low-contrast SEM texture
   double akaze_threshold = 0.0005;  // detector response threshold
   int max_akaze = 8000;             // strongest kept; 0: all
+  // Keypoints larger than this times their detector's median size in the frame are dropped;
+  // 0 keeps all. Why: a keypoint's localisation error grows with its scale, and on a turning
+  // relief a large region spans ridges whose SE shading follows the beam, not the surface, so
+  // its centre slides as the grain turns. They are ~2-3% of the keypoints (simulated pollen,
+  // SIFT median diameter 2.5 px) but the worst frame's rotation error falls from 0.25 to 0.13
+  // degrees without them (docs/reconstruction_results.md).
+  double max_size_ratio = 3.0;
   // Detect on a 2x decimated image (cv::pyrDown) and scale the keypoints back: 1 never, 2
   // always, 0 when the shorter image side has at least `decimate_min_side_px` pixels. SIFT
   // doubles its input before the first octave, so on a decimated frame it still starts at the

@@ -27,7 +27,7 @@ bool ReconstructionOptions::Check() const {
   const bool finite = std::isfinite(pixel_size_m) && std::isfinite(focal_length_px) &&
                       std::isfinite(magnification) && std::isfinite(working_distance_m);
   return finite && bundle.Check() && optics.Check() && image_width >= 0 && image_height >= 0 &&
-         min_point_frames >= 2 && max_keypoint_size_ratio >= 0 && min_frame_points >= 4 &&
+         min_point_frames >= 2 && min_frame_points >= 4 &&
          metric_refinement_iterations >= 0 &&
          pixel_size_m >= 0 && focal_length_px >= 0 && magnification >= 0 && working_distance_m >= 0;
 }
@@ -688,44 +688,6 @@ double MeanTrackLength(const Reconstruction& rec) {
   return rec.points.empty() ? 0.0 : sum / rec.points.size();
 }
 
-// Keypoints whose region is larger than max_ratio times the median region size of their
-// detector in this frame, dropped with their descriptors. Why: a keypoint's localisation error
-// grows with its scale, and on a turning relief a large region spans ridges whose SE shading
-// follows the beam, not the surface, so its centre slides as the grain turns. They are ~2-3%
-// of the keypoints (simulated pollen, SIFT median diameter 2.5 px) but the worst frame's
-// rotation error falls from 0.25 to 0.13 degrees without them (docs/reconstruction_results.md).
-void DropLargeKeypoints(FrameFeatures& f, double max_ratio) {
-  double limit[2] = {0, 0};
-  for (int type = 0; type < 2; ++type) {
-    std::vector<float> sizes;
-    for (const Keypoint& k : f.keypoints) {
-      if (static_cast<int>(k.type) == type) sizes.push_back(k.size);
-    }
-    if (sizes.empty()) continue;
-    std::nth_element(sizes.begin(), sizes.begin() + sizes.size() / 2, sizes.end());
-    limit[type] = max_ratio * sizes[sizes.size() / 2];
-  }
-  FrameFeatures out;
-  out.width = f.width;
-  out.height = f.height;
-  for (int i = 0; i < f.size(); ++i) {
-    const Keypoint& k = f.keypoints[i];
-    if (k.size > limit[static_cast<int>(k.type)]) continue;
-    out.keypoints.push_back(k);
-    if (i < f.num_sift) {
-      ++out.num_sift;
-      const auto row = f.sift_descriptors.begin() + static_cast<std::ptrdiff_t>(i) * FrameFeatures::kSiftDims;
-      out.sift_descriptors.insert(out.sift_descriptors.end(), row, row + FrameFeatures::kSiftDims);
-    } else {
-      ++out.num_akaze;
-      const auto row = f.akaze_descriptors.begin() +
-                       static_cast<std::ptrdiff_t>(i - f.num_sift) * FrameFeatures::kAkazeBytes;
-      out.akaze_descriptors.insert(out.akaze_descriptors.end(), row, row + FrameFeatures::kAkazeBytes);
-    }
-  }
-  f = std::move(out);
-}
-
 }  // namespace
 
 Reconstruction ReconstructFromMeasurements(const MeasurementMatrix& data,
@@ -752,12 +714,7 @@ Reconstruction Reconstruct(const std::vector<ImageU8>& images,
   std::vector<StageTime> front_times;
   std::vector<FrameFeatures> features = DetectSeriesFeatures(images, options.features);
   std::vector<int> counts(n);
-  for (int i = 0; i < n; ++i) {
-    if (options.max_keypoint_size_ratio > 0) {
-      DropLargeKeypoints(features[i], options.max_keypoint_size_ratio);
-    }
-    counts[i] = features[i].size();
-  }
+  for (int i = 0; i < n; ++i) counts[i] = features[i].size();
   front_times.push_back({"features", clock.Lap()});
   MatchOptions match_options = options.matching;
   match_options.model = options.camera == CameraChoice::kParallel ? TwoViewModel::kAffine

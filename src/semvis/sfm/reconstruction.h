@@ -63,9 +63,6 @@ struct TrackCompletionOptions {
 
 struct ReconstructionOptions {
   FeatureOptions features;
-  // Keypoints larger than this times their detector's median size in the frame are dropped
-  // (reconstruction.cc DropLargeKeypoints says why); 0 keeps all.
-  double max_keypoint_size_ratio = 3.0;
   MatchOptions matching;
   TrackOptions tracks;
   FactorizationOptions factorization;
