@@ -14,7 +14,7 @@ target_link_libraries(semvis_sfm_cgal PRIVATE CGAL::CGAL semvis::core semvis::li
 
 semvis_add_library(NAME sfm
   SRCS measurement_matrix.cc factorization.cc metric_upgrade.cc
-       features.cc matching.cc tracks.cc track_completion.cc reconstruction.cc export.cc report.cc
+       features.cc matching.cc tracks.cc track_completion.cc observation_refinement.cc reconstruction.cc export.cc report.cc
        bundle_adjustment.cc $<TARGET_OBJECTS:semvis_sfm_cgal>
   DEPS ${semvis_sfm_deps} semvis::mesh semvis::render Eigen3::Eigen
   PRIVATE_DEPS ${OpenCV_LIBS} nlohmann_json::nlohmann_json Ceres::ceres
@@ -28,6 +28,7 @@ semvis_add_test(MODULE sfm NAME features SRCS features_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME matching SRCS matching_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME tracks SRCS tracks_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME track_completion SRCS track_completion_test.cc DEPS semvis::sfm)
+semvis_add_test(MODULE sfm NAME observation_refinement SRCS observation_refinement_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME bundle_adjustment SRCS bundle_adjustment_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME surface_mesh SRCS surface_mesh_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME report SRCS report_test.cc DEPS semvis::sfm)

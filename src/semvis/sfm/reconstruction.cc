@@ -12,13 +12,15 @@
 #include "semvis/core/log.h"
 #include "semvis/sfm/bundle_adjustment.h"
 #include "semvis/sfm/metric_upgrade.h"
+#include "semvis/sfm/observation_refinement.h"
+#include "semvis/sfm/surface_mesh.h"
 #include "semvis/sfm/track_completion.h"
 
 namespace semvis {
 
 bool ReconstructionOptions::Check() const {
   if (!features.Check() || !matching.Check() || !tracks.Check() || !factorization.Check() ||
-      !completion.Check()) {
+      !completion.Check() || !refinement.Check()) {
     return false;
   }
   for (std::size_t k = 0; k < outlier_thresholds_px.size(); ++k) {
@@ -223,12 +225,14 @@ void BundleAdjustAffine(const MeasurementMatrix& data, const ReconstructionOptio
   BundleAdjustmentOptions ba = BaOptions(options.bundle);
   ba.model = BundleAdjustmentOptions::Model::kScaledOrthographic;
   ba.function_tolerance = kAffineBaFunctionTolerance;
+  StageClock clock;
   const BundleAdjustmentResult result = BundleAdjustReconstruction(data, ba, rec);
   rec.point_columns = columns;
   rec.bundle_adjustment_message = result.message;
   LogInfo("bundle adjustment: rms " + std::to_string(result.initial_rms_px) + " -> " +
           std::to_string(result.final_rms_px) + " px in " + std::to_string(result.iterations) +
-          " iterations");
+          " iterations, " + std::to_string(data.Observed() / 2) + " observations, " +
+          std::to_string(clock.Lap()) + " s");
 }
 
 // Perspective refinement (sec. 3.3, eq. 3.5-3.8) from the scaled-orthographic result: each
@@ -403,6 +407,31 @@ void FillAffine(const MeasurementMatrix& current, const std::vector<int>& column
   FitRotationAxis(rec);
 }
 
+// Keeps the points of rec (and their columns of `current`) whose value is at most factor times
+// the median value, and refills rec; `what` says why in the log.
+void DropPointsAbove(const std::vector<double>& value, double factor, const std::string& what,
+                     MeasurementMatrix& current, std::vector<int>& columns,
+                     const std::vector<Eigen::Matrix3d>& rotations,
+                     const std::vector<double>& scales,
+                     const std::vector<Eigen::Vector2d>& translations, Reconstruction& rec) {
+  const int n = static_cast<int>(value.size());
+  std::vector<double> sorted = value;
+  std::nth_element(sorted.begin(), sorted.begin() + n / 2, sorted.end());
+  const double limit = factor * sorted[n / 2];
+  std::vector<int> keep, kept_columns;
+  for (int k = 0; k < n; ++k) {
+    if (value[k] <= limit) {
+      keep.push_back(k);
+      kept_columns.push_back(columns[k]);
+    }
+  }
+  if (static_cast<int>(keep.size()) == n) return;
+  LogInfo("dropped " + std::to_string(n - keep.size()) + " point(s) " + what);
+  current = KeepColumns(current, keep);
+  columns = std::move(kept_columns);
+  FillAffine(current, columns, rotations, scales, translations, rec);
+}
+
 // Drops the points of rec (and their columns of `current`) farther from the cloud's median
 // point than far_factor times the median such distance, and refills rec. Why: a track whose
 // frames nearly share a view direction has an unconstrained depth, and least squares puts it
@@ -423,22 +452,30 @@ void DropFarPoints(MeasurementMatrix& current, std::vector<int>& columns,
   }
   std::vector<double> distance(n);
   for (int k = 0; k < n; ++k) distance[k] = (rec.points[k].position - median).norm();
-  values = distance;
-  std::nth_element(values.begin(), values.begin() + n / 2, values.end());
-  const double limit = far_factor * values[n / 2];
-  std::vector<int> keep, kept_columns;
-  for (int k = 0; k < n; ++k) {
-    if (distance[k] <= limit) {
-      keep.push_back(k);
-      kept_columns.push_back(columns[k]);
-    }
-  }
-  if (static_cast<int>(keep.size()) == n) return;
-  LogInfo("dropped " + std::to_string(n - keep.size()) + " point(s) farther than " +
-          std::to_string(far_factor) + " median distances from the cloud's median");
-  current = KeepColumns(current, keep);
-  columns = std::move(kept_columns);
-  FillAffine(current, columns, rotations, scales, translations, rec);
+  DropPointsAbove(distance, far_factor,
+                  "farther than " + std::to_string(far_factor) +
+                      " median distances from the cloud's median",
+                  current, columns, rotations, scales, translations, rec);
+}
+
+// Drops the points of rec (and their columns of `current`) that lie farther from the plane
+// through their nearest neighbours than factor times the median such distance, and refills
+// rec. Why: a track seen in two or three frames a few degrees apart is not checked along the
+// epipolar direction by its reprojection error, so a wrong match there triangulates anywhere
+// along it; on the simulated pollen series such points (~2% of them) lie microns off the
+// surface, ten times the rest.
+void DropOffSurfacePoints(double factor, int neighbours, MeasurementMatrix& current,
+                          std::vector<int>& columns, const std::vector<Eigen::Matrix3d>& rotations,
+                          const std::vector<double>& scales,
+                          const std::vector<Eigen::Vector2d>& translations, Reconstruction& rec) {
+  const int n = static_cast<int>(rec.points.size());
+  if (factor <= 0 || n <= 4 * neighbours) return;
+  std::vector<Eigen::Vector3d> positions(n);
+  for (int k = 0; k < n; ++k) positions[k] = rec.points[k].position;
+  DropPointsAbove(LocalPlaneDistances(positions, neighbours), factor,
+                  "off the local surface (over " + std::to_string(factor) +
+                      " median plane distances)",
+                  current, columns, rotations, scales, translations, rec);
 }
 
 // After the scaled-orthographic BA: the optional perspective refinement, then metres.
@@ -617,7 +654,7 @@ Reconstruction ReconstructAffine(const MeasurementMatrix& data, const Reconstruc
 // points left with too few frames, bundle adjust, then filter and triangulate once more with
 // the adjusted cameras. Keeps the earlier stages' statistics of `previous`.
 Reconstruction RefitWithCameras(const MeasurementMatrix& data, const Reconstruction& previous,
-                                const ReconstructionOptions& options) {
+                                const ReconstructionOptions& options, double surface_factor = 0) {
   const int frames = data.Frames();
   std::vector<Eigen::Matrix3d> rotations(frames);
   std::vector<double> scales(frames);
@@ -661,6 +698,8 @@ Reconstruction RefitWithCameras(const MeasurementMatrix& data, const Reconstruct
     columns = std::move(kept_columns);
     FillAffine(current, columns, rotations, scales, translations, rec);
     DropFarPoints(current, columns, rotations, scales, translations, rec);
+    DropOffSurfacePoints(surface_factor, options.refinement.surface_neighbours, current, columns,
+                         rotations, scales, translations, rec);
     if (pass == 1 || !options.bundle_adjustment) break;
     BundleAdjustAffine(current, options, rec);
     take_cameras(rec);
@@ -813,6 +852,41 @@ Reconstruction Reconstruct(const std::vector<ImageU8>& images,
             " px");
     rec = std::move(next);
     final_tracks = completed.tracks;
+  }
+  std::vector<const ImageU8*> used_images;
+  for (int i : image_of) used_images.push_back(&images[i]);
+  const ObservationRefinementOptions& ro = options.refinement;
+  // Bundle adjustment after the last round only: the rounds before it move the observations
+  // and re-triangulate with the same cameras (on the 100 x 1024 px series a BA there took 4 s
+  // and changed the worst rotation by under 0.005 degree).
+  ReconstructionOptions no_ba_options = back_options;
+  no_ba_options.bundle_adjustment = false;
+  for (int round = 0; rec.ok && round < ro.rounds; ++round) {
+    StageClock round_clock;
+    const ObservationRefinementResult refined =
+        RefineObservations(rec, used_images, ro);
+    const double match_s = round_clock.Lap();
+    Reconstruction next =
+        RefitWithCameras(refined.observations, rec,
+                         round + 1 == ro.rounds ? back_options : no_ba_options,
+                         ro.surface_outlier_factor);
+    // next's columns index rec's points; map them back to the tracks.
+    for (int& column : next.point_columns) column = rec.point_columns[column];
+    next.stage_times = rec.stage_times;
+    const double refit_s = round_clock.Lap();
+    next.stage_times.push_back({"observation refinement " + std::to_string(round + 1),
+                                match_s + refit_s});
+    LogInfo("observation refinement " + std::to_string(round + 1) + ": " +
+            std::to_string(refined.refined) + " observations moved (mean " +
+            std::to_string(refined.mean_shift_px) + " px), kept " +
+            std::to_string(refined.rejected_ncc) + " (correlation) + " +
+            std::to_string(refined.rejected_shift) + " (shift) + " +
+            std::to_string(refined.rejected_geometry) + " (geometry), " +
+            std::to_string(refined.added) + " added; " +
+            std::to_string(next.points.size()) + " points, rms " + std::to_string(next.rms_px) +
+            " px; matching " + std::to_string(match_s) + " s, refit " + std::to_string(refit_s) +
+            " s");
+    rec = std::move(next);
   }
   if (rec.ok) FinishReconstruction(back_options, rec);
   rec.stage_times.insert(rec.stage_times.begin(), front_times.begin(), front_times.end());

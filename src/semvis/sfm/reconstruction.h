@@ -8,7 +8,10 @@
 // -> 1 px are dropped, the factorization is refined from the previous cameras after each round)
 // -> metric upgrade (eqs. 5.4-5.5) -> scaled-orthographic refinement (alternating the points
 // and each frame's rotation, scale and translation; no joint bundle adjustment yet) -> per-point
-// triangulation with the metric cameras.
+// triangulation with the metric cameras. Reconstruct then completes and merges tracks guided by
+// the cameras (sfm/track_completion.h, two rounds), and refines and extends every observation
+// by least-squares matching (sfm/observation_refinement.h, two rounds, dropping points off
+// their neighbours' surface), each round followed by triangulation, the 1 px filter and BA.
 //
 // Cameras are scaled orthographic: u_f = s_f R_f.topRows<2>() X + t_f (pixels). World frame:
 // frame 0's camera frame (R_0 = I), origin where the factorization's translation gauge
@@ -61,6 +64,32 @@ struct TrackCompletionOptions {
   bool Check() const;
 };
 
+// Least-squares matching of the observations after track completion
+// (sfm/observation_refinement.h says why and how).
+struct ObservationRefinementOptions {
+  int rounds = 2;               // refine + refit rounds (Reconstruct); 0: off
+  int half_width_px = 5;        // patch of (2 h + 1)^2 samples in the reference view
+  int normal_neighbours = 24;   // k of the jet-fitted normals
+  int max_iterations = 12;      // Gauss-Newton steps per observation
+  double max_shift_px = 1.5;    // farther from the measurement: keep the measurement
+  double min_ncc = 0.8;         // lower final correlation: keep the measurement
+  double max_foreshortening = 3.0;  // singular values of H_f within [1/x, x], else keep
+  // Frames that miss a point, within this angle of its reference view, are searched from
+  // the point's projection; a match of correlation >= extend_min_ncc adds an observation.
+  double extend_max_angle_deg = 60.0;  // 0: refine only
+  double extend_min_ncc = 0.8;
+  // An added frame is at least this far from the track's other frames: views closer than a
+  // few degrees add little baseline but cost matching and bundle adjustment (a 3.6 degree
+  // series would otherwise add every frame of a 60 degree window).
+  double extend_min_step_deg = 6.0;
+  // After each round, points farther from the plane through their surface_neighbours nearest
+  // points than this times the median such distance are dropped (0: keep all).
+  double surface_outlier_factor = 5.0;
+  int surface_neighbours = 16;
+  int threads = 2;
+  bool Check() const;
+};
+
 struct ReconstructionOptions {
   FeatureOptions features;
   MatchOptions matching;
@@ -69,6 +98,7 @@ struct ReconstructionOptions {
   CameraChoice camera = CameraChoice::kParallel;
   bool match_wraparound = true;  // also match the last `window` frames with the first ones
   TrackCompletionOptions completion;  // Reconstruct only (needs the keypoints)
+  ObservationRefinementOptions refinement;  // Reconstruct only (needs the images)
   std::vector<double> outlier_thresholds_px = {8.0, 4.0, 2.0, 1.0};  // sec. 5.3
   int min_point_frames = 2;                // a point needs this many frames after filtering
   int min_frame_points = 8;                // a frame needs this many points

@@ -19,6 +19,7 @@
 // keeping the better fit. Rotation error of frame f: angle(R_f Q^T R_true_f^T), Q the aligned
 // model_from_world rotation. Surface distance: aligned point to the nearest mesh triangle.
 #include <Eigen/Core>
+#include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <chrono>
@@ -30,6 +31,7 @@
 #include <memory>
 #include <numbers>
 #include <sstream>
+#include <cstdlib>
 #include <string>
 #include <vector>
 
@@ -278,7 +280,46 @@ struct SeriesResult {
   std::string pair_lines;  // diagnostics
 };
 
+// One line per bin [bounds[b], bounds[b + 1]) of `value`: the surface distance of its points.
+void SurfaceByBins(std::ostream& out, const std::string& label, const std::vector<double>& value,
+                   const std::vector<double>& bounds, const std::vector<double>& surface_m) {
+  for (std::size_t b = 0; b + 1 < bounds.size(); ++b) {
+    std::vector<double> d;
+    for (std::size_t k = 0; k < value.size(); ++k) {
+      if (value[k] >= bounds[b] && value[k] < bounds[b + 1]) d.push_back(surface_m[k]);
+    }
+    if (d.empty()) continue;
+    out << label << " " << bounds[b] << "-" << std::min(bounds[b + 1], 999.0) << ": " << d.size()
+        << " points, surface mean " << Fmt("%.1f", Mean(d) * 1e9) << " nm, median "
+        << Fmt("%.1f", Percentile(d, 0.5) * 1e9) << " nm, 95% "
+        << Fmt("%.1f", Percentile(d, 0.95) * 1e9) << " nm\n";
+  }
+}
+
 bool g_bundle_adjustment = true;  // --no-ba: measure what bundle adjustment buys
+ReconstructionOptions g_options;  // --option KEY=VALUE: ablations of the pipeline's settings
+
+// The settings --option can change (the later stages, which ablations vary).
+bool SetOption(const std::string& assignment) {
+  const std::size_t eq = assignment.find('=');
+  if (eq == std::string::npos) return false;
+  const std::string key = assignment.substr(0, eq);
+  char* end = nullptr;
+  const double value = std::strtod(assignment.c_str() + eq + 1, &end);
+  if (end == assignment.c_str() + eq + 1 || *end != '\0') return false;
+  ObservationRefinementOptions& r = g_options.refinement;
+  if (key == "completion.rounds") g_options.completion.rounds = static_cast<int>(value);
+  else if (key == "refinement.rounds") r.rounds = static_cast<int>(value);
+  else if (key == "refinement.half_width_px") r.half_width_px = static_cast<int>(value);
+  else if (key == "refinement.min_ncc") r.min_ncc = value;
+  else if (key == "refinement.max_shift_px") r.max_shift_px = value;
+  else if (key == "refinement.extend_max_angle_deg") r.extend_max_angle_deg = value;
+  else if (key == "refinement.extend_min_ncc") r.extend_min_ncc = value;
+  else if (key == "refinement.extend_min_step_deg") r.extend_min_step_deg = value;
+  else if (key == "refinement.surface_outlier_factor") r.surface_outlier_factor = value;
+  else return false;
+  return g_options.Check();
+}
 
 SeriesResult RunSeries(const SeriesSpec& spec, bool verbose, const std::string& dump) {
   SeriesResult out;
@@ -305,7 +346,7 @@ SeriesResult RunSeries(const SeriesSpec& spec, bool verbose, const std::string& 
   out.diameter_m = box.size().maxCoeff();
   out.mesh = series.mesh;
 
-  ReconstructionOptions options;
+  ReconstructionOptions options = g_options;
   options.pixel_size_m = series.pixel_size_m;
   options.bundle_adjustment = g_bundle_adjustment;
   out.rec = Reconstruct(series.images, options);
@@ -442,6 +483,12 @@ int Main(int argc, char** argv) {
       dump = argv[++i];
     } else if (!std::strcmp(argv[i], "--scenario") && i + 1 < argc) {
       scenario = argv[++i];
+    } else if (!std::strcmp(argv[i], "--option") && i + 1 < argc) {
+      if (!SetOption(argv[++i])) {
+        std::cerr << "semvis_sfm_eval: --option " << argv[i]
+                  << ": unknown key or invalid value (see SetOption in sfm_eval.cc)\n";
+        return 2;
+      }
     } else if (!std::strcmp(argv[i], "--no-ba")) {
       g_bundle_adjustment = false;
     } else if (!std::strcmp(argv[i], "--quick")) {
@@ -449,7 +496,7 @@ int Main(int argc, char** argv) {
     } else {
       std::cerr
           << "usage: semvis_sfm_eval [--quick] [--doc PATH] [--no-ba] [--only NAME [--dump DIR]] "
-             "[--scenario PATH]\n";
+             "[--scenario PATH] [--option KEY=VALUE ...]\n";
       return 2;
     }
   }
@@ -528,19 +575,12 @@ int Main(int argc, char** argv) {
         diag << "\n";
       }
       // Surface distance by track length: where the mean's tail comes from.
-      const int bounds[] = {2, 3, 5, 10, 20, 1 << 30};
-      for (int b = 0; b + 1 < 6; ++b) {
-        std::vector<double> d;
-        for (std::size_t k = 0; k < rec.points.size(); ++k) {
-          const int len = rec.points[k].track_length;
-          if (len >= bounds[b] && len < bounds[b + 1]) d.push_back(r.surface_m[k]);
-        }
-        if (d.empty()) continue;
-        diag << "track length " << bounds[b] << "-" << std::min(bounds[b + 1] - 1, 9999) << ": "
-             << d.size() << " points, surface mean " << Fmt("%.1f", Mean(d) * 1e9) << " nm, median "
-             << Fmt("%.1f", Percentile(d, 0.5) * 1e9) << " nm, 95% "
-             << Fmt("%.1f", Percentile(d, 0.95) * 1e9) << " nm\n";
+      std::vector<double> track_length, point_rms;
+      for (const ReconstructedPoint& p : rec.points) {
+        track_length.push_back(p.track_length);
+        point_rms.push_back(p.reprojection_error_px);
       }
+      SurfaceByBins(diag, "track length", track_length, {2, 3, 5, 10, 20, 1e9}, r.surface_m);
       {
         // Diagnostic: the same ICP with a general affine map; far below the similarity's mean,
         // the cloud is globally distorted (cameras), not locally noisy (features).
@@ -579,18 +619,53 @@ int Main(int argc, char** argv) {
              << Fmt("%.5f", svd.singularValues()(0)) << " " << Fmt("%.5f", svd.singularValues()(1))
              << " " << Fmt("%.5f", svd.singularValues()(2)) << "\n";
       }
-      const double error_bounds[] = {0, 0.15, 0.3, 0.45, 0.6, 1e9};
-      for (int b = 0; b + 1 < 6; ++b) {
-        std::vector<double> d;
+      {
+        // Surface distance by the angular span of the views (largest angle between two
+        // observing frames' view directions): the depth precision of a point.
+        std::vector<double> span(rec.points.size(), 0.0);
         for (std::size_t k = 0; k < rec.points.size(); ++k) {
-          const double e = rec.points[k].reprojection_error_px;
-          if (e >= error_bounds[b] && e < error_bounds[b + 1]) d.push_back(r.surface_m[k]);
+          std::vector<Eigen::Vector3d> dirs;
+          for (std::size_t f = 0; f < rec.frames.size(); ++f) {
+            if (rec.observations.w(2 * f, k) != 0)
+              dirs.push_back(rec.frames[f].camera_from_world.row(2).transpose());
+          }
+          double min_cos = 1;
+          for (const auto& a : dirs)
+            for (const auto& b : dirs) min_cos = std::min(min_cos, a.dot(b));
+          span[k] = std::acos(std::clamp(min_cos, -1.0, 1.0)) * 180 / 3.14159265358979;
         }
-        if (d.empty()) continue;
-        diag << "point rms " << error_bounds[b] << "-" << std::min(error_bounds[b + 1], 99.0)
-             << " px: " << d.size() << " points, surface mean " << Fmt("%.1f", Mean(d) * 1e9)
-             << " nm, median " << Fmt("%.1f", Percentile(d, 0.5) * 1e9) << " nm\n";
+        // Largest standard deviation of the point's position for 1 px image noise, from its
+        // views alone (cameras fixed): sqrt(lambda_max((sum_f A_f^T A_f)^-1)), in nm (the
+        // world unit is the metre here).
+        std::vector<double> sigma_nm(rec.points.size(), 0.0);
+        for (std::size_t k = 0; k < rec.points.size(); ++k) {
+          Eigen::Matrix3d info = Eigen::Matrix3d::Zero();
+          for (std::size_t f = 0; f < rec.frames.size(); ++f) {
+            if (rec.observations.w(2 * f, k) == 0) continue;
+            const Eigen::Matrix<double, 2, 3> a =
+                rec.frames[f].scale * rec.frames[f].camera_from_world.topRows<2>();
+            info += a.transpose() * a;
+          }
+          const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(info);
+          sigma_nm[k] = es.eigenvalues()(0) > 0 ? 1e9 / std::sqrt(es.eigenvalues()(0)) : 1e12;
+        }
+        SurfaceByBins(diag, "position sigma (nm per px of noise)", sigma_nm,
+                      {0, 25, 50, 100, 200, 400, 1e9}, r.surface_m);
+        {
+          // The mean without the worst 10, 5 and 2%: how much of it the tail is.
+          std::vector<double> sorted = r.surface_m;
+          std::sort(sorted.begin(), sorted.end());
+          for (const double keep : {0.90, 0.95, 0.98}) {
+            const std::size_t n = std::max<std::size_t>(1, static_cast<std::size_t>(keep * sorted.size()));
+            double acc = 0;
+            for (std::size_t i = 0; i < n; ++i) acc += sorted[i];
+            diag << "mean of the best " << Fmt("%.0f", keep * 100) << "%: "
+                 << Fmt("%.1f", acc / n * 1e9) << " nm\n";
+          }
+        }
+        SurfaceByBins(diag, "view span (deg)", span, {0, 10, 20, 30, 45, 60, 1e9}, r.surface_m);
       }
+      SurfaceByBins(diag, "point rms (px)", point_rms, {0, 0.15, 0.3, 0.45, 0.6, 1e9}, r.surface_m);
       diag << r.pair_lines << "```\n\n";
     }
   }

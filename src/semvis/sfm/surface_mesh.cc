@@ -11,7 +11,9 @@
 #include "semvis/sfm/surface_mesh.h"
 
 #include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
+#include <CGAL/Orthogonal_k_neighbor_search.h>
 #include <CGAL/Random.h>
+#include <CGAL/Search_traits_3.h>
 #include <CGAL/Surface_mesh.h>
 #include <CGAL/compute_average_spacing.h>
 #include <CGAL/grid_simplify_point_set.h>
@@ -265,6 +267,66 @@ SurfaceMeshResult ReconstructSurfaceMesh(const std::vector<Eigen::Vector3d>& poi
   result.ok = true;
   if (!result.watertight) result.message = "the mesh is not closed (boundary or non-manifold edges)";
   return result;
+}
+
+std::vector<Eigen::Vector3d> EstimateNormals(const std::vector<Eigen::Vector3d>& points,
+                                             int neighbours) {
+  SEMVIS_CHECK(neighbours >= 3, "EstimateNormals: neighbours must be at least 3, got " << neighbours);
+  SEMVIS_CHECK(static_cast<int>(points.size()) > neighbours,
+               "EstimateNormals: needs more than " << neighbours << " points, got " << points.size());
+  std::vector<PointNormal> cloud;
+  cloud.reserve(points.size());
+  for (const Eigen::Vector3d& p : points) cloud.push_back({Point(p.x(), p.y(), p.z()), Vector()});
+  CGAL::jet_estimate_normals<CGAL::Sequential_tag>(
+      cloud, neighbours,
+      CGAL::parameters::point_map(CGAL::First_of_pair_property_map<PointNormal>())
+          .normal_map(CGAL::Second_of_pair_property_map<PointNormal>()));
+  std::vector<Eigen::Vector3d> normals;
+  normals.reserve(cloud.size());
+  for (const PointNormal& pn : cloud) {
+    const Eigen::Vector3d n(pn.second.x(), pn.second.y(), pn.second.z());
+    normals.push_back(n.squaredNorm() > 0 ? n.normalized() : Eigen::Vector3d::UnitZ());
+  }
+  return normals;
+}
+
+std::vector<double> LocalPlaneDistances(const std::vector<Eigen::Vector3d>& points,
+                                        int neighbours) {
+  SEMVIS_CHECK(neighbours >= 3,
+               "LocalPlaneDistances: neighbours must be at least 3, got " << neighbours);
+  SEMVIS_CHECK(static_cast<int>(points.size()) > neighbours,
+               "LocalPlaneDistances: needs more than " << neighbours << " points, got "
+                                                       << points.size());
+  using Search = CGAL::Orthogonal_k_neighbor_search<CGAL::Search_traits_3<Kernel>>;
+  std::vector<Point> cloud;
+  cloud.reserve(points.size());
+  for (const Eigen::Vector3d& p : points) cloud.emplace_back(p.x(), p.y(), p.z());
+  const Search::Tree tree(cloud.begin(), cloud.end());
+  std::vector<double> distances(points.size());
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    // One neighbour more: the query point itself comes back first.
+    const Search search(tree, cloud[i], neighbours + 1);
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    Eigen::Matrix3d second = Eigen::Matrix3d::Zero();
+    int n = 0;
+    bool skipped_self = false;
+    for (const auto& [q, squared_distance] : search) {
+      if (!skipped_self && squared_distance == 0) {
+        skipped_self = true;
+        continue;
+      }
+      if (n == neighbours) break;
+      const Eigen::Vector3d x(q.x(), q.y(), q.z());
+      mean += x;
+      second += x * x.transpose();
+      ++n;
+    }
+    mean /= n;
+    const Eigen::Matrix3d covariance = second / n - mean * mean.transpose();
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eigen(covariance);
+    distances[i] = std::abs(eigen.eigenvectors().col(0).dot(points[i] - mean));
+  }
+  return distances;
 }
 
 std::vector<Eigen::Vector3d> TowardViewerDirections(const Reconstruction& reconstruction,

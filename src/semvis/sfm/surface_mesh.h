@@ -74,6 +74,18 @@ SurfaceMeshResult ReconstructSurfaceMesh(const std::vector<Eigen::Vector3d>& poi
                                          const std::vector<Eigen::Vector3d>& toward_viewer,
                                          const SurfaceMeshOptions& options);
 
+// Unit normals of a point cloud, one per point in its order, unoriented (sign arbitrary):
+// CGAL's jet fit (a quadric through each point's `neighbours` nearest neighbours).
+// Throws InvalidArgument for fewer than neighbours + 1 points or neighbours < 3.
+std::vector<Eigen::Vector3d> EstimateNormals(const std::vector<Eigen::Vector3d>& points,
+                                             int neighbours);
+
+// Per point, its distance to the least-squares plane through its `neighbours` nearest other
+// points (CGAL k-d tree): how far it lies off the surface its neighbourhood describes.
+// Throws InvalidArgument for fewer than neighbours + 1 points or neighbours < 3.
+std::vector<double> LocalPlaneDistances(const std::vector<Eigen::Vector3d>& points,
+                                        int neighbours);
+
 // Per point of `reconstruction`, the sum over the frames that observed it of the direction
 // toward that frame's camera, -R_f^T e_z (parallel projection: the optical axis; rows 2f, 2f+1 of
 // `observations` are reconstruction.frames[f], column k is reconstruction.points[k]).

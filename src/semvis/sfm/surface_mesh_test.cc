@@ -236,5 +236,45 @@ TEST(SurfaceMesh, ViewDirectionsNeedMatchingShapes) {
   EXPECT_TRUE(toward[2].isApprox(Eigen::Vector3d(0, 0, -3)));  // identity cameras look along +z
 }
 
+// 2,000 points on a sphere of radius 50 with 0.1 noise, and five planted 5 units off it.
+std::vector<Eigen::Vector3d> SphereWithOffPoints() {
+  std::mt19937_64 rng(21);
+  std::normal_distribution<double> normal;
+  std::vector<Eigen::Vector3d> points;
+  for (int i = 0; i < 2000; ++i) {
+    const Eigen::Vector3d d = Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+    points.push_back((50 + 0.1 * normal(rng)) * d);
+  }
+  for (int i = 0; i < 5; ++i) points.push_back(points[i * 100] * (55.0 / 50.0));
+  return points;
+}
+
+TEST(LocalPlaneDistances, FindThePointsOffTheSurface) {
+  const std::vector<Eigen::Vector3d> points = SphereWithOffPoints();
+  const std::vector<double> d = LocalPlaneDistances(points, 16);
+  ASSERT_EQ(d.size(), points.size());
+  std::vector<double> clean(d.begin(), d.begin() + 2000);
+  std::nth_element(clean.begin(), clean.begin() + 1000, clean.end());
+  const double median = clean[1000];
+  // Noise 0.1 plus the sag of the sphere under the neighbours' plane (~0.3).
+  EXPECT_LT(median, 0.6);
+  for (int i = 0; i < 5; ++i) EXPECT_GT(d[2000 + i], 4.0) << "planted point " << i;
+  EXPECT_THROW(LocalPlaneDistances(points, 2), InvalidArgument);
+  EXPECT_THROW(LocalPlaneDistances({points.begin(), points.begin() + 10}, 16), InvalidArgument);
+}
+
+TEST(EstimateNormals, SphereNormalsAreRadial) {
+  std::vector<Eigen::Vector3d> points = SphereWithOffPoints();
+  points.resize(2000);
+  const std::vector<Eigen::Vector3d> normals = EstimateNormals(points, 24);
+  ASSERT_EQ(normals.size(), points.size());
+  double worst = 0;
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    EXPECT_NEAR(normals[i].norm(), 1.0, 1e-9);
+    worst = std::max(worst, std::acos(std::min(1.0, std::abs(normals[i].dot(points[i].normalized())))));
+  }
+  EXPECT_LT(worst * 180 / std::numbers::pi, 8.0);
+}
+
 }  // namespace
 }  // namespace semvis

@@ -1,0 +1,68 @@
+// Least-squares matching of every observation of a track against one reference view
+// (issue #5: feature positions beyond what a blob detector gives).
+//
+// Why: SIFT and AKAZE place a keypoint at an extremum of a blurred image, and in an SEM image
+// the grey values of a turning surface change with the view: the secondary-electron yield
+// delta0 / cos(theta) makes each flank of the exine relief brighter or darker as the grain
+// turns, so the extrema slide over the surface and their triangulated points lie off it
+// (docs/reconstruction_results.md, ablations). Matching the whole texture of a patch instead
+// of its extremum follows the surface: least-squares matching (Gruen 1985, "Adaptive least
+// squares correlation") with the patch geometry predicted by the reconstruction, as in
+// multi-photo geometrically constrained matching (Gruen and Baltsavias 1988) and the
+// keypoint adjustment of pixel-perfect SfM (Lindenberger et al. 2021).
+//
+// Per point X with unit normal n (jet fit over its neighbours in the cloud, CGAL; sfm/
+// surface_mesh.h), the reference frame r is the observing frame whose view direction is
+// closest to all the others (smallest largest angle), so the appearance changes least across
+// the track. A (2h+1)^2 grid of offsets d around the reference observation x_r maps into frame
+// f by the affine map the tangent plane induces between the two scaled-orthographic cameras
+// A_f = s_f R_f.topRows<2>() (U: a basis of the plane):
+//   x_f(d) = p_f + H_f d,   H_f = (A_f U) (A_r U)^-1.
+// Gauss-Newton over p_f and a linear radiometric model (gain a, offset b) minimises
+//   sum_k w_k (a I_f(p_f + H_f d_k) + b - I_r(x_r + d_k))^2,
+// w_k a Gaussian window (sigma = h / 2), from p_f = the measured position. The refined p_f
+// replaces the measurement when the zero-mean normalised cross-correlation of the final patches
+// reaches min_ncc and p_f moved at most max_shift_px; otherwise the measurement is kept.
+// The reference observation itself is not moved.
+//
+// Track extension: frames that miss the point, within extend_max_angle_deg of the reference
+// view and at least extend_min_step_deg from every frame the track has by then (nearest
+// first), are searched the same way from the point's projection; a match of correlation
+// >= extend_min_ncc adds an observation. A wrong depth projects to the wrong place and fails
+// the correlation, so this also confirms a point beyond its first two views; det(H_f) <= 0
+// (the plane seen from behind) or singular values of H_f outside [1/max_foreshortening,
+// max_foreshortening] skip a frame. The caller re-triangulates, filters by reprojection error
+// and bundle adjusts.
+//
+// Units: pixels; the reconstruction must still be in pixel units (before FinishReconstruction
+// converts to metres), since only the cameras' scale and translation_px are used.
+#pragma once
+
+#include <vector>
+
+#include "semvis/core/image.h"
+#include "semvis/sfm/measurement_matrix.h"
+#include "semvis/sfm/reconstruction.h"
+
+namespace semvis {
+
+// ObservationRefinementOptions: in reconstruction.h (part of ReconstructionOptions).
+
+struct ObservationRefinementResult {
+  MeasurementMatrix observations;  // rec.observations with the refined positions
+  int refined = 0;                 // observations moved to the least-squares position
+  int rejected_ncc = 0;            // kept: correlation below min_ncc
+  int rejected_shift = 0;          // kept: moved more than max_shift_px, or diverged
+  int rejected_geometry = 0;       // kept: patch leaves the image or the plane is seen edge-on
+  double mean_shift_px = 0.0;      // over the refined observations
+  int added = 0;                   // new observations in frames the track missed
+};
+
+// rec: a scaled-orthographic reconstruction in pixel units whose frame f is images[f], with
+// rec.observations' column k for rec.points[k]. Throws InvalidArgument for mismatched sizes
+// or invalid options.
+ObservationRefinementResult RefineObservations(const Reconstruction& rec,
+                                               const std::vector<const ImageU8*>& images,
+                                               const ObservationRefinementOptions& options);
+
+}  // namespace semvis

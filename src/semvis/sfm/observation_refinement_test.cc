@@ -1,0 +1,198 @@
+#include "semvis/sfm/observation_refinement.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <cmath>
+#include <random>
+#include <vector>
+
+#include "semvis/core/check.h"
+
+namespace semvis {
+namespace {
+
+constexpr double kDeg = 3.14159265358979323846 / 180.0;
+
+// A textured plane (z = 0.3 x - 0.2 y in the world frame) seen by five scaled-orthographic
+// cameras turning about y in 8 degree steps, rendered exactly: every pixel is cast onto the
+// plane and takes the texture there, a sum of 14 sinusoids of wavelengths 5-14 px with random
+// directions (quasi-random, no period within a patch). Points: a grid on the plane; their
+// observations are the exact projections. An ideal case for least-squares matching, so the
+// test can ask for hundredths of a pixel.
+struct PlaneScene {
+  Reconstruction rec;
+  std::vector<ImageU8> images;
+  Eigen::MatrixXd truth;  // exact projections, 2F x P
+};
+
+double Texture(const Eigen::Vector2d& q, const std::vector<Eigen::Vector3d>& waves) {
+  double value = 128;
+  for (const Eigen::Vector3d& w : waves) value += 9 * std::sin(w.x() * q.x() + w.y() * q.y() + w.z());
+  return value;
+}
+
+PlaneScene MakePlaneScene() {
+  constexpr int kFrames = 5, kSize = 160;
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> uniform(0, 1);
+  std::vector<Eigen::Vector3d> waves;
+  for (int i = 0; i < 14; ++i) {
+    const double wavelength = 5 + 9 * uniform(rng), angle = 2 * 3.14159265 * uniform(rng);
+    waves.emplace_back(2 * 3.14159265 / wavelength * std::cos(angle),
+                       2 * 3.14159265 / wavelength * std::sin(angle), 6.28 * uniform(rng));
+  }
+  // Plane: X = a e1 + b e2, with (a, b) the texture coordinates.
+  const Eigen::Vector3d e1 = Eigen::Vector3d(1, 0, 0.3).normalized();
+  const Eigen::Vector3d e2 = (Eigen::Vector3d(0, 1, -0.2) - e1 * e1.dot(Eigen::Vector3d(0, 1, -0.2))).normalized();
+  PlaneScene s;
+  s.rec.frames.resize(kFrames);
+  for (int f = 0; f < kFrames; ++f) {
+    ReconstructedFrame& frame = s.rec.frames[f];
+    frame.camera_from_world = Eigen::AngleAxisd((f - 2) * 8 * kDeg, Eigen::Vector3d::UnitY()).toRotationMatrix();
+    frame.scale = 1.0 + 0.01 * (f - 2);
+    frame.translation_px = Eigen::Vector2d(kSize / 2.0, kSize / 2.0);
+    Eigen::Matrix2d to_image;
+    to_image << frame.scale * frame.camera_from_world.topRows<2>() * e1,
+        frame.scale * frame.camera_from_world.topRows<2>() * e2;
+    const Eigen::Matrix2d to_plane = to_image.inverse();
+    ImageU8 image(kSize, kSize);
+    for (int v = 0; v < kSize; ++v) {
+      for (int u = 0; u < kSize; ++u) {
+        const Eigen::Vector2d q = to_plane * (Eigen::Vector2d(u, v) - frame.translation_px);
+        image(u, v) = static_cast<std::uint8_t>(std::lround(std::clamp(Texture(q, waves), 0.0, 255.0)));
+      }
+    }
+    s.images.push_back(std::move(image));
+  }
+  std::vector<Eigen::Vector3d> points;
+  for (int i = -5; i <= 5; ++i) {
+    for (int j = -5; j <= 5; ++j) points.push_back(5.0 * i * e1 + 5.0 * j * e2);
+  }
+  const int n = static_cast<int>(points.size());
+  s.rec.points.resize(n);
+  s.rec.observations.m = Eigen::MatrixXd::Zero(2 * kFrames, n);
+  s.rec.observations.w = Eigen::MatrixXd::Ones(2 * kFrames, n);
+  for (int k = 0; k < n; ++k) {
+    s.rec.points[k].position = points[k];
+    for (int f = 0; f < kFrames; ++f) {
+      const ReconstructedFrame& frame = s.rec.frames[f];
+      s.rec.observations.m.block<2, 1>(2 * f, k) =
+          frame.scale * frame.camera_from_world.topRows<2>() * points[k] + frame.translation_px;
+    }
+  }
+  s.truth = s.rec.observations.m;
+  return s;
+}
+
+std::vector<const ImageU8*> Pointers(const std::vector<ImageU8>& images) {
+  std::vector<const ImageU8*> out;
+  for (const ImageU8& image : images) out.push_back(&image);
+  return out;
+}
+
+ObservationRefinementOptions RefineOnly() {
+  ObservationRefinementOptions options;
+  options.extend_max_angle_deg = 0;
+  options.normal_neighbours = 12;
+  return options;
+}
+
+TEST(RefineObservations, MovesDisplacedObservationsBackOntoTheTexture) {
+  PlaneScene s = MakePlaneScene();
+  // The middle frame (2) is every track's reference (closest to all the others); displace the
+  // other frames' observations by up to 0.8 px, as a sliding blob would.
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> offset(-0.8, 0.8);
+  const int n = s.rec.observations.Cols();
+  for (int k = 0; k < n; ++k) {
+    for (int f = 0; f < 5; ++f) {
+      if (f == 2) continue;
+      s.rec.observations.m(2 * f, k) += offset(rng);
+      s.rec.observations.m(2 * f + 1, k) += offset(rng);
+    }
+  }
+  const ObservationRefinementResult result =
+      RefineObservations(s.rec, Pointers(s.images), RefineOnly());
+  EXPECT_EQ(result.added, 0);
+  EXPECT_GE(result.refined, static_cast<int>(0.95 * 4 * n));
+  double worst = 0, sum = 0;
+  int count = 0;
+  for (int k = 0; k < n; ++k) {
+    for (int f = 0; f < 5; ++f) {
+      const Eigen::Vector2d error = result.observations.m.block<2, 1>(2 * f, k) - s.truth.block<2, 1>(2 * f, k);
+      if (f == 2) {
+        EXPECT_EQ(error.norm(), 0.0) << "the reference observation moved";
+        continue;
+      }
+      // Observations left alone (rejected) keep their displacement; count the moved ones.
+      if (result.observations.m(2 * f, k) == s.rec.observations.m(2 * f, k)) continue;
+      worst = std::max(worst, error.norm());
+      sum += error.norm();
+      ++count;
+    }
+  }
+  ASSERT_GT(count, 0);
+  EXPECT_LT(sum / count, 0.03);
+  EXPECT_LT(worst, 0.1);
+}
+
+TEST(RefineObservations, ExtendsTracksIntoFramesThatMissedThem) {
+  PlaneScene s = MakePlaneScene();
+  const int n = s.rec.observations.Cols();
+  // Every point seen in frames 1-3 only; frames 0 and 4 (8 degrees beyond) are searched.
+  for (int k = 0; k < n; ++k) {
+    for (int f : {0, 4}) s.rec.observations.w.block<2, 1>(2 * f, k).setZero();
+  }
+  ObservationRefinementOptions options = RefineOnly();
+  options.extend_max_angle_deg = 20;
+  const ObservationRefinementResult result = RefineObservations(s.rec, Pointers(s.images), options);
+  EXPECT_GE(result.added, static_cast<int>(0.9 * 2 * n));
+  double worst = 0;
+  for (int k = 0; k < n; ++k) {
+    for (int f : {0, 4}) {
+      if (result.observations.w(2 * f, k) == 0) continue;
+      worst = std::max(worst, (result.observations.m.block<2, 1>(2 * f, k) -
+                               s.truth.block<2, 1>(2 * f, k)).norm());
+    }
+  }
+  EXPECT_LT(worst, 0.1);
+  // Within 5 degrees only frames 1-3 qualify: nothing to add.
+  options.extend_max_angle_deg = 5;
+  EXPECT_EQ(RefineObservations(s.rec, Pointers(s.images), options).added, 0);
+}
+
+TEST(RefineObservations, KeepsObservationsThatDoNotMatch) {
+  PlaneScene s = MakePlaneScene();
+  // Frame 4's image replaced by an unrelated texture: no correlation, nothing moves there.
+  std::mt19937_64 rng(11);
+  std::uniform_int_distribution<int> grey(0, 255);
+  for (int v = 0; v < s.images[4].height(); ++v) {
+    for (int u = 0; u < s.images[4].width(); ++u) s.images[4](u, v) = static_cast<std::uint8_t>(grey(rng));
+  }
+  const ObservationRefinementResult result =
+      RefineObservations(s.rec, Pointers(s.images), RefineOnly());
+  const int n = s.rec.observations.Cols();
+  int moved = 0;
+  for (int k = 0; k < n; ++k) {
+    if (result.observations.m(8, k) != s.rec.observations.m(8, k)) ++moved;
+  }
+  EXPECT_LE(moved, n / 20);
+  EXPECT_GE(result.rejected_ncc + result.rejected_shift, n - n / 20);
+}
+
+TEST(RefineObservations, RejectsMismatchedInput) {
+  PlaneScene s = MakePlaneScene();
+  std::vector<const ImageU8*> images = Pointers(s.images);
+  images.pop_back();
+  EXPECT_THROW(RefineObservations(s.rec, images, RefineOnly()), InvalidArgument);
+  ObservationRefinementOptions bad = RefineOnly();
+  bad.half_width_px = 0;
+  EXPECT_THROW(RefineObservations(s.rec, Pointers(s.images), bad), InvalidArgument);
+  images = Pointers(s.images);
+  images[1] = nullptr;
+  EXPECT_THROW(RefineObservations(s.rec, images, RefineOnly()), InvalidArgument);
+}
+
+}  // namespace
+}  // namespace semvis
