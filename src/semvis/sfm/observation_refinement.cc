@@ -21,7 +21,7 @@ bool ObservationRefinementOptions::Check() const {
          extend_max_angle_deg < 90 && extend_min_ncc >= -1 && extend_min_ncc <= 1 &&
          surface_outlier_factor >= 0 && std::isfinite(surface_outlier_factor) &&
          extend_min_step_deg >= 0 && extend_min_step_deg < 90 &&
-         surface_neighbours >= 3;
+         surface_neighbours >= 3 && point_sigma_factor >= 0 && std::isfinite(point_sigma_factor);
 }
 
 namespace {

@@ -478,6 +478,35 @@ void DropOffSurfacePoints(double factor, int neighbours, MeasurementMatrix& curr
                   current, columns, rotations, scales, translations, rec);
 }
 
+// Drops the points whose position is poorly determined by their views: sigma_k, the largest
+// standard deviation of the triangulated point for 1 px of image noise, sqrt(lambda_max((sum_f
+// A_f^T A_f)^-1)) with A_f = s_f R_f.topRows<2>() (pixels per pixel), above factor times the
+// median sigma. Why: on the simulated 100 x 3.6 degree pollen series at 1024 px (median sigma
+// ~1 px) the points above 4 px lie 130-170 nm from the surface on average, those below 1 px
+// 16-35 nm. Relative to the median, so that a narrow-baseline series (four views over 11
+// degrees, every sigma large) keeps all but its own worst points.
+void DropUndeterminedPoints(double factor, MeasurementMatrix& current, std::vector<int>& columns,
+                            const std::vector<Eigen::Matrix3d>& rotations,
+                            const std::vector<double>& scales,
+                            const std::vector<Eigen::Vector2d>& translations, Reconstruction& rec) {
+  const int n = static_cast<int>(rec.points.size());
+  if (factor <= 0 || n < 10) return;
+  std::vector<double> sigma(n);
+  for (int k = 0; k < n; ++k) {
+    Eigen::Matrix3d information = Eigen::Matrix3d::Zero();
+    for (int f = 0; f < current.Frames(); ++f) {
+      if (current.w(2 * f, k) == 0) continue;
+      const Eigen::Matrix<double, 2, 3> a = scales[f] * rotations[f].topRows<2>();
+      information += a.transpose() * a;
+    }
+    const double smallest = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(information).eigenvalues()(0);
+    sigma[k] = smallest > 0 ? 1 / std::sqrt(smallest) : std::numeric_limits<double>::infinity();
+  }
+  DropPointsAbove(sigma, factor,
+                  "whose position sigma exceeds " + std::to_string(factor) + " x the median",
+                  current, columns, rotations, scales, translations, rec);
+}
+
 // After the scaled-orthographic BA: the optional perspective refinement, then metres.
 void FinishReconstruction(const ReconstructionOptions& options, Reconstruction& rec) {
   rec.scaled_orthographic_rms_px = rec.rms_px;
@@ -654,7 +683,8 @@ Reconstruction ReconstructAffine(const MeasurementMatrix& data, const Reconstruc
 // points left with too few frames, bundle adjust, then filter and triangulate once more with
 // the adjusted cameras. Keeps the earlier stages' statistics of `previous`.
 Reconstruction RefitWithCameras(const MeasurementMatrix& data, const Reconstruction& previous,
-                                const ReconstructionOptions& options, double surface_factor = 0) {
+                                const ReconstructionOptions& options, double surface_factor = 0,
+                                double sigma_factor = 0) {
   const int frames = data.Frames();
   std::vector<Eigen::Matrix3d> rotations(frames);
   std::vector<double> scales(frames);
@@ -700,6 +730,7 @@ Reconstruction RefitWithCameras(const MeasurementMatrix& data, const Reconstruct
     DropFarPoints(current, columns, rotations, scales, translations, rec);
     DropOffSurfacePoints(surface_factor, options.refinement.surface_neighbours, current, columns,
                          rotations, scales, translations, rec);
+    DropUndeterminedPoints(sigma_factor, current, columns, rotations, scales, translations, rec);
     if (pass == 1 || !options.bundle_adjustment) break;
     BundleAdjustAffine(current, options, rec);
     take_cameras(rec);
@@ -836,12 +867,21 @@ Reconstruction Reconstruct(const std::vector<ImageU8>& images,
   back_options.image_height = images[0].height();
   rec = ReconstructAffine(data, back_options);
   std::vector<Track> final_tracks = tracks.tracks;  // column c of rec's data is final_tracks[c]
+  // One more bundle adjustment, after the last refinement round (or the last completion round
+  // without refinement): the rounds before it move and add observations and re-triangulate
+  // with the cameras of the first BA. On the 100 x 3.6 degree series at 1024 px a BA in each
+  // refit cost 3-5 s and changed the worst rotation by under 0.005 degree.
+  ReconstructionOptions no_ba_options = back_options;
+  no_ba_options.bundle_adjustment = false;
+  const int ro_rounds = options.refinement.rounds;
   for (int round = 0; rec.ok && round < options.completion.rounds; ++round) {
     StageClock round_clock;
     const TrackCompletionResult completed =
         CompleteTracks(rec, KeptTracks(rec, final_tracks), used, options.completion);
     Reconstruction next =
-        RefitWithCameras(BuildMeasurementMatrix(completed.tracks, used), rec, back_options);
+        RefitWithCameras(BuildMeasurementMatrix(completed.tracks, used), rec,
+                         round + 1 == options.completion.rounds && ro_rounds == 0 ? back_options
+                                                                                  : no_ba_options);
     next.stage_times = rec.stage_times;
     next.stage_times.push_back({"track completion " + std::to_string(round + 1), round_clock.Lap()});
     LogInfo("track completion " + std::to_string(round + 1) + ": " +
@@ -856,11 +896,6 @@ Reconstruction Reconstruct(const std::vector<ImageU8>& images,
   std::vector<const ImageU8*> used_images;
   for (int i : image_of) used_images.push_back(&images[i]);
   const ObservationRefinementOptions& ro = options.refinement;
-  // Bundle adjustment after the last round only: the rounds before it move the observations
-  // and re-triangulate with the same cameras (on the 100 x 1024 px series a BA there took 4 s
-  // and changed the worst rotation by under 0.005 degree).
-  ReconstructionOptions no_ba_options = back_options;
-  no_ba_options.bundle_adjustment = false;
   for (int round = 0; rec.ok && round < ro.rounds; ++round) {
     StageClock round_clock;
     const ObservationRefinementResult refined =
@@ -869,7 +904,8 @@ Reconstruction Reconstruct(const std::vector<ImageU8>& images,
     Reconstruction next =
         RefitWithCameras(refined.observations, rec,
                          round + 1 == ro.rounds ? back_options : no_ba_options,
-                         ro.surface_outlier_factor);
+                         ro.surface_outlier_factor,
+                         round + 1 == ro.rounds ? ro.point_sigma_factor : 0.0);
     // next's columns index rec's points; map them back to the tracks.
     for (int& column : next.point_columns) column = rec.point_columns[column];
     next.stage_times = rec.stage_times;

@@ -9,9 +9,10 @@
 // -> metric upgrade (eqs. 5.4-5.5) -> scaled-orthographic refinement (alternating the points
 // and each frame's rotation, scale and translation; no joint bundle adjustment yet) -> per-point
 // triangulation with the metric cameras. Reconstruct then completes and merges tracks guided by
-// the cameras (sfm/track_completion.h, two rounds), and refines and extends every observation
+// the cameras (sfm/track_completion.h, one round), and refines and extends every observation
 // by least-squares matching (sfm/observation_refinement.h, two rounds, dropping points off
-// their neighbours' surface), each round followed by triangulation, the 1 px filter and BA.
+// their neighbours' surface), each round followed by triangulation and the 1 px filter; BA
+// after the last round.
 //
 // Cameras are scaled orthographic: u_f = s_f R_f.topRows<2>() X + t_f (pixels). World frame:
 // frame 0's camera frame (R_0 = I), origin where the factorization's translation gauge
@@ -54,7 +55,7 @@ struct BundleSettings {
 
 // Track completion and merging after the first BA (sfm/track_completion.h says why and how).
 struct TrackCompletionOptions {
-  int rounds = 2;                     // completion + refit rounds (Reconstruct); 0: off
+  int rounds = 1;                     // completion + refit rounds (Reconstruct); 0: off
   double radius_px = 2.0;             // projection to keypoint, after the first BA
   double search_factor = 2.5;         // the ratio test's neighbourhood, in radius_px
   double max_view_angle_deg = 30.0;   // from the nearest observing frame (per round)
@@ -68,7 +69,7 @@ struct TrackCompletionOptions {
 // (sfm/observation_refinement.h says why and how).
 struct ObservationRefinementOptions {
   int rounds = 2;               // refine + refit rounds (Reconstruct); 0: off
-  int half_width_px = 5;        // patch of (2 h + 1)^2 samples in the reference view
+  int half_width_px = 4;        // patch of (2 h + 1)^2 samples in the reference view
   int normal_neighbours = 24;   // k of the jet-fitted normals
   int max_iterations = 12;      // Gauss-Newton steps per observation
   double max_shift_px = 1.5;    // farther from the measurement: keep the measurement
@@ -86,6 +87,10 @@ struct ObservationRefinementOptions {
   // points than this times the median such distance are dropped (0: keep all).
   double surface_outlier_factor = 5.0;
   int surface_neighbours = 16;
+  // After the last round, points whose position moves more per pixel of image noise (along
+  // their views' worst-determined direction) than this times the median point's are dropped
+  // (0: keep all).
+  double point_sigma_factor = 4.0;
   int threads = 2;
   bool Check() const;
 };

@@ -317,6 +317,7 @@ bool SetOption(const std::string& assignment) {
   else if (key == "refinement.extend_min_ncc") r.extend_min_ncc = value;
   else if (key == "refinement.extend_min_step_deg") r.extend_min_step_deg = value;
   else if (key == "refinement.surface_outlier_factor") r.surface_outlier_factor = value;
+  else if (key == "refinement.point_sigma_factor") r.point_sigma_factor = value;
   else return false;
   return g_options.Check();
 }
