@@ -407,6 +407,25 @@ void FillAffine(const MeasurementMatrix& current, const std::vector<int>& column
   FitRotationAxis(rec);
 }
 
+// Keeps the points k of rec (and their columns of `current`) with keep[k], and refills rec;
+// `what` says in the log why the others went.
+void KeepPoints(const std::vector<char>& keep, const std::string& what, MeasurementMatrix& current,
+                std::vector<int>& columns, const std::vector<Eigen::Matrix3d>& rotations,
+                const std::vector<double>& scales,
+                const std::vector<Eigen::Vector2d>& translations, Reconstruction& rec) {
+  std::vector<int> kept, kept_columns;
+  for (std::size_t k = 0; k < keep.size(); ++k) {
+    if (!keep[k]) continue;
+    kept.push_back(static_cast<int>(k));
+    kept_columns.push_back(columns[k]);
+  }
+  if (kept.size() == keep.size()) return;
+  LogInfo("dropped " + std::to_string(keep.size() - kept.size()) + " point(s) " + what);
+  current = KeepColumns(current, kept);
+  columns = std::move(kept_columns);
+  FillAffine(current, columns, rotations, scales, translations, rec);
+}
+
 // Keeps the points of rec (and their columns of `current`) whose value is at most factor times
 // the median value, and refills rec; `what` says why in the log.
 void DropPointsAbove(const std::vector<double>& value, double factor, const std::string& what,
@@ -418,18 +437,33 @@ void DropPointsAbove(const std::vector<double>& value, double factor, const std:
   std::vector<double> sorted = value;
   std::nth_element(sorted.begin(), sorted.begin() + n / 2, sorted.end());
   const double limit = factor * sorted[n / 2];
-  std::vector<int> keep, kept_columns;
-  for (int k = 0; k < n; ++k) {
-    if (value[k] <= limit) {
-      keep.push_back(k);
-      kept_columns.push_back(columns[k]);
-    }
+  std::vector<char> keep(n);
+  for (int k = 0; k < n; ++k) keep[k] = value[k] <= limit;
+  KeepPoints(keep, what, current, columns, rotations, scales, translations, rec);
+}
+
+// Drops all but the first of the points at exactly the same position: two tracks that the
+// least-squares matching moved onto the same texture in every frame they share (their columns
+// then agree entry for entry). Counted once, they would weigh twice in BA and in the cloud.
+void DropDuplicatePoints(MeasurementMatrix& current, std::vector<int>& columns,
+                         const std::vector<Eigen::Matrix3d>& rotations,
+                         const std::vector<double>& scales,
+                         const std::vector<Eigen::Vector2d>& translations, Reconstruction& rec) {
+  const int n = static_cast<int>(rec.points.size());
+  std::vector<int> order(n);
+  for (int k = 0; k < n; ++k) order[k] = k;
+  const auto position = [&](int k) -> const Eigen::Vector3d& { return rec.points[k].position; };
+  std::sort(order.begin(), order.end(), [&](int a, int b) {
+    return std::lexicographical_compare(position(a).data(), position(a).data() + 3,
+                                        position(b).data(), position(b).data() + 3) ||
+           (position(a) == position(b) && a < b);
+  });
+  std::vector<char> keep(n, 1);
+  for (int i = 1; i < n; ++i) {
+    if (position(order[i]) == position(order[i - 1])) keep[order[i]] = 0;
   }
-  if (static_cast<int>(keep.size()) == n) return;
-  LogInfo("dropped " + std::to_string(n - keep.size()) + " point(s) " + what);
-  current = KeepColumns(current, keep);
-  columns = std::move(kept_columns);
-  FillAffine(current, columns, rotations, scales, translations, rec);
+  KeepPoints(keep, "at exactly another point's position", current, columns, rotations, scales,
+             translations, rec);
 }
 
 // Drops the points of rec (and their columns of `current`) farther from the cloud's median
@@ -728,6 +762,7 @@ Reconstruction RefitWithCameras(const MeasurementMatrix& data, const Reconstruct
     columns = std::move(kept_columns);
     FillAffine(current, columns, rotations, scales, translations, rec);
     DropFarPoints(current, columns, rotations, scales, translations, rec);
+    DropDuplicatePoints(current, columns, rotations, scales, translations, rec);
     DropOffSurfacePoints(surface_factor, options.refinement.surface_neighbours, current, columns,
                          rotations, scales, translations, rec);
     DropUndeterminedPoints(sigma_factor, current, columns, rotations, scales, translations, rec);

@@ -136,6 +136,30 @@ void ThinCloud(std::vector<PointNormal>& cloud, int max_points, double spacing) 
   cloud.erase(first_removed, cloud.end());
 }
 
+// Removes points that repeat an earlier point's coordinates exactly (two tracks matched onto
+// the same texture end at one position), which the Poisson mesher's Delaunay insertion rejects.
+// The index in the normal slot keeps the first. Returns how many were removed.
+int RemoveDuplicates(std::vector<PointNormal>& cloud) {
+  // Sorted indices find the repeats; the cloud keeps its order (the mesher's run time depends
+  // on it: lexicographic order cost 3 s more on the 100-frame bench cloud).
+  std::vector<std::size_t> order(cloud.size());
+  for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+    return cloud[a].first < cloud[b].first || (cloud[a].first == cloud[b].first && a < b);
+  });
+  std::vector<char> repeat(cloud.size(), 0);
+  for (std::size_t i = 1; i < order.size(); ++i) {
+    if (cloud[order[i]].first == cloud[order[i - 1]].first) repeat[order[i]] = 1;
+  }
+  std::size_t out = 0;
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    if (!repeat[i]) cloud[out++] = cloud[i];
+  }
+  const int removed = static_cast<int>(cloud.size() - out);
+  cloud.resize(out);
+  return removed;
+}
+
 // Jet normals, then their sign: toward the viewers where known, else by MST propagation.
 // Returns how many points were dropped because no orientation reached them.
 int EstimateOrientedNormals(std::vector<PointNormal>& cloud,
@@ -224,6 +248,7 @@ SurfaceMeshResult ReconstructSurfaceMesh(const std::vector<Eigen::Vector3d>& poi
   // on a surface; the thinning only needs a first guess.
   ThinCloud(cloud, options.max_points,
             outlier_spacing * std::sqrt(6.0 / options.outlier_neighbours));
+  result.duplicates_removed = RemoveDuplicates(cloud);
   result.thinned_points = static_cast<int>(cloud.size());
   std::vector<Eigen::Vector3d> toward_viewer_of;
   if (!toward_viewer.empty()) {
@@ -241,7 +266,7 @@ SurfaceMeshResult ReconstructSurfaceMesh(const std::vector<Eigen::Vector3d>& poi
   result.average_spacing = spacing * n.scale;
   LogInfo("surface mesh: Poisson on " + std::to_string(cloud.size()) + " of " +
           std::to_string(points.size()) + " points (" + std::to_string(result.outliers_removed) +
-          " outliers removed" +
+          " outliers and " + std::to_string(result.duplicates_removed) + " duplicates removed" +
           (options.max_points > 0 ? ", thinned to at most " + std::to_string(options.max_points)
                                   : std::string()) +
           ")");
@@ -250,10 +275,18 @@ SurfaceMeshResult ReconstructSurfaceMesh(const std::vector<Eigen::Vector3d>& poi
   // still differ slightly: the mesher breaks ties by cell addresses.)
   CGAL::get_default_random() = CGAL::Random(1);
   Mesh mesh;
-  const bool solved = CGAL::poisson_surface_reconstruction_delaunay(
-      cloud.begin(), cloud.end(), CGAL::First_of_pair_property_map<PointNormal>(),
-      CGAL::Second_of_pair_property_map<PointNormal>(), mesh, spacing, options.mesh_angle_deg,
-      options.mesh_radius_spacing, options.mesh_distance_spacing);
+  bool solved = false;
+  try {
+    solved = CGAL::poisson_surface_reconstruction_delaunay(
+        cloud.begin(), cloud.end(), CGAL::First_of_pair_property_map<PointNormal>(),
+        CGAL::Second_of_pair_property_map<PointNormal>(), mesh, spacing, options.mesh_angle_deg,
+        options.mesh_radius_spacing, options.mesh_distance_spacing);
+  } catch (const CGAL::Failure_exception& e) {
+    // A failed precondition inside the mesher is an outcome for this cloud, not a reason to
+    // lose the reconstruction around it.
+    result.message = "the Poisson mesher failed: " + e.message() + " (" + e.expression() + ")";
+    return result;
+  }
   if (!solved || mesh.number_of_faces() == 0) {
     result.message = solved ? "the Poisson level set is empty" : "the Poisson solve failed";
     return result;

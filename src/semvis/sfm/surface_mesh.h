@@ -53,6 +53,7 @@ struct SurfaceMeshResult {
   TriangleMesh mesh;              // outward winding; world units of the input
   int input_points = 0;
   int outliers_removed = 0;
+  int duplicates_removed = 0;     // points at exactly another point's position
   int thinned_points = 0;         // points Poisson saw (after outliers and thinning)
   int unoriented_removed = 0;     // points whose normal the orientation could not fix
   double average_spacing = 0.0;   // world units, before meshing

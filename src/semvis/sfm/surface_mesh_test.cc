@@ -99,6 +99,20 @@ TEST(SurfaceMesh, NoisySphereOrientedByCamerasIsClosedAndOnTheSphere) {
   ExpectSphereMesh(result);
 }
 
+// Two tracks matched onto the same texture end at one position; CGAL's mesher rejects a
+// repeated point (an assertion inside its Delaunay insertion), so they are removed first.
+TEST(SurfaceMesh, RepeatedPointsAreRemovedBeforePoisson) {
+  std::vector<Eigen::Vector3d> cloud = NoisySphere(5000, 0.01, 0, 9);
+  for (int i = 0; i < 40; ++i) cloud.push_back(cloud[i * 97]);
+  Reconstruction rec;
+  MeasurementMatrix observations;
+  SeriesAround(cloud, &rec, &observations);
+  const SurfaceMeshResult result =
+      ReconstructSurfaceMesh(cloud, TowardViewerDirections(rec, observations), SurfaceMeshOptions{});
+  EXPECT_EQ(result.duplicates_removed, 40);
+  ExpectSphereMesh(result);
+}
+
 TEST(SurfaceMesh, NoisySphereOrientedByPropagation) {
   const SurfaceMeshResult result =
       ReconstructSurfaceMesh(NoisySphere(5000, 0.01, 0, 11), {}, SurfaceMeshOptions{});
