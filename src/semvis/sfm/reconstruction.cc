@@ -449,19 +449,9 @@ void DropDuplicatePoints(MeasurementMatrix& current, std::vector<int>& columns,
                          const std::vector<Eigen::Matrix3d>& rotations,
                          const std::vector<double>& scales,
                          const std::vector<Eigen::Vector2d>& translations, Reconstruction& rec) {
-  const int n = static_cast<int>(rec.points.size());
-  std::vector<int> order(n);
-  for (int k = 0; k < n; ++k) order[k] = k;
-  const auto position = [&](int k) -> const Eigen::Vector3d& { return rec.points[k].position; };
-  std::sort(order.begin(), order.end(), [&](int a, int b) {
-    return std::lexicographical_compare(position(a).data(), position(a).data() + 3,
-                                        position(b).data(), position(b).data() + 3) ||
-           (position(a) == position(b) && a < b);
-  });
-  std::vector<char> keep(n, 1);
-  for (int i = 1; i < n; ++i) {
-    if (position(order[i]) == position(order[i - 1])) keep[order[i]] = 0;
-  }
+  std::vector<Eigen::Vector3d> positions;
+  for (const ReconstructedPoint& p : rec.points) positions.push_back(p.position);
+  const std::vector<char> keep = FirstOccurrences(positions);
   KeepPoints(keep, "at exactly another point's position", current, columns, rotations, scales,
              translations, rec);
 }
@@ -523,19 +513,8 @@ void DropUndeterminedPoints(double factor, MeasurementMatrix& current, std::vect
                             const std::vector<Eigen::Matrix3d>& rotations,
                             const std::vector<double>& scales,
                             const std::vector<Eigen::Vector2d>& translations, Reconstruction& rec) {
-  const int n = static_cast<int>(rec.points.size());
-  if (factor <= 0 || n < 10) return;
-  std::vector<double> sigma(n);
-  for (int k = 0; k < n; ++k) {
-    Eigen::Matrix3d information = Eigen::Matrix3d::Zero();
-    for (int f = 0; f < current.Frames(); ++f) {
-      if (current.w(2 * f, k) == 0) continue;
-      const Eigen::Matrix<double, 2, 3> a = scales[f] * rotations[f].topRows<2>();
-      information += a.transpose() * a;
-    }
-    const double smallest = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(information).eigenvalues()(0);
-    sigma[k] = smallest > 0 ? 1 / std::sqrt(smallest) : std::numeric_limits<double>::infinity();
-  }
+  if (factor <= 0 || rec.points.size() < 10) return;
+  const std::vector<double> sigma = PositionSigmas(rec, current);
   DropPointsAbove(sigma, factor,
                   "whose position sigma exceeds " + std::to_string(factor) + " x the median",
                   current, columns, rotations, scales, translations, rec);
@@ -795,6 +774,28 @@ double MeanTrackLength(const Reconstruction& rec) {
 
 }  // namespace
 
+std::vector<double> PositionSigmas(const Reconstruction& reconstruction,
+                                   const MeasurementMatrix& observations) {
+  const int frames = observations.Frames();
+  SEMVIS_CHECK(frames == static_cast<int>(reconstruction.frames.size()),
+               "PositionSigmas: " << frames << " frames of observations for "
+                                  << reconstruction.frames.size() << " cameras");
+  std::vector<double> sigma(observations.Cols());
+  for (int k = 0; k < observations.Cols(); ++k) {
+    Eigen::Matrix3d information = Eigen::Matrix3d::Zero();
+    for (int f = 0; f < frames; ++f) {
+      if (observations.w(2 * f, k) == 0) continue;
+      const ReconstructedFrame& frame = reconstruction.frames[f];
+      const Eigen::Matrix<double, 2, 3> a = frame.scale * frame.camera_from_world.topRows<2>();
+      information += a.transpose() * a;
+    }
+    const double smallest =
+        Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(information).eigenvalues()(0);
+    sigma[k] = smallest > 0 ? 1 / std::sqrt(smallest) : std::numeric_limits<double>::infinity();
+  }
+  return sigma;
+}
+
 Reconstruction ReconstructFromMeasurements(const MeasurementMatrix& data,
                                            const ReconstructionOptions& options) {
   SEMVIS_CHECK(options.Check(), "ReconstructFromMeasurements: invalid ReconstructionOptions");
@@ -908,15 +909,15 @@ Reconstruction Reconstruct(const std::vector<ImageU8>& images,
   // refit cost 3-5 s and changed the worst rotation by under 0.005 degree.
   ReconstructionOptions no_ba_options = back_options;
   no_ba_options.bundle_adjustment = false;
-  const int ro_rounds = options.refinement.rounds;
   for (int round = 0; rec.ok && round < options.completion.rounds; ++round) {
     StageClock round_clock;
     const TrackCompletionResult completed =
         CompleteTracks(rec, KeptTracks(rec, final_tracks), used, options.completion);
     Reconstruction next =
         RefitWithCameras(BuildMeasurementMatrix(completed.tracks, used), rec,
-                         round + 1 == options.completion.rounds && ro_rounds == 0 ? back_options
-                                                                                  : no_ba_options);
+                         round + 1 == options.completion.rounds && options.refinement.rounds == 0
+                             ? back_options
+                             : no_ba_options);
     next.stage_times = rec.stage_times;
     next.stage_times.push_back({"track completion " + std::to_string(round + 1), round_clock.Lap()});
     LogInfo("track completion " + std::to_string(round + 1) + ": " +

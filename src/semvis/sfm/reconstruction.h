@@ -209,6 +209,14 @@ Reconstruction Reconstruct(const std::vector<ImageU8>& images,
 // difference, so a perspective reconstruction throws InvalidArgument.
 void MirrorDepth(Reconstruction& reconstruction);
 
+// Per point k (column k of `observations`, rows 2f, 2f+1 for reconstruction.frames[f]): the
+// largest standard deviation of its triangulated position for 1 px of image noise with the
+// cameras held, sqrt(lambda_max((sum_f A_f^T A_f)^-1)), A_f = s_f R_f.topRows<2>(); world units
+// per pixel (infinity for a point its views do not determine). Scaled-orthographic cameras.
+// Throws InvalidArgument when the shapes do not match.
+std::vector<double> PositionSigmas(const Reconstruction& reconstruction,
+                                   const MeasurementMatrix& observations);
+
 // Fits the rotation axis to a series of camera_from_world rotations (see the file comment);
 // fills axis, axis_rms_rad and every frame's angle_rad.
 void FitRotationAxis(Reconstruction& reconstruction);

@@ -635,21 +635,9 @@ int Main(int argc, char** argv) {
             for (const auto& b : dirs) min_cos = std::min(min_cos, a.dot(b));
           span[k] = std::acos(std::clamp(min_cos, -1.0, 1.0)) * 180 / 3.14159265358979;
         }
-        // Largest standard deviation of the point's position for 1 px image noise, from its
-        // views alone (cameras fixed): sqrt(lambda_max((sum_f A_f^T A_f)^-1)), in nm (the
-        // world unit is the metre here).
-        std::vector<double> sigma_nm(rec.points.size(), 0.0);
-        for (std::size_t k = 0; k < rec.points.size(); ++k) {
-          Eigen::Matrix3d info = Eigen::Matrix3d::Zero();
-          for (std::size_t f = 0; f < rec.frames.size(); ++f) {
-            if (rec.observations.w(2 * f, k) == 0) continue;
-            const Eigen::Matrix<double, 2, 3> a =
-                rec.frames[f].scale * rec.frames[f].camera_from_world.topRows<2>();
-            info += a.transpose() * a;
-          }
-          const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(info);
-          sigma_nm[k] = es.eigenvalues()(0) > 0 ? 1e9 / std::sqrt(es.eigenvalues()(0)) : 1e12;
-        }
+        // PositionSigmas in nm (the world unit is the metre here).
+        std::vector<double> sigma_nm = PositionSigmas(rec, rec.observations);
+        for (double& v : sigma_nm) v *= 1e9;
         SurfaceByBins(diag, "position sigma (nm per px of noise)", sigma_nm,
                       {0, 25, 50, 100, 200, 400, 1e9}, r.surface_m);
         {

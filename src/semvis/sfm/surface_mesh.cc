@@ -136,30 +136,6 @@ void ThinCloud(std::vector<PointNormal>& cloud, int max_points, double spacing) 
   cloud.erase(first_removed, cloud.end());
 }
 
-// Removes points that repeat an earlier point's coordinates exactly (two tracks matched onto
-// the same texture end at one position), which the Poisson mesher's Delaunay insertion rejects.
-// The index in the normal slot keeps the first. Returns how many were removed.
-int RemoveDuplicates(std::vector<PointNormal>& cloud) {
-  // Sorted indices find the repeats; the cloud keeps its order (the mesher's run time depends
-  // on it: lexicographic order cost 3 s more on the 100-frame bench cloud).
-  std::vector<std::size_t> order(cloud.size());
-  for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
-  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
-    return cloud[a].first < cloud[b].first || (cloud[a].first == cloud[b].first && a < b);
-  });
-  std::vector<char> repeat(cloud.size(), 0);
-  for (std::size_t i = 1; i < order.size(); ++i) {
-    if (cloud[order[i]].first == cloud[order[i - 1]].first) repeat[order[i]] = 1;
-  }
-  std::size_t out = 0;
-  for (std::size_t i = 0; i < cloud.size(); ++i) {
-    if (!repeat[i]) cloud[out++] = cloud[i];
-  }
-  const int removed = static_cast<int>(cloud.size() - out);
-  cloud.resize(out);
-  return removed;
-}
-
 // Jet normals, then their sign: toward the viewers where known, else by MST propagation.
 // Returns how many points were dropped because no orientation reached them.
 int EstimateOrientedNormals(std::vector<PointNormal>& cloud,
@@ -235,10 +211,19 @@ SurfaceMeshResult ReconstructSurfaceMesh(const std::vector<Eigen::Vector3d>& poi
 
   // The view direction travels with its point through outlier removal via the index in the
   // normal slot (normals are estimated afterwards).
-  std::vector<PointNormal> cloud(points.size());
+  // Repeated points go first (the mesher's Delaunay insertion stops on them); the cloud keeps
+  // its order, on which the mesher's run time depends (lexicographic order cost 3 s more on the
+  // 100-frame bench cloud).
+  const std::vector<char> first = FirstOccurrences(points);
+  std::vector<PointNormal> cloud;
+  cloud.reserve(points.size());
   for (std::size_t i = 0; i < points.size(); ++i) {
+    if (!first[i]) {
+      ++result.duplicates_removed;
+      continue;
+    }
     const Eigen::Vector3d q = (points[i] - n.centre) / n.scale;
-    cloud[i] = {Point(q.x(), q.y(), q.z()), Vector(static_cast<double>(i), 0, 0)};
+    cloud.push_back({Point(q.x(), q.y(), q.z()), Vector(static_cast<double>(i), 0, 0)});
   }
   const auto point_map = CGAL::First_of_pair_property_map<PointNormal>();
   const double outlier_spacing = CGAL::compute_average_spacing<CGAL::Sequential_tag>(
@@ -248,7 +233,6 @@ SurfaceMeshResult ReconstructSurfaceMesh(const std::vector<Eigen::Vector3d>& poi
   // on a surface; the thinning only needs a first guess.
   ThinCloud(cloud, options.max_points,
             outlier_spacing * std::sqrt(6.0 / options.outlier_neighbours));
-  result.duplicates_removed = RemoveDuplicates(cloud);
   result.thinned_points = static_cast<int>(cloud.size());
   std::vector<Eigen::Vector3d> toward_viewer_of;
   if (!toward_viewer.empty()) {
@@ -321,6 +305,21 @@ std::vector<Eigen::Vector3d> EstimateNormals(const std::vector<Eigen::Vector3d>&
     normals.push_back(n.squaredNorm() > 0 ? n.normalized() : Eigen::Vector3d::UnitZ());
   }
   return normals;
+}
+
+std::vector<char> FirstOccurrences(const std::vector<Eigen::Vector3d>& points) {
+  const auto less = [&](std::size_t a, std::size_t b) {
+    return std::lexicographical_compare(points[a].data(), points[a].data() + 3, points[b].data(),
+                                        points[b].data() + 3);
+  };
+  std::vector<std::size_t> order(points.size());
+  for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(), less);  // equal points keep index order
+  std::vector<char> first(points.size(), 1);
+  for (std::size_t i = 1; i < order.size(); ++i) {
+    if (points[order[i]] == points[order[i - 1]]) first[order[i]] = 0;
+  }
+  return first;
 }
 
 std::vector<double> LocalPlaneDistances(const std::vector<Eigen::Vector3d>& points,

@@ -81,6 +81,11 @@ SurfaceMeshResult ReconstructSurfaceMesh(const std::vector<Eigen::Vector3d>& poi
 std::vector<Eigen::Vector3d> EstimateNormals(const std::vector<Eigen::Vector3d>& points,
                                              int neighbours);
 
+// Per point, 1 unless an earlier point has exactly the same coordinates (0 then). Two tracks
+// matched onto the same texture triangulate to one position; CGAL's Poisson mesher rejects a
+// repeated point, and the pipeline would count it twice.
+std::vector<char> FirstOccurrences(const std::vector<Eigen::Vector3d>& points);
+
 // Per point, its distance to the least-squares plane through its `neighbours` nearest other
 // points (CGAL k-d tree): how far it lies off the surface its neighbourhood describes.
 // Throws InvalidArgument for fewer than neighbours + 1 points or neighbours < 3.
