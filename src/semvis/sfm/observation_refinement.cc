@@ -122,9 +122,9 @@ bool SumPatch(const ImageU8& image, const Patch& patch, const Eigen::Matrix2d& h
 
 // Gauss-Newton over (p, gain, offset); see the header. The correlation is that of the last
 // sampled position, one step (under 0.01 px at convergence) before the returned p.
-Outcome MatchPatch(const ImageU8& image, const Patch& patch, const Eigen::Matrix2d& h,
-                   const ObservationRefinementOptions& options, Eigen::Vector2d& p,
-                   double& ncc) {
+Outcome MatchPatchFlat(const ImageU8& image, const Patch& patch, const Eigen::Matrix2d& h,
+                       const ObservationRefinementOptions& options, Eigen::Vector2d& p,
+                       double& ncc) {
   const Eigen::Vector2d start = p;
   double gain = 1, offset = 0;
   PatchSums s;
@@ -156,6 +156,86 @@ Outcome MatchPatch(const ImageU8& image, const Patch& patch, const Eigen::Matrix
     if (step.head<2>().norm() < 0.01) break;
   }
   return ncc >= options.min_ncc ? Outcome::kRefined : Outcome::kNcc;
+}
+
+using Vector6d = Eigen::Matrix<double, 6, 1>;
+using Matrix6d = Eigen::Matrix<double, 6, 6>;
+
+// Normal equations of the ramp model at one position and radiometry q = (a, cx, cy, b):
+// sample k predicts R_k by (a + cx dx_k + cy dy_k) T_k + b, so
+//   J_k = [g_k gx, g_k gy, T_k, dx_k T_k, dy_k T_k, 1],  g_k = a + cx dx_k + cy dy_k.
+// Also the plain moments sum w T, sum w T^2, sum w T R of the correlation. False when a
+// sample leaves the image.
+bool SumRampPatch(const ImageU8& image, const Patch& patch, const Eigen::Matrix2d& h,
+                  const Eigen::Vector2d& p, const Eigen::Vector4d& q, Matrix6d& jtj,
+                  Vector6d& jtr, double& sum_t, double& sum_tt, double& sum_tr) {
+  jtj.setZero();
+  jtr.setZero();
+  sum_t = sum_tt = sum_tr = 0;
+  for (std::size_t k = 0; k < patch.offsets.size(); ++k) {
+    const Eigen::Vector2d& d = patch.offsets[k];
+    const Eigen::Vector2d x = p + h * d;
+    double value, gx, gy;
+    if (!Sample(image, x.x(), x.y(), value, gx, gy)) return false;
+    const double w = patch.weights[k];
+    const double g = q[0] + q[1] * d.x() + q[2] * d.y();
+    Vector6d j;
+    j << g * gx, g * gy, value, d.x() * value, d.y() * value, 1.0;
+    const double residual = g * value + q[3] - patch.reference[k];
+    jtj.selfadjointView<Eigen::Upper>().rankUpdate(j, w);
+    jtr += (w * residual) * j;
+    sum_t += w * value;
+    sum_tt += w * value * value;
+    sum_tr += value * patch.weighted_reference[k];
+  }
+  jtj.triangularView<Eigen::StrictlyLower>() = jtj.transpose();
+  return true;
+}
+
+// Gauss-Newton over (p, gain, gain ramp, offset): the tilt yield of the other view changes
+// the brightness across the patch, and with a uniform gain that ramp pulls the match towards
+// the brighter side (docs/reconstruction_results.md, the tilt series).
+Outcome MatchPatchRamp(const ImageU8& image, const Patch& patch, const Eigen::Matrix2d& h,
+                       const ObservationRefinementOptions& options, Eigen::Vector2d& p,
+                       double& ncc) {
+  const Eigen::Vector2d start = p;
+  Eigen::Vector4d q(1, 0, 0, 0);
+  Matrix6d jtj;
+  Vector6d jtr;
+  for (int iteration = 0; iteration < options.max_iterations; ++iteration) {
+    double t, tt, tr;
+    if (!SumRampPatch(image, patch, h, p, q, jtj, jtr, t, tt, tr)) return Outcome::kGeometry;
+    const double vt = tt * patch.sum_w - t * t;
+    const double cov = tr * patch.sum_w - t * patch.sum_r;
+    if (!(vt > 0)) return Outcome::kNcc;
+    ncc = cov / std::sqrt(vt * patch.variance_r);
+    if (iteration == 0) {
+      // Gain and offset from the moments, so the first step is about geometry. The sums were
+      // taken at q = (1, 0, 0, 0): J scales by a in its position columns, and the residual
+      // a T + b - R = (T - R) + (a - 1) T + b, T and 1 being J's columns 2 and 5.
+      const double a = std::sqrt(patch.variance_r / vt);
+      const double b = (patch.sum_r - a * t) / patch.sum_w;
+      jtr += (a - 1) * jtj.col(2) + b * jtj.col(5);
+      const Vector6d scale = (Vector6d() << a, a, 1, 1, 1, 1).finished();
+      jtr = jtr.cwiseProduct(scale);
+      jtj = scale.asDiagonal() * jtj * scale.asDiagonal();
+      q = Eigen::Vector4d(a, 0, 0, b);
+    }
+    const Vector6d step = jtj.ldlt().solve(-jtr);
+    if (!step.allFinite()) return Outcome::kShift;
+    p += step.head<2>();
+    q += step.tail<4>();
+    if ((p - start).norm() > options.max_shift_px) return Outcome::kShift;
+    if (step.head<2>().norm() < 0.01) break;
+  }
+  return ncc >= options.min_ncc ? Outcome::kRefined : Outcome::kNcc;
+}
+
+Outcome MatchPatch(const ImageU8& image, const Patch& patch, const Eigen::Matrix2d& h,
+                   const ObservationRefinementOptions& options, Eigen::Vector2d& p,
+                   double& ncc) {
+  return options.gain_ramp ? MatchPatchRamp(image, patch, h, options, p, ncc)
+                           : MatchPatchFlat(image, patch, h, options, p, ncc);
 }
 
 // A_f U: the image of the tangent basis in frame f.
@@ -268,7 +348,10 @@ void RefinePoint(const Reconstruction& rec, const std::vector<const ImageU8*>& i
     // det(H) < 0: the plane faces away from frame f (seen from behind).
     if (h.determinant() <= 0 || !(sv[0] <= options.max_foreshortening &&
                                   sv[1] * options.max_foreshortening >= 1)) {
-      if (observed) ++counts.geometry;
+      if (observed) {
+        ++counts.geometry;
+        if (options.drop_unmatched) out.w(2 * f, k) = out.w(2 * f + 1, k) = 0;
+      }
       continue;
     }
     const Eigen::Vector2d start = p;
@@ -287,6 +370,7 @@ void RefinePoint(const Reconstruction& rec, const std::vector<const ImageU8*>& i
         ++counts.added;
       }
     } else if (observed) {
+      if (options.drop_unmatched) out.w(2 * f, k) = out.w(2 * f + 1, k) = 0;
       switch (outcome) {
         case Outcome::kRefined:  // correlation below min_ncc
         case Outcome::kNcc: ++counts.ncc; break;

@@ -18,11 +18,17 @@
 // f by the affine map the tangent plane induces between the two scaled-orthographic cameras
 // A_f = s_f R_f.topRows<2>() (U: a basis of the plane):
 //   x_f(d) = p_f + H_f d,   H_f = (A_f U) (A_r U)^-1.
-// Gauss-Newton over p_f and a linear radiometric model (gain a, offset b) minimises
-//   sum_k w_k (a I_f(p_f + H_f d_k) + b - I_r(x_r + d_k))^2,
-// w_k a Gaussian window (sigma = h / 2), from p_f = the measured position. The refined p_f
-// replaces the measurement when the zero-mean normalised cross-correlation of the final patches
-// reaches min_ncc and p_f moved at most max_shift_px; otherwise the measurement is kept.
+// Gauss-Newton over p_f and a radiometric model whose gain varies linearly across the patch
+// (gain a + c.d, offset b) minimises
+//   sum_k w_k ((a + c.d_k) I_f(p_f + H_f d_k) + b - I_r(x_r + d_k))^2,
+// w_k a Gaussian window (sigma = h / 2), from p_f = the measured position. The gain ramp c
+// absorbs the first-order change of the tilt yield delta0 / cos(theta) across the patch
+// between the two views (a uniform gain leaves it to pull the match towards the side that
+// brightens). The refined p_f replaces the measurement when the zero-mean normalised
+// cross-correlation of the final patches reaches min_ncc and p_f moved at most max_shift_px;
+// otherwise the observation is dropped (drop_unmatched, the default) or kept as measured.
+// Why drop: a measurement the texture does not confirm is most often a keypoint that slid with
+// the shading, and those bias the angles (docs/reconstruction_results.md, the tilt series).
 // The reference observation itself is not moved.
 //
 // Track extension: frames that miss the point, within extend_max_angle_deg of the reference
@@ -51,9 +57,10 @@ namespace semvis {
 struct ObservationRefinementResult {
   MeasurementMatrix observations;  // rec.observations with the refined positions
   int refined = 0;                 // observations moved to the least-squares position
-  int rejected_ncc = 0;            // kept: correlation below min_ncc
-  int rejected_shift = 0;          // kept: moved more than max_shift_px, or diverged
-  int rejected_geometry = 0;       // kept: patch leaves the image or the plane is seen edge-on
+  // Not refined (dropped with drop_unmatched, else kept as measured):
+  int rejected_ncc = 0;            // correlation below min_ncc
+  int rejected_shift = 0;          // moved more than max_shift_px, or diverged
+  int rejected_geometry = 0;       // patch leaves the image or the plane is seen edge-on
   double mean_shift_px = 0.0;      // over the refined observations
   int added = 0;                   // new observations in frames the track missed
 };

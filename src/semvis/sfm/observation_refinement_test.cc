@@ -4,6 +4,7 @@
 
 #include <Eigen/Geometry>
 #include <cmath>
+#include <cstdio>
 #include <random>
 #include <vector>
 
@@ -101,9 +102,10 @@ ObservationRefinementOptions RefineOnly() {
 TEST(RefineObservations, MovesDisplacedObservationsBackOntoTheTexture) {
   PlaneScene s = MakePlaneScene();
   // The middle frame (2) is every track's reference (closest to all the others); displace the
-  // other frames' observations by up to 0.8 px, as a sliding blob would.
+  // other frames' observations by up to 0.7 px per axis (within max_shift_px = 1), as a
+  // sliding blob would.
   std::mt19937_64 rng(3);
-  std::uniform_real_distribution<double> offset(-0.8, 0.8);
+  std::uniform_real_distribution<double> offset(-0.7, 0.7);
   const int n = s.rec.observations.Cols();
   for (int k = 0; k < n; ++k) {
     for (int f = 0; f < 5; ++f) {
@@ -162,7 +164,7 @@ TEST(RefineObservations, ExtendsTracksIntoFramesThatMissedThem) {
   EXPECT_EQ(RefineObservations(s.rec, Pointers(s.images), options).added, 0);
 }
 
-TEST(RefineObservations, KeepsObservationsThatDoNotMatch) {
+TEST(RefineObservations, DropsOrKeepsObservationsThatDoNotMatch) {
   PlaneScene s = MakePlaneScene();
   // Frame 4's image replaced by an unrelated texture: no correlation, nothing moves there.
   std::mt19937_64 rng(11);
@@ -170,15 +172,71 @@ TEST(RefineObservations, KeepsObservationsThatDoNotMatch) {
   for (int v = 0; v < s.images[4].height(); ++v) {
     for (int u = 0; u < s.images[4].width(); ++u) s.images[4](u, v) = static_cast<std::uint8_t>(grey(rng));
   }
-  const ObservationRefinementResult result =
-      RefineObservations(s.rec, Pointers(s.images), RefineOnly());
   const int n = s.rec.observations.Cols();
-  int moved = 0;
-  for (int k = 0; k < n; ++k) {
-    if (result.observations.m(8, k) != s.rec.observations.m(8, k)) ++moved;
+  for (const bool drop : {true, false}) {
+    ObservationRefinementOptions options = RefineOnly();
+    options.drop_unmatched = drop;
+    const ObservationRefinementResult result =
+        RefineObservations(s.rec, Pointers(s.images), options);
+    int moved = 0, dropped = 0;
+    for (int k = 0; k < n; ++k) {
+      if (result.observations.m(8, k) != s.rec.observations.m(8, k)) ++moved;
+      if (result.observations.w(8, k) == 0) {
+        ++dropped;
+        EXPECT_EQ(result.observations.w(9, k), 0) << "point " << k;
+      }
+    }
+    const int rejected = result.rejected_ncc + result.rejected_shift + result.rejected_geometry;
+    EXPECT_LE(moved, n / 20) << "drop " << drop;
+    EXPECT_GE(rejected, n - n / 20) << "drop " << drop;
+    EXPECT_EQ(dropped, drop ? rejected : 0);
+    // The matching frames 0-3 are refined either way.
+    EXPECT_GE(result.refined, static_cast<int>(0.95 * 3 * n)) << "drop " << drop;
   }
-  EXPECT_LE(moved, n / 20);
-  EXPECT_GE(result.rejected_ncc + result.rejected_shift, n - n / 20);
+}
+
+// A shading field that changes the brightness across a patch, as the tilt yield
+// delta0 / cos(theta) does between two views of a curved surface: every frame but the
+// reference is multiplied by 1 + 0.2 sin(2 pi u / 80 + f) (a slope of up to 1.6% per pixel,
+// +-6% across the 9 x 9 patch). The observations start exact; a uniform gain lets the ramp
+// pull them off, the gain ramp keeps them (measured 0.031 px against 0.134 px mean error; the
+// rest is the field's curvature, which a linear ramp does not model).
+TEST(RefineObservations, GainRampFollowsTheTextureUnderAShadingGradient) {
+  PlaneScene s = MakePlaneScene();
+  for (int f : {0, 1, 3, 4}) {
+    ImageU8& image = s.images[f];
+    for (int v = 0; v < image.height(); ++v) {
+      for (int u = 0; u < image.width(); ++u) {
+        const double gain = 1 + 0.2 * std::sin(2 * 3.14159265358979 * u / 80.0 + f);
+        const double value = std::clamp(gain * image(u, v), 0.0, 255.0);
+        image(u, v) = static_cast<std::uint8_t>(std::lround(value));
+      }
+    }
+  }
+  const int n = s.rec.observations.Cols();
+  double mean_error[2] = {0, 0};
+  for (const bool ramp : {true, false}) {
+    ObservationRefinementOptions options = RefineOnly();
+    options.gain_ramp = ramp;
+    const ObservationRefinementResult result =
+        RefineObservations(s.rec, Pointers(s.images), options);
+    EXPECT_GE(result.refined, static_cast<int>(0.9 * 4 * n)) << "ramp " << ramp;
+    double sum = 0;
+    int count = 0;
+    for (int k = 0; k < n; ++k) {
+      for (int f : {0, 1, 3, 4}) {
+        if (result.observations.w(2 * f, k) == 0) continue;
+        sum += (result.observations.m.block<2, 1>(2 * f, k) - s.truth.block<2, 1>(2 * f, k)).norm();
+        ++count;
+      }
+    }
+    ASSERT_GT(count, 0);
+    mean_error[ramp ? 0 : 1] = sum / count;
+  }
+  std::printf("mean error with the gain ramp %.4f px, with a uniform gain %.4f px\n",
+              mean_error[0], mean_error[1]);
+  EXPECT_LT(mean_error[0], 0.05);
+  EXPECT_GT(mean_error[1], 3 * mean_error[0]);
 }
 
 TEST(RefineObservations, RejectsMismatchedInput) {

@@ -950,7 +950,8 @@ Reconstruction Reconstruct(const std::vector<ImageU8>& images,
                                 match_s + refit_s});
     LogInfo("observation refinement " + std::to_string(round + 1) + ": " +
             std::to_string(refined.refined) + " observations moved (mean " +
-            std::to_string(refined.mean_shift_px) + " px), kept " +
+            std::to_string(refined.mean_shift_px) + " px), " +
+            (ro.drop_unmatched ? "dropped " : "kept ") +
             std::to_string(refined.rejected_ncc) + " (correlation) + " +
             std::to_string(refined.rejected_shift) + " (shift) + " +
             std::to_string(refined.rejected_geometry) + " (geometry), " +

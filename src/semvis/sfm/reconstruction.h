@@ -72,9 +72,13 @@ struct ObservationRefinementOptions {
   int half_width_px = 4;        // patch of (2 h + 1)^2 samples in the reference view
   int normal_neighbours = 24;   // k of the jet-fitted normals
   int max_iterations = 12;      // Gauss-Newton steps per observation
-  double max_shift_px = 1.5;    // farther from the measurement: keep the measurement
-  double min_ncc = 0.8;         // lower final correlation: keep the measurement
-  double max_foreshortening = 3.0;  // singular values of H_f within [1/x, x], else keep
+  double max_shift_px = 1.0;    // farther from the measurement: not refined
+  double min_ncc = 0.8;         // lower final correlation: not refined
+  double max_foreshortening = 3.0;  // singular values of H_f within [1/x, x], else not refined
+  // An observation that is not refined is dropped (true) or kept as measured (false).
+  bool drop_unmatched = true;
+  // Radiometry: a gain that varies linearly across the patch (true) or a uniform gain.
+  bool gain_ramp = true;
   // Frames that miss a point, within this angle of its reference view, are searched from
   // the point's projection; a match of correlation >= extend_min_ncc adds an observation.
   double extend_max_angle_deg = 60.0;  // 0: refine only

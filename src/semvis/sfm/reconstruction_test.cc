@@ -218,17 +218,20 @@ TEST(Reconstruct, SimulatedPollenRotationSeries) {
   // (contrast.h TiltYield) moves texture blobs over the surface as it turns, so features
   // lag the rotation. semvis_sfm_eval measures the full-size series.
   // 1.72 degrees with track completion (2.06 without), 0.43 with the least-squares
-  // refinement and extension of the observations (sfm/observation_refinement.h), at 256 px.
-  EXPECT_LT(worst, 0.6 * kDeg);
+  // refinement and extension of the observations (sfm/observation_refinement.h), at 256 px;
+  // 0.22 once the observations the matching does not confirm are dropped instead of kept
+  // (and with the gain ramp).
+  EXPECT_LT(worst, 0.35 * kDeg);
   // The goniometer turns about the model's y axis, which the camera sees along R_0 e_y.
   const Eigen::Vector3d true_axis = truth[0] * Eigen::Vector3d::UnitY();
   EXPECT_GT(std::abs(rec.axis.dot(true_axis)), std::cos(1 * kDeg));
   // Measured 0.385 px after track completion, which adds the observations farther from each
   // point's first views, whose keypoints localise worse; 0.293 px once least-squares matching
-  // has moved the observations onto the texture.
-  EXPECT_LT(rec.rms_px, 0.36);
-  // Measured 894 (completion merges split tracks; the off-surface filter drops ~5%).
-  EXPECT_GT(rec.points.size(), 850u);
+  // has moved the observations onto the texture; 0.188 px once unconfirmed ones are dropped.
+  EXPECT_LT(rec.rms_px, 0.25);
+  // Measured 894 (completion merges split tracks; the off-surface filter drops ~5%); 791 once
+  // unconfirmed observations are dropped (points left with one frame go with them).
+  EXPECT_GT(rec.points.size(), 750u);
   for (const StageTime& stage : rec.stage_times) EXPECT_GE(stage.seconds, 0.0) << stage.stage;
   std::vector<std::string> stages;
   for (const StageTime& stage : rec.stage_times) stages.push_back(stage.stage);

@@ -32,6 +32,7 @@
 #include <numbers>
 #include <sstream>
 #include <cstdlib>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -43,6 +44,7 @@
 #include "semvis/microscope/simulated_sem.h"
 #include "semvis/render/bvh.h"
 #include "semvis/sfm/metric_upgrade.h"
+#include "semvis/sfm/bundle_adjustment.h"
 #include "semvis/sfm/reconstruction.h"
 #include "semvis/sfm/sim_series.h"
 
@@ -272,12 +274,14 @@ struct SeriesResult {
   std::vector<double> rotation_error_deg;           // cameras aligned to the truth, per frame
   std::vector<double> cloud_rotation_error_deg;     // with the cloud's similarity instead
   std::vector<double> relative_rotation_error_deg;  // |angle(R_f R_0^T) - true|, per frame
+  std::vector<double> relative_rotation_signed_deg;  // the same, signed: < 0 for a short angle
   std::vector<double> surface_m;                    // per point
   double diameter_m = 0;
   std::shared_ptr<const TriangleMesh> mesh;
   double mean_keypoints = 0;
   double mean_track_length = 0;
   std::string pair_lines;  // diagnostics
+  std::string error_lines;  // diagnostics: observations against the true correspondences
 };
 
 // One line per bin [bounds[b], bounds[b + 1]) of `value`: the surface distance of its points.
@@ -312,6 +316,10 @@ bool SetOption(const std::string& assignment) {
   else if (key == "refinement.rounds") r.rounds = static_cast<int>(value);
   else if (key == "refinement.half_width_px") r.half_width_px = static_cast<int>(value);
   else if (key == "refinement.min_ncc") r.min_ncc = value;
+  else if (key == "bundle.loss_scale_px") g_options.bundle.loss_scale_px = value;
+  else if (key == "refinement.max_iterations") r.max_iterations = static_cast<int>(value);
+  else if (key == "refinement.gain_ramp") r.gain_ramp = value != 0;
+  else if (key == "refinement.drop_unmatched") r.drop_unmatched = value != 0;
   else if (key == "refinement.max_shift_px") r.max_shift_px = value;
   else if (key == "refinement.extend_max_angle_deg") r.extend_max_angle_deg = value;
   else if (key == "refinement.extend_min_ncc") r.extend_min_ncc = value;
@@ -320,6 +328,133 @@ bool SetOption(const std::string& assignment) {
   else if (key == "refinement.point_sigma_factor") r.point_sigma_factor = value;
   else return false;
   return g_options.Check();
+}
+
+// The true correspondences of point k: its reference frame (the observing frame closest to
+// all its others, as the least-squares matching picks it) and the true surface point its
+// measured position there sees (model frame). False when the ray misses the mesh.
+struct TrueTrack {
+  std::vector<int> frames;  // the observing frames of rec
+  int reference = -1;
+  Eigen::Vector3d surface = Eigen::Vector3d::Zero();
+};
+
+Eigen::Vector3d TrueView(const SimulatedSeries& series, const Reconstruction& rec, int f) {
+  return series.camera_from_model[rec.frames[f].image_index].rotation().matrix().row(2).transpose();
+}
+
+bool FindTrueTrack(const SimulatedSeries& series, const Reconstruction& rec, const Bvh& bvh, int k,
+                   TrueTrack& t) {
+  const MeasurementMatrix& obs = rec.observations;
+  t.frames.clear();
+  for (int f = 0; f < obs.Frames(); ++f) {
+    if (obs.w(2 * f, k) != 0) t.frames.push_back(f);
+  }
+  if (t.frames.size() < 2) return false;
+  double best = -2;
+  for (int f : t.frames) {
+    double worst = 2;
+    for (int g : t.frames) {
+      worst = std::min(worst, TrueView(series, rec, f).dot(TrueView(series, rec, g)));
+    }
+    if (worst > best) best = worst, t.reference = f;
+  }
+  const int r = t.reference;
+  const SE3 model_from_camera = series.camera_from_model[rec.frames[r].image_index].Inverse();
+  const Ray ray = PixelRay(series.camera, Eigen::Vector2d(obs.m(2 * r, k), obs.m(2 * r + 1, k)));
+  const Eigen::Vector3d origin = model_from_camera * ray.origin;
+  const Eigen::Vector3d dir = model_from_camera.rotation() * ray.direction;
+  Bvh::Hit hit;
+  if (!bvh.Intersect(origin, dir, 0.0, std::numeric_limits<double>::infinity(), &hit)) return false;
+  t.surface = origin + hit.t * dir;
+  return true;
+}
+
+double AngleDeg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+  return std::acos(std::clamp(a.dot(b), -1.0, 1.0)) / kDeg;
+}
+
+// The observations' error e against the true correspondences (FindTrueTrack), per bin of view
+// angle from the reference: along the true image motion from the reference (mean and mean
+// absolute) and across it (mean absolute), and the share over 1 px.
+std::string ObservationErrors(const SimulatedSeries& series, const Reconstruction& rec,
+                              const Bvh& bvh) {
+  const std::vector<double> bounds = {0, 10, 20, 30, 45, 60, 90, 181};
+  const std::size_t bins = bounds.size() - 1;
+  std::vector<double> along(bins), along_abs(bins), across_abs(bins), over(bins);
+  std::vector<int> count(bins);
+  const MeasurementMatrix& obs = rec.observations;
+  TrueTrack t;
+  for (int k = 0; k < obs.Cols(); ++k) {
+    if (!FindTrueTrack(series, rec, bvh, k, t)) continue;
+    const SE3& camera_from_model_r = series.camera_from_model[rec.frames[t.reference].image_index];
+    const Eigen::Vector2d ur = ProjectModelPoint(series.camera, camera_from_model_r, t.surface);
+    for (int f : t.frames) {
+      if (f == t.reference) continue;
+      const Eigen::Vector2d uf = ProjectModelPoint(
+          series.camera, series.camera_from_model[rec.frames[f].image_index], t.surface);
+      const Eigen::Vector2d e = Eigen::Vector2d(obs.m(2 * f, k), obs.m(2 * f + 1, k)) - uf;
+      const Eigen::Vector2d m = (uf - ur).normalized();
+      const double angle = AngleDeg(TrueView(series, rec, f), TrueView(series, rec, t.reference));
+      const std::size_t b = std::min<std::size_t>(
+          bins - 1, std::upper_bound(bounds.begin(), bounds.end(), angle) - bounds.begin() - 1);
+      along[b] += e.dot(m);
+      along_abs[b] += std::abs(e.dot(m));
+      across_abs[b] += std::abs(e.x() * m.y() - e.y() * m.x());
+      over[b] += e.norm() > 1.0;
+      ++count[b];
+    }
+  }
+  std::ostringstream out;
+  for (std::size_t b = 0; b < bins; ++b) {
+    if (count[b] == 0) continue;
+    const double n = count[b];
+    out << "observation error, " << bounds[b] << "-" << bounds[b + 1] << " deg from the reference: "
+        << count[b] << " observations, along the motion mean " << Fmt("%+.3f", along[b] / n)
+        << " |mean| " << Fmt("%.3f", along_abs[b] / n) << " px, across |mean| "
+        << Fmt("%.3f", across_abs[b] / n) << " px, over 1 px " << Fmt("%.1f", 100 * over[b] / n)
+        << "%\n";
+  }
+  return out.str();
+}
+
+// --true-correspondences SIGMA [--keep-measured LO,HI]: what the back end makes of exact
+// matches. Every observation of the final reconstruction is replaced by its true
+// correspondence (FindTrueTrack, projected with the true cameras) plus Gaussian noise of SIGMA
+// px, except those LO..HI degrees from the reference, which keep their measured positions;
+// then one more bundle adjustment. Separates the error the matching's bias causes from the
+// estimator's own.
+double g_true_sigma_px = -1;                    // < 0: off
+double g_keep_lo_deg = -1, g_keep_hi_deg = -1;  // the measured observations kept
+
+void UseTrueCorrespondences(const SimulatedSeries& series, Reconstruction& rec) {
+  const Bvh bvh(*series.mesh);
+  MeasurementMatrix& obs = rec.observations;
+  std::mt19937 rng(7);
+  std::normal_distribution<double> noise(0.0, g_true_sigma_px);
+  int replaced = 0;
+  TrueTrack t;
+  for (int k = 0; k < obs.Cols(); ++k) {
+    if (!FindTrueTrack(series, rec, bvh, k, t)) {
+      for (int f = 0; f < obs.Frames(); ++f) obs.w(2 * f, k) = obs.w(2 * f + 1, k) = 0;
+      continue;
+    }
+    for (int f : t.frames) {
+      const double angle = AngleDeg(TrueView(series, rec, f), TrueView(series, rec, t.reference));
+      if (f == t.reference || (angle >= g_keep_lo_deg && angle < g_keep_hi_deg)) continue;
+      const Eigen::Vector2d u = ProjectModelPoint(
+          series.camera, series.camera_from_model[rec.frames[f].image_index], t.surface);
+      obs.m(2 * f, k) = u.x() + noise(rng);
+      obs.m(2 * f + 1, k) = u.y() + noise(rng);
+      ++replaced;
+    }
+  }
+  for (std::size_t k = 0; k < rec.points.size(); ++k) rec.point_columns[k] = static_cast<int>(k);
+  BundleAdjustmentOptions ba;
+  ba.max_initial_error_px = 50;  // the measured positions' misfit can exceed the pipeline's 1 px
+  const BundleAdjustmentResult r = BundleAdjustReconstruction(obs, ba, rec);
+  std::cerr << "true correspondences: " << replaced << " observations replaced; " << r.message
+            << "\n";
 }
 
 SeriesResult RunSeries(const SeriesSpec& spec, bool verbose, const std::string& dump) {
@@ -351,6 +486,7 @@ SeriesResult RunSeries(const SeriesSpec& spec, bool verbose, const std::string& 
   options.pixel_size_m = series.pixel_size_m;
   options.bundle_adjustment = g_bundle_adjustment;
   out.rec = Reconstruct(series.images, options);
+  if (out.rec.ok && g_true_sigma_px >= 0) UseTrueCorrespondences(series, out.rec);
   const Reconstruction& rec = out.rec;
   for (int k : rec.keypoints_per_frame) out.mean_keypoints += double(k) / out.frames;
   if (verbose) {
@@ -422,16 +558,17 @@ SeriesResult RunSeries(const SeriesSpec& spec, bool verbose, const std::string& 
         RelativeRotationAngle(r * a.model_from_world.transpose(), r_true) / kDeg);
     const Eigen::Matrix3d r_true0 =
         series.camera_from_model[rec.frames[0].image_index].rotation().matrix();
-    out.relative_rotation_error_deg.push_back(
-        std::abs(RelativeRotationAngle(rec.frames[f].camera_from_world,
-                                       rec.frames[0].camera_from_world) -
-                 RelativeRotationAngle(r_true, r_true0)) /
+    out.relative_rotation_signed_deg.push_back(
+        (RelativeRotationAngle(rec.frames[f].camera_from_world, rec.frames[0].camera_from_world) -
+         RelativeRotationAngle(r_true, r_true0)) /
         kDeg);
+    out.relative_rotation_error_deg.push_back(std::abs(out.relative_rotation_signed_deg.back()));
   }
   for (const ReconstructedPoint& p : rec.points) {
     const Eigen::Vector3d x = a.mirrored ? Eigen::Vector3d(mirror * p.position) : p.position;
     out.surface_m.push_back(distance(a.scale * a.model_from_world * x + a.translation));
   }
+  if (verbose) out.error_lines = ObservationErrors(series, rec, bvh);
   return out;
 }
 
@@ -490,6 +627,14 @@ int Main(int argc, char** argv) {
                   << ": unknown key or invalid value (see SetOption in sfm_eval.cc)\n";
         return 2;
       }
+    } else if (!std::strcmp(argv[i], "--true-correspondences") && i + 1 < argc) {
+      g_true_sigma_px = std::atof(argv[++i]);
+    } else if (!std::strcmp(argv[i], "--keep-measured") && i + 1 < argc) {
+      if (std::sscanf(argv[++i], "%lf,%lf", &g_keep_lo_deg, &g_keep_hi_deg) != 2) {
+        std::cerr << "semvis_sfm_eval: --keep-measured " << argv[i]
+                  << ": expected LO,HI in degrees\n";
+        return 2;
+      }
     } else if (!std::strcmp(argv[i], "--no-ba")) {
       g_bundle_adjustment = false;
     } else if (!std::strcmp(argv[i], "--quick")) {
@@ -497,7 +642,8 @@ int Main(int argc, char** argv) {
     } else {
       std::cerr
           << "usage: semvis_sfm_eval [--quick] [--doc PATH] [--no-ba] [--only NAME [--dump DIR]] "
-             "[--scenario PATH] [--option KEY=VALUE ...]\n";
+             "[--scenario PATH] [--option KEY=VALUE ...] [--true-correspondences SIGMA_PX "
+             "[--keep-measured LO,HI]]\n";
       return 2;
     }
   }
@@ -570,7 +716,7 @@ int Main(int argc, char** argv) {
         diag << "frame " << f << ": keypoints " << rec.keypoints_per_frame[f];
         if (f < r.rotation_error_deg.size()) {
           diag << ", rotation error " << Fmt("%.4f", r.rotation_error_deg[f]) << " deg (relative "
-               << Fmt("%.4f", r.relative_rotation_error_deg[f]) << "), observations "
+               << Fmt("%+.4f", r.relative_rotation_signed_deg[f]) << "), observations "
                << rec.frames[f].observations << ", rms " << Fmt("%.3f", rec.frames[f].rms_px);
         }
         diag << "\n";
@@ -655,7 +801,7 @@ int Main(int argc, char** argv) {
         SurfaceByBins(diag, "view span (deg)", span, {0, 10, 20, 30, 45, 60, 1e9}, r.surface_m);
       }
       SurfaceByBins(diag, "point rms (px)", point_rms, {0, 0.15, 0.3, 0.45, 0.6, 1e9}, r.surface_m);
-      diag << r.pair_lines << "```\n\n";
+      diag << r.error_lines << r.pair_lines << "```\n\n";
     }
   }
   md << "\nPer-stage wall-clock seconds:\n\n| series | simulate | reconstruct stages "

@@ -120,7 +120,18 @@ long OccupiedCells(const std::vector<PointNormal>& cloud, double cell) {
 // gives the first guess from the average spacing and each correction.
 void ThinCloud(std::vector<PointNormal>& cloud, int max_points, double spacing) {
   const long n = static_cast<long>(cloud.size());
-  if (max_points == 0 || n <= max_points) return;
+  if (max_points == 0) return;
+  if (n <= max_points) {
+    // Below the count, only clusters are merged: tracks of one surface feature (a SIFT and an
+    // AKAZE keypoint on one blob) triangulate a fraction of a pixel apart, and the mesher's
+    // bounds, set by the mean spacing, then refine the whole surface to their scale (the
+    // 28.7k-point bench cloud took 17 s unthinned, 5.7 s on a grid).
+    const auto first_removed = CGAL::grid_simplify_point_set(
+        cloud, 0.5 * spacing,
+        CGAL::parameters::point_map(CGAL::First_of_pair_property_map<PointNormal>()));
+    cloud.erase(first_removed, cloud.end());
+    return;
+  }
   double cell = spacing * std::sqrt(static_cast<double>(n) / max_points);
   long count = OccupiedCells(cloud, cell);
   for (int round = 0; round < 3 && count > 0; ++round) {

@@ -33,8 +33,10 @@ struct SurfaceMeshOptions {
   // Poisson and its mesher cost grow with the points (113k points of a 100-frame series gave a
   // 791k-triangle mesh in ~150 s), but the surface they describe does not: its detail is set by
   // the points' precision (a few tenths of a pixel) and by Poisson's smoothing, not by the
-  // sampling density. Above this count the cloud is thinned on a grid first; 0: never thin.
-  // 30,000 leaves a grain of ~600 px diameter a point every ~6 px.
+  // sampling density. Above this count the cloud is thinned on a grid first; below it, only
+  // points closer than half the mean spacing are merged (near-duplicate tracks would otherwise
+  // set the mesher's bounds); 0: never thin. 30,000 leaves a grain of ~600 px diameter a point
+  // every ~6 px.
   int max_points = 30000;
   int normal_neighbours = 24;      // k of the jet fit and of the orientation tree
   double mesh_angle_deg = 20.0;    // Poisson surface mesher: minimum facet angle

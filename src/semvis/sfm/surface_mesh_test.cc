@@ -198,7 +198,11 @@ TEST(SurfaceMesh, ScaleDoesNotMatter) {
   ASSERT_TRUE(result.ok) << result.message;
   const double r = kRadius * 1e-8;
   EXPECT_NEAR(result.area, 4 * std::numbers::pi * r * r, 0.04 * 4 * std::numbers::pi * r * r);
-  EXPECT_NEAR(result.average_spacing / r, 0.04, 0.03);
+  // In units of r whatever the cloud's units: measured 0.068 r on the 2000 points, 0.071 r once
+  // clusters closer than half the spacing are merged (1866 points); n uniform points on the
+  // sphere lie ~sqrt(4 pi / n) r = 0.08 r apart.
+  std::printf("average spacing %.4f r\n", result.average_spacing / r);
+  EXPECT_NEAR(result.average_spacing / r, 0.07, 0.015);
 }
 
 TEST(SurfaceMesh, DegenerateInputIsAClearError) {
