@@ -317,6 +317,7 @@ bool SetOption(const std::string& assignment) {
   else if (key == "refinement.half_width_px") r.half_width_px = static_cast<int>(value);
   else if (key == "refinement.min_ncc") r.min_ncc = value;
   else if (key == "bundle.loss_scale_px") g_options.bundle.loss_scale_px = value;
+  else if (key == "outlier_last_px") g_options.outlier_thresholds_px.back() = value;
   else if (key == "refinement.max_iterations") r.max_iterations = static_cast<int>(value);
   else if (key == "refinement.gain_ramp") r.gain_ramp = value != 0;
   else if (key == "refinement.drop_unmatched") r.drop_unmatched = value != 0;
