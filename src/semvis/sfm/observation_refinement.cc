@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstdint>
 #include <numbers>
 #include <thread>
 
@@ -264,21 +265,25 @@ struct Scratch {
   Patch patch;
   std::vector<int> frames;
   std::vector<std::pair<double, int>> order;  // (cos to the reference view, frame)
+  std::vector<int> unmatched;                  // observed frames whose match failed
 };
 
 struct Counts {
-  int refined = 0, ncc = 0, shift = 0, geometry = 0, added = 0;
+  int refined = 0, ncc = 0, shift = 0, geometry = 0, added = 0, dropped = 0;
+  int tried = 0;  // tracks that reached the matching
   double shift_sum = 0;
 };
 
 void RefinePoint(const Reconstruction& rec, const std::vector<const ImageU8*>& images,
                  const Eigen::Vector3d& normal, int k, const ObservationRefinementOptions& options,
-                 Scratch& scratch,
-                 MeasurementMatrix& out, Counts& counts) {
+                 Scratch& scratch, MeasurementMatrix& out, std::vector<std::uint8_t>& unconfirmed,
+                 Counts& counts) {
   const MeasurementMatrix& obs = rec.observations;
   Patch& patch = scratch.patch;
   std::vector<int>& frames = scratch.frames;  // the track's frames, extended as it grows
   frames.clear();
+  scratch.unmatched.clear();
+  int confirmed = 0;  // observations refined or added
   for (int f = 0; f < obs.Frames(); ++f) {
     if (obs.w(2 * f, k) != 0) frames.push_back(f);
   }
@@ -350,7 +355,7 @@ void RefinePoint(const Reconstruction& rec, const std::vector<const ImageU8*>& i
                                   sv[1] * options.max_foreshortening >= 1)) {
       if (observed) {
         ++counts.geometry;
-        if (options.drop_unmatched) out.w(2 * f, k) = out.w(2 * f + 1, k) = 0;
+        scratch.unmatched.push_back(f);
       }
       continue;
     }
@@ -359,6 +364,7 @@ void RefinePoint(const Reconstruction& rec, const std::vector<const ImageU8*>& i
     double ncc = 0;
     const Outcome outcome = MatchPatch(*images[f], scratch.patch, h, options, p, ncc);
     if (outcome == Outcome::kRefined && ncc >= min_ncc) {
+      ++confirmed;
       out.m(2 * f, k) = p.x();
       out.m(2 * f + 1, k) = p.y();
       if (observed) {
@@ -370,7 +376,7 @@ void RefinePoint(const Reconstruction& rec, const std::vector<const ImageU8*>& i
         ++counts.added;
       }
     } else if (observed) {
-      if (options.drop_unmatched) out.w(2 * f, k) = out.w(2 * f + 1, k) = 0;
+      scratch.unmatched.push_back(f);
       switch (outcome) {
         case Outcome::kRefined:  // correlation below min_ncc
         case Outcome::kNcc: ++counts.ncc; break;
@@ -378,6 +384,15 @@ void RefinePoint(const Reconstruction& rec, const std::vector<const ImageU8*>& i
         case Outcome::kGeometry: ++counts.geometry; break;
       }
     }
+  }
+  // A track none of whose matches succeeded is decided for the whole series (see
+  // RefineObservations); the others lose their unconfirmed observations here.
+  ++counts.tried;
+  if (confirmed == 0) {
+    unconfirmed[k] = 1;
+  } else if (options.drop_unmatched) {
+    for (int f : scratch.unmatched) out.w(2 * f, k) = out.w(2 * f + 1, k) = 0;
+    counts.dropped += static_cast<int>(scratch.unmatched.size());
   }
 }
 
@@ -412,6 +427,7 @@ ObservationRefinementResult RefineObservations(const Reconstruction& rec,
   // Each worker writes only the columns of its own points, so the output needs no lock.
   const int workers = std::min(options.threads, std::max(1, points / 256));
   std::vector<Counts> counts(workers);
+  std::vector<std::uint8_t> unconfirmed(points, 0);  // per point; each worker writes its own
   std::atomic<int> next{0};
   constexpr int kChunk = 64;
   const auto work = [&](int worker) {
@@ -419,8 +435,8 @@ ObservationRefinementResult RefineObservations(const Reconstruction& rec,
     scratch.patch = MakePatch(options.half_width_px);
     for (int begin = next.fetch_add(kChunk); begin < points; begin = next.fetch_add(kChunk)) {
       for (int k = begin; k < std::min(points, begin + kChunk); ++k) {
-        RefinePoint(rec, images, normals[k], k, options, scratch,
-                    result.observations, counts[worker]);
+        RefinePoint(rec, images, normals[k], k, options, scratch, result.observations,
+                    unconfirmed, counts[worker]);
       }
     }
   };
@@ -429,15 +445,34 @@ ObservationRefinementResult RefineObservations(const Reconstruction& rec,
   work(0);
   for (std::thread& t : threads) t.join();
   double shift_sum = 0;
+  int tried = 0;
   for (const Counts& c : counts) {
+    tried += c.tried;
     result.refined += c.refined;
     result.rejected_ncc += c.ncc;
     result.rejected_shift += c.shift;
     result.rejected_geometry += c.geometry;
     result.added += c.added;
+    result.dropped += c.dropped;
     shift_sum += c.shift_sum;
   }
   result.mean_shift_px = result.refined > 0 ? shift_sum / result.refined : 0.0;
+  // Tracks whose every match failed: where the matching confirms most tracks of the series,
+  // such a track is one whose views all disagree with its reference (slid keypoints, a wrong
+  // match) and goes; where it confirms few, the planes (normals) or the texture are at fault,
+  // not the tracks, and they are kept as measured (the 100x specimen series: jet normals of
+  // its sparse, shallow cloud tens of degrees off; dropping there left 5 of 625 points).
+  const int unconfirmed_tracks =
+      static_cast<int>(std::count(unconfirmed.begin(), unconfirmed.end(), 1));
+  result.unconfirmed_tracks = unconfirmed_tracks;
+  if (options.drop_unmatched && 2 * unconfirmed_tracks <= tried) {
+    for (int k = 0; k < points; ++k) {
+      if (!unconfirmed[k]) continue;
+      result.dropped += static_cast<int>(result.observations.w.col(k).sum() / 2);
+      result.observations.w.col(k).setZero();
+    }
+    result.unconfirmed_dropped = true;
+  }
   return result;
 }
 

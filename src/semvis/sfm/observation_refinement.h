@@ -29,6 +29,9 @@
 // otherwise the observation is dropped (drop_unmatched, the default) or kept as measured.
 // Why drop: a measurement the texture does not confirm is most often a keypoint that slid with
 // the shading, and those bias the angles (docs/reconstruction_results.md, the tilt series).
+// A track none of whose matches succeeds is dropped whole when at most half of the series'
+// tracks are like it, else kept as measured: then the planes (normals) or the texture are more
+// likely at fault than the tracks.
 // The reference observation itself is not moved.
 //
 // Track extension: frames that miss the point, within extend_max_angle_deg of the reference
@@ -57,12 +60,16 @@ namespace semvis {
 struct ObservationRefinementResult {
   MeasurementMatrix observations;  // rec.observations with the refined positions
   int refined = 0;                 // observations moved to the least-squares position
-  // Not refined (dropped with drop_unmatched, else kept as measured):
+  // Not refined (dropped with drop_unmatched where another frame confirmed the point, else
+  // kept as measured):
   int rejected_ncc = 0;            // correlation below min_ncc
   int rejected_shift = 0;          // moved more than max_shift_px, or diverged
   int rejected_geometry = 0;       // patch leaves the image or the plane is seen edge-on
   double mean_shift_px = 0.0;      // over the refined observations
   int added = 0;                   // new observations in frames the track missed
+  int dropped = 0;                 // observations dropped (drop_unmatched)
+  int unconfirmed_tracks = 0;      // tracks none of whose matches succeeded
+  bool unconfirmed_dropped = false;  // whether they were dropped (at most half of the tracks)
 };
 
 // rec: a scaled-orthographic reconstruction in pixel units whose frame f is images[f], with

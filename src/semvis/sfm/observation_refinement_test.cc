@@ -195,6 +195,54 @@ TEST(RefineObservations, DropsOrKeepsObservationsThatDoNotMatch) {
   }
 }
 
+// When the matching fails for most tracks of a series (here every frame but the reference is
+// unrelated noise), the planes or the texture are at fault, not the tracks: those tracks are
+// kept as measured.
+TEST(RefineObservations, KeepsTheTracksWhenTheMatchingFailsAcrossTheSeries) {
+  PlaneScene s = MakePlaneScene();
+  std::mt19937_64 rng(13);
+  std::uniform_int_distribution<int> grey(0, 255);
+  for (int f : {0, 1, 3, 4}) {
+    for (int v = 0; v < s.images[f].height(); ++v) {
+      for (int u = 0; u < s.images[f].width(); ++u) {
+        s.images[f](u, v) = static_cast<std::uint8_t>(grey(rng));
+      }
+    }
+  }
+  const ObservationRefinementResult result =
+      RefineObservations(s.rec, Pointers(s.images), RefineOnly());
+  const int n = s.rec.observations.Cols();
+  EXPECT_GE(result.unconfirmed_tracks, n - n / 20);
+  EXPECT_FALSE(result.unconfirmed_dropped);
+  // The few tracks that a chance match confirmed lose their other observations; the rest are
+  // untouched.
+  int untouched = 0;
+  for (int k = 0; k < n; ++k) {
+    if (result.observations.w.col(k) == s.rec.observations.w.col(k)) ++untouched;
+  }
+  EXPECT_GE(untouched, result.unconfirmed_tracks);
+}
+
+// Where the matching confirms most tracks, a track that no view confirms is dropped whole.
+TEST(RefineObservations, DropsTracksThatNoViewConfirms) {
+  PlaneScene s = MakePlaneScene();
+  // Points 0-9 get wrong observations (3 px off) in every frame but the reference (2): no
+  // match within max_shift_px confirms them, while the other 111 tracks match.
+  const int n = s.rec.observations.Cols();
+  for (int k = 0; k < 10; ++k) {
+    for (int f : {0, 1, 3, 4}) s.rec.observations.m(2 * f + 1, k) += 3.0;
+  }
+  const ObservationRefinementResult result =
+      RefineObservations(s.rec, Pointers(s.images), RefineOnly());
+  EXPECT_TRUE(result.unconfirmed_dropped);
+  EXPECT_GE(result.unconfirmed_tracks, 10);
+  EXPECT_LE(result.unconfirmed_tracks, 10 + n / 20);
+  for (int k = 0; k < 10; ++k) EXPECT_EQ(result.observations.w.col(k).sum(), 0) << "point " << k;
+  int kept = 0;
+  for (int k = 10; k < n; ++k) kept += result.observations.w.col(k).sum() == 10;
+  EXPECT_GE(kept, (n - 10) * 9 / 10);
+}
+
 // A shading field that changes the brightness across a patch, as the tilt yield
 // delta0 / cos(theta) does between two views of a curved surface: every frame but the
 // reference is multiplied by 1 + 0.2 sin(2 pi u / 80 + f) (a slope of up to 1.6% per pixel,

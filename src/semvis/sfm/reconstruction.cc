@@ -950,11 +950,13 @@ Reconstruction Reconstruct(const std::vector<ImageU8>& images,
                                 match_s + refit_s});
     LogInfo("observation refinement " + std::to_string(round + 1) + ": " +
             std::to_string(refined.refined) + " observations moved (mean " +
-            std::to_string(refined.mean_shift_px) + " px), " +
-            (ro.drop_unmatched ? "dropped " : "kept ") +
+            std::to_string(refined.mean_shift_px) + " px), not confirmed " +
             std::to_string(refined.rejected_ncc) + " (correlation) + " +
             std::to_string(refined.rejected_shift) + " (shift) + " +
             std::to_string(refined.rejected_geometry) + " (geometry), " +
+            std::to_string(refined.unconfirmed_tracks) + " tracks with none confirmed (" +
+            (refined.unconfirmed_dropped ? "dropped" : "kept") + "), " +
+            std::to_string(refined.dropped) + " observations dropped, " +
             std::to_string(refined.added) + " added; " +
             std::to_string(next.points.size()) + " points, rms " + std::to_string(next.rms_px) +
             " px; matching " + std::to_string(match_s) + " s, refit " + std::to_string(refit_s) +
