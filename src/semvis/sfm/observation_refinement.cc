@@ -22,7 +22,8 @@ bool ObservationRefinementOptions::Check() const {
          extend_max_angle_deg < 90 && extend_min_ncc >= -1 && extend_min_ncc <= 1 &&
          surface_outlier_factor >= 0 && std::isfinite(surface_outlier_factor) &&
          extend_min_step_deg >= 0 && extend_min_step_deg < 90 &&
-         surface_neighbours >= 3 && point_sigma_factor >= 0 && std::isfinite(point_sigma_factor);
+         surface_neighbours >= 3 && point_sigma_factor >= 0 && std::isfinite(point_sigma_factor) &&
+         reference_margin_deg >= 0 && reference_margin_deg <= 180;
 }
 
 namespace {
@@ -245,20 +246,41 @@ Eigen::Matrix2d ProjectedBasis(const ReconstructedFrame& frame, const Eigen::Mat
 }
 
 // The observing frame whose view direction is closest to all the others' (minimax angle).
-int ReferenceFrame(const Reconstruction& rec, const std::vector<int>& frames) {
+}  // namespace
+
+int ReferenceFrame(const Reconstruction& rec, const std::vector<int>& frames,
+                   const Eigen::Vector3d& normal, double margin_deg) {
+  SEMVIS_CHECK(!frames.empty(), "ReferenceFrame: no frames");
+  for (int f : frames) {
+    SEMVIS_CHECK(f >= 0 && f < static_cast<int>(rec.frames.size()),
+                 "ReferenceFrame: frame " << f << " of " << rec.frames.size());
+  }
+  const auto view = [&](int f) -> Eigen::Vector3d {
+    return rec.frames[f].camera_from_world.row(2).transpose();
+  };
+  // Each frame's largest angle to the track's others, as its cosine.
+  std::vector<double> spread_cos(frames.size(), 2.0);
+  double best_spread_cos = -2;
+  for (std::size_t i = 0; i < frames.size(); ++i) {
+    for (int b : frames) spread_cos[i] = std::min(spread_cos[i], view(frames[i]).dot(view(b)));
+    best_spread_cos = std::max(best_spread_cos, spread_cos[i]);
+  }
+  const double limit_rad =
+      std::acos(std::clamp(best_spread_cos, -1.0, 1.0)) + margin_deg * std::numbers::pi / 180;
   int best = frames.front();
-  double best_cos = -2;
-  for (int a : frames) {
-    double worst = 2;
-    const Eigen::Vector3d da = rec.frames[a].camera_from_world.row(2);
-    for (int b : frames) worst = std::min(worst, da.dot(rec.frames[b].camera_from_world.row(2).transpose()));
-    if (worst > best_cos) {
-      best_cos = worst;
-      best = a;
+  double best_frontal = -1;
+  for (std::size_t i = 0; i < frames.size(); ++i) {
+    if (std::acos(std::clamp(spread_cos[i], -1.0, 1.0)) > limit_rad + 1e-12) continue;
+    const double frontal = std::abs(normal.dot(view(frames[i])));
+    if (frontal > best_frontal) {
+      best_frontal = frontal;
+      best = frames[i];
     }
   }
   return best;
 }
+
+namespace {
 
 // Per-worker buffers, reused from point to point.
 struct Scratch {
@@ -292,7 +314,7 @@ void RefinePoint(const Reconstruction& rec, const std::vector<const ImageU8*>& i
   const Eigen::Vector3d t0 = normal.unitOrthogonal();
   u.col(0) = t0;
   u.col(1) = normal.cross(t0);
-  const int r = ReferenceFrame(rec, frames);
+  const int r = ReferenceFrame(rec, frames, normal, options.reference_margin_deg);
   const Eigen::Matrix2d basis_r = ProjectedBasis(rec.frames[r], u);
   const double det_r = basis_r.determinant();
   const Eigen::Vector2d xr(obs.m(2 * r, k), obs.m(2 * r + 1, k));

@@ -12,9 +12,14 @@
 // keypoint adjustment of pixel-perfect SfM (Lindenberger et al. 2021).
 //
 // Per point X with unit normal n (jet fit over its neighbours in the cloud, CGAL; sfm/
-// surface_mesh.h), the reference frame r is the observing frame whose view direction is
-// closest to all the others (smallest largest angle), so the appearance changes least across
-// the track. A (2h+1)^2 grid of offsets d around the reference observation x_r maps into frame
+// surface_mesh.h), the reference frame r is the observing frame that sees the tangent plane
+// most squarely (largest |n . v_f|) among those whose largest angle to the track's other
+// frames is within reference_margin_deg of the smallest (ReferenceFrame below). Why frontal:
+// there the tilt yield delta0 / cos(theta) is flattest in theta (its derivative tan(theta)
+// vanishes) and the patch least foreshortened, so the reference carries the least
+// view-dependent shading into the matches; why the margin: a reference at one end of a long
+// track must be matched across its whole span, and the cloud's normals are noisy on small
+// images (docs/reconstruction_results.md, session 5). A (2h+1)^2 grid of offsets d around the reference observation x_r maps into frame
 // f by the affine map the tangent plane induces between the two scaled-orthographic cameras
 // A_f = s_f R_f.topRows<2>() (U: a basis of the plane):
 //   x_f(d) = p_f + H_f d,   H_f = (A_f U) (A_r U)^-1.
@@ -47,6 +52,7 @@
 // converts to metres), since only the cameras' scale and translation_px are used.
 #pragma once
 
+#include <Eigen/Core>
 #include <vector>
 
 #include "semvis/core/image.h"
@@ -71,6 +77,11 @@ struct ObservationRefinementResult {
   int unconfirmed_tracks = 0;      // tracks none of whose matches succeeded
   bool unconfirmed_dropped = false;  // whether they were dropped (at most half of the tracks)
 };
+
+// The reference view of a point with unit normal n among `frames` (indices into rec.frames),
+// as described above. Throws InvalidArgument for an empty list or a frame out of range.
+int ReferenceFrame(const Reconstruction& rec, const std::vector<int>& frames,
+                   const Eigen::Vector3d& normal, double margin_deg);
 
 // rec: a scaled-orthographic reconstruction in pixel units whose frame f is images[f], with
 // rec.observations' column k for rec.points[k]. Throws InvalidArgument for mismatched sizes

@@ -92,11 +92,30 @@ std::vector<const ImageU8*> Pointers(const std::vector<ImageU8>& images) {
   return out;
 }
 
+// The tests below take the middle frame (2) as every track's reference: the view closest to
+// all the others (margin 0). ReferenceFrame's own test covers the margin.
 ObservationRefinementOptions RefineOnly() {
   ObservationRefinementOptions options;
   options.extend_max_angle_deg = 0;
   options.normal_neighbours = 12;
+  options.reference_margin_deg = 0;
   return options;
+}
+
+TEST(ReferenceFrame, MostFrontalViewWithinTheMargin) {
+  const PlaneScene s = MakePlaneScene();
+  // Views at -16, -8, 0, 8, 16 degrees about y; the plane z = 0.3 x - 0.2 y faces the view
+  // at about +16.7 degrees. Largest angle to the others: 32, 24, 16, 24, 32 degrees.
+  const Eigen::Vector3d normal = Eigen::Vector3d(-0.3, 0.2, 1).normalized();
+  const std::vector<int> all = {0, 1, 2, 3, 4};
+  EXPECT_EQ(ReferenceFrame(s.rec, all, normal, 0), 2);
+  EXPECT_EQ(ReferenceFrame(s.rec, all, normal, 10), 3);
+  EXPECT_EQ(ReferenceFrame(s.rec, all, normal, 20), 4);
+  EXPECT_EQ(ReferenceFrame(s.rec, all, -normal, 20), 4);  // the normal's sign does not matter
+  EXPECT_EQ(ReferenceFrame(s.rec, {0, 1}, normal, 0), 1);  // equal spread: the more frontal
+  EXPECT_EQ(ReferenceFrame(s.rec, {0, 1, 2}, normal, 0), 1);
+  EXPECT_THROW(ReferenceFrame(s.rec, {}, normal, 10), InvalidArgument);
+  EXPECT_THROW(ReferenceFrame(s.rec, {0, 5}, normal, 10), InvalidArgument);
 }
 
 TEST(RefineObservations, MovesDisplacedObservationsBackOntoTheTexture) {

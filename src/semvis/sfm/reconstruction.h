@@ -79,6 +79,10 @@ struct ObservationRefinementOptions {
   bool drop_unmatched = true;
   // Radiometry: a gain that varies linearly across the patch (true) or a uniform gain.
   bool gain_ramp = true;
+  // A track's reference view: the one that sees its tangent plane most squarely among the
+  // frames whose largest angle to the track's others is within this of the smallest (0: the
+  // view closest to all the others, ties to the more frontal; 180: the most frontal).
+  double reference_margin_deg = 10.0;
   // Frames that miss a point, within this angle of its reference view, are searched from
   // the point's projection; a match of correlation >= extend_min_ncc adds an observation.
   double extend_max_angle_deg = 60.0;  // 0: refine only

@@ -220,7 +220,7 @@ TEST(Reconstruct, SimulatedPollenRotationSeries) {
   // 1.72 degrees with track completion (2.06 without), 0.43 with the least-squares
   // refinement and extension of the observations (sfm/observation_refinement.h), at 256 px;
   // 0.22 once the observations the matching does not confirm are dropped instead of kept
-  // (and with the gain ramp).
+  // (and with the gain ramp), 0.19 with the frontal reference within a 10 degree margin.
   EXPECT_LT(worst, 0.35 * kDeg);
   // The goniometer turns about the model's y axis, which the camera sees along R_0 e_y.
   const Eigen::Vector3d true_axis = truth[0] * Eigen::Vector3d::UnitY();
@@ -230,8 +230,9 @@ TEST(Reconstruct, SimulatedPollenRotationSeries) {
   // has moved the observations onto the texture; 0.188 px once unconfirmed ones are dropped.
   EXPECT_LT(rec.rms_px, 0.25);
   // Measured 894 (completion merges split tracks; the off-surface filter drops ~5%); 791 once
-  // unconfirmed observations are dropped (points left with one frame go with them).
-  EXPECT_GT(rec.points.size(), 750u);
+  // unconfirmed observations are dropped (points left with one frame go with them), 766 with
+  // the frontal reference.
+  EXPECT_GT(rec.points.size(), 720u);
   for (const StageTime& stage : rec.stage_times) EXPECT_GE(stage.seconds, 0.0) << stage.stage;
   std::vector<std::string> stages;
   for (const StageTime& stage : rec.stage_times) stages.push_back(stage.stage);

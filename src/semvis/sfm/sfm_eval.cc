@@ -44,9 +44,11 @@
 #include "semvis/microscope/simulated_sem.h"
 #include "semvis/render/bvh.h"
 #include "semvis/sfm/metric_upgrade.h"
+#include "semvis/sfm/observation_refinement.h"
 #include "semvis/sfm/bundle_adjustment.h"
 #include "semvis/sfm/reconstruction.h"
 #include "semvis/sfm/sim_series.h"
+#include "semvis/sfm/surface_mesh.h"
 
 namespace semvis {
 namespace {
@@ -320,6 +322,7 @@ bool SetOption(const std::string& assignment) {
   else if (key == "outlier_last_px") g_options.outlier_thresholds_px.back() = value;
   else if (key == "refinement.max_iterations") r.max_iterations = static_cast<int>(value);
   else if (key == "refinement.gain_ramp") r.gain_ramp = value != 0;
+  else if (key == "refinement.reference_margin_deg") r.reference_margin_deg = value;
   else if (key == "refinement.drop_unmatched") r.drop_unmatched = value != 0;
   else if (key == "refinement.max_shift_px") r.max_shift_px = value;
   else if (key == "refinement.extend_max_angle_deg") r.extend_max_angle_deg = value;
@@ -331,8 +334,8 @@ bool SetOption(const std::string& assignment) {
   return g_options.Check();
 }
 
-// The true correspondences of point k: its reference frame (the observing frame closest to
-// all its others, as the least-squares matching picks it) and the true surface point its
+// The true correspondences of point k: its reference frame (the least-squares matching's
+// choice, ReferenceFrame, from the cloud's jet-fitted normals) and the true surface point its
 // measured position there sees (model frame). False when the ray misses the mesh.
 struct TrueTrack {
   std::vector<int> frames;  // the observing frames of rec
@@ -344,23 +347,16 @@ Eigen::Vector3d TrueView(const SimulatedSeries& series, const Reconstruction& re
   return series.camera_from_model[rec.frames[f].image_index].rotation().matrix().row(2).transpose();
 }
 
-bool FindTrueTrack(const SimulatedSeries& series, const Reconstruction& rec, const Bvh& bvh, int k,
-                   TrueTrack& t) {
+bool FindTrueTrack(const SimulatedSeries& series, const Reconstruction& rec, const Bvh& bvh,
+                   const std::vector<Eigen::Vector3d>& normals, int k, TrueTrack& t) {
   const MeasurementMatrix& obs = rec.observations;
   t.frames.clear();
   for (int f = 0; f < obs.Frames(); ++f) {
     if (obs.w(2 * f, k) != 0) t.frames.push_back(f);
   }
   if (t.frames.size() < 2) return false;
-  double best = -2;
-  for (int f : t.frames) {
-    double worst = 2;
-    for (int g : t.frames) {
-      worst = std::min(worst, TrueView(series, rec, f).dot(TrueView(series, rec, g)));
-    }
-    if (worst > best) best = worst, t.reference = f;
-  }
-  const int r = t.reference;
+  const int r = t.reference =
+      ReferenceFrame(rec, t.frames, normals[k], g_options.refinement.reference_margin_deg);
   const SE3 model_from_camera = series.camera_from_model[rec.frames[r].image_index].Inverse();
   const Ray ray = PixelRay(series.camera, Eigen::Vector2d(obs.m(2 * r, k), obs.m(2 * r + 1, k)));
   const Eigen::Vector3d origin = model_from_camera * ray.origin;
@@ -369,6 +365,13 @@ bool FindTrueTrack(const SimulatedSeries& series, const Reconstruction& rec, con
   if (!bvh.Intersect(origin, dir, 0.0, std::numeric_limits<double>::infinity(), &hit)) return false;
   t.surface = origin + hit.t * dir;
   return true;
+}
+
+// The normals the least-squares matching uses (its normal_neighbours, the eval's options).
+std::vector<Eigen::Vector3d> CloudNormals(const Reconstruction& rec) {
+  std::vector<Eigen::Vector3d> positions;
+  for (const ReconstructedPoint& p : rec.points) positions.push_back(p.position);
+  return EstimateNormals(positions, g_options.refinement.normal_neighbours);
 }
 
 double AngleDeg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
@@ -380,6 +383,7 @@ double AngleDeg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
 // absolute) and across it (mean absolute), and the share over 1 px.
 std::string ObservationErrors(const SimulatedSeries& series, const Reconstruction& rec,
                               const Bvh& bvh) {
+  const std::vector<Eigen::Vector3d> normals = CloudNormals(rec);
   const std::vector<double> bounds = {0, 10, 20, 30, 45, 60, 90, 181};
   const std::size_t bins = bounds.size() - 1;
   std::vector<double> along(bins), along_abs(bins), across_abs(bins), over(bins);
@@ -387,7 +391,7 @@ std::string ObservationErrors(const SimulatedSeries& series, const Reconstructio
   const MeasurementMatrix& obs = rec.observations;
   TrueTrack t;
   for (int k = 0; k < obs.Cols(); ++k) {
-    if (!FindTrueTrack(series, rec, bvh, k, t)) continue;
+    if (!FindTrueTrack(series, rec, bvh, normals, k, t)) continue;
     const SE3& camera_from_model_r = series.camera_from_model[rec.frames[t.reference].image_index];
     const Eigen::Vector2d ur = ProjectModelPoint(series.camera, camera_from_model_r, t.surface);
     for (int f : t.frames) {
@@ -435,8 +439,9 @@ void UseTrueCorrespondences(const SimulatedSeries& series, Reconstruction& rec) 
   std::normal_distribution<double> noise(0.0, g_true_sigma_px);
   int replaced = 0;
   TrueTrack t;
+  const std::vector<Eigen::Vector3d> normals = CloudNormals(rec);
   for (int k = 0; k < obs.Cols(); ++k) {
-    if (!FindTrueTrack(series, rec, bvh, k, t)) {
+    if (!FindTrueTrack(series, rec, bvh, normals, k, t)) {
       for (int f = 0; f < obs.Frames(); ++f) obs.w(2 * f, k) = obs.w(2 * f + 1, k) = 0;
       continue;
     }
