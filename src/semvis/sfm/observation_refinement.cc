@@ -245,7 +245,6 @@ Eigen::Matrix2d ProjectedBasis(const ReconstructedFrame& frame, const Eigen::Mat
   return frame.scale * frame.camera_from_world.topRows<2>() * u;
 }
 
-// The observing frame whose view direction is closest to all the others' (minimax angle).
 }  // namespace
 
 int ReferenceFrame(const Reconstruction& rec, const std::vector<int>& frames,
@@ -258,23 +257,24 @@ int ReferenceFrame(const Reconstruction& rec, const std::vector<int>& frames,
   const auto view = [&](int f) -> Eigen::Vector3d {
     return rec.frames[f].camera_from_world.row(2).transpose();
   };
-  // Each frame's largest angle to the track's others, as its cosine.
-  std::vector<double> spread_cos(frames.size(), 2.0);
-  double best_spread_cos = -2;
-  for (std::size_t i = 0; i < frames.size(); ++i) {
-    for (int b : frames) spread_cos[i] = std::min(spread_cos[i], view(frames[i]).dot(view(b)));
-    best_spread_cos = std::max(best_spread_cos, spread_cos[i]);
-  }
-  const double limit_rad =
-      std::acos(std::clamp(best_spread_cos, -1.0, 1.0)) + margin_deg * std::numbers::pi / 180;
+  // A frame's largest angle to the track's others (computed twice rather than stored: this
+  // runs once per point and track, and a track has tens of frames at most).
+  const auto spread_rad = [&](int f) {
+    double worst = 2;
+    for (int g : frames) worst = std::min(worst, view(f).dot(view(g)));
+    return std::acos(std::clamp(worst, -1.0, 1.0));
+  };
+  double smallest = 4;
+  for (int f : frames) smallest = std::min(smallest, spread_rad(f));
+  const double limit_rad = smallest + margin_deg * std::numbers::pi / 180 + 1e-12;
   int best = frames.front();
   double best_frontal = -1;
-  for (std::size_t i = 0; i < frames.size(); ++i) {
-    if (std::acos(std::clamp(spread_cos[i], -1.0, 1.0)) > limit_rad + 1e-12) continue;
-    const double frontal = std::abs(normal.dot(view(frames[i])));
+  for (int f : frames) {
+    if (spread_rad(f) > limit_rad) continue;
+    const double frontal = std::abs(normal.dot(view(f)));
     if (frontal > best_frontal) {
       best_frontal = frontal;
-      best = frames[i];
+      best = f;
     }
   }
   return best;
