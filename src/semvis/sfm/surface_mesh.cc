@@ -122,10 +122,11 @@ void ThinCloud(std::vector<PointNormal>& cloud, int max_points, double spacing) 
   const long n = static_cast<long>(cloud.size());
   if (max_points == 0) return;
   if (n <= max_points) {
-    // Below the count, only clusters are merged: tracks of one surface feature (a SIFT and an
-    // AKAZE keypoint on one blob) triangulate a fraction of a pixel apart, and the mesher's
-    // bounds, set by the mean spacing, then refine the whole surface to their scale (the
-    // 28.7k-point bench cloud took 17 s unthinned, 5.7 s on a grid).
+    // Below the count, only clusters are merged: a fifth of the bench cloud's points lie
+    // within half the mean spacing of another (most likely tracks of one surface feature,
+    // such as a SIFT and an AKAZE keypoint on one blob; not traced), and the mesher's bounds,
+    // set by the mean spacing, then refine the whole surface to their scale (the 28.7k-point
+    // bench cloud took 17.8 s unthinned, 6.6 s with its clusters merged).
     const auto first_removed = CGAL::grid_simplify_point_set(
         cloud, 0.5 * spacing,
         CGAL::parameters::point_map(CGAL::First_of_pair_property_map<PointNormal>()));
