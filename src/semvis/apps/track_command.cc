@@ -20,6 +20,7 @@
 #include "semvis/core/file.h"
 #include "semvis/core/image_io.h"
 #include "semvis/core/log.h"
+#include "semvis/mesh/cao.h"
 #include "semvis/mesh/stl.h"
 #include "semvis/microscope/sem_tiff.h"
 #include "semvis/track/overlay.h"
@@ -211,10 +212,19 @@ int RunTrack(int argc, char** argv) {
   std::vector<EdgeModel> edge_models;
   std::vector<SE3> poses;
   for (std::size_t i = 0; i < models.size(); ++i) {
-    StlReadResult stl = ReadStl(models[i]);
-    for (const std::string& w : stl.warnings) LogWarning(models[i] + ": " + w);
+    // A ViSP .cao model (mesh/cao.h) or an STL, by the file's extension.
+    TriangleMesh mesh;
+    if (IsCaoPath(models[i])) {
+      CaoReadResult cao = ReadCao(models[i]);
+      for (const std::string& w : cao.warnings) LogWarning(w);  // each names file:line
+      mesh = std::move(cao.mesh);
+    } else {
+      StlReadResult stl = ReadStl(models[i]);
+      for (const std::string& w : stl.warnings) LogWarning(models[i] + ": " + w);
+      mesh = std::move(stl.mesh);
+    }
     try {
-      edge_models.push_back(BuildEdgeModel(std::move(stl.mesh), options.edge_classes));
+      edge_models.push_back(BuildEdgeModel(std::move(mesh), options.edge_classes));
     } catch (const InvalidArgument& e) {
       SEMVIS_CHECK(false, models[i] << ": " << e.what());
     }
