@@ -160,7 +160,7 @@ class Parser {
         continue;
       }
       ChainLoop(segments, ids, source, r.line, k, &loop);
-      AddFace(loop, offset, source, r.line, "face from lines", k);
+      AddFace(loop, offset, FaceName(r, n, source), source, r.line, "face from lines", k);
     }
     int standalone = 0;
     for (char used : segment_used) standalone += used ? 0 : 1;
@@ -186,7 +186,7 @@ class Parser {
         Warn(Where(source, r.line) + ": face of " + std::to_string(n) + " point(s) skipped");
         continue;
       }
-      AddFace(ids, offset, source, r.line, "face from points", k);
+      AddFace(ids, offset, FaceName(r, n, source), source, r.line, "face from points", k);
     }
 
     // Cylinders and circles: optional sections, checked, then skipped.
@@ -261,9 +261,13 @@ class Parser {
     }
     std::size_t kept = 0;
     for (std::size_t t = 0; t < mesh.triangles.size(); ++t) {
-      if (keep[t]) mesh.triangles[kept++] = mesh.triangles[t];
+      if (!keep[t]) continue;
+      triangle_face_[kept] = triangle_face_[t];
+      mesh.triangles[kept++] = mesh.triangles[t];
     }
     mesh.triangles.resize(kept);
+    triangle_face_.resize(kept);
+    result_->triangle_face = std::move(triangle_face_);
     SEMVIS_CHECK_IO(kept > 0, source << ": no usable triangle: every face is degenerate or repeated");
     if (degenerate > 0) {
       Warn(std::string(source) + ": " + std::to_string(degenerate) +
@@ -324,6 +328,18 @@ class Parser {
     return static_cast<int>(value);
   }
 
+  // The `name=` after a face's n indices (quotes stripped), else "file:line".
+  static std::string FaceName(const Record& r, std::size_t n, const std::string& source) {
+    for (std::size_t i = n + 1; i < r.tokens.size(); ++i) {
+      std::string_view t = r.tokens[i];
+      if (!t.starts_with("name=")) continue;
+      t.remove_prefix(5);
+      if (t.size() >= 2 && t.front() == '"' && t.back() == '"') t = t.substr(1, t.size() - 2);
+      if (!t.empty()) return Printable(t);
+    }
+    return Where(source, r.line);
+  }
+
   // A face record's size n, checked against its tokens and the limit.
   std::size_t FaceSize(const Record& r, const std::string& source, const char* what, std::size_t k) const {
     const std::string_view token = r.tokens[0];
@@ -369,8 +385,8 @@ class Parser {
   }
 
   // Triangulates one face (local point indices) in the plane of its Newell normal.
-  void AddFace(const std::vector<int>& local, int offset, const std::string& source, int line, const char* what,
-               std::size_t k) {
+  void AddFace(const std::vector<int>& local, int offset, std::string name, const std::string& source, int line,
+               const char* what, std::size_t k) {
     const std::size_t n = local.size();
     Eigen::Vector3d normal = Eigen::Vector3d::Zero(), centre = Eigen::Vector3d::Zero();
     Eigen::Vector3d lo = vertices_[offset + local[0]], hi = lo;
@@ -421,7 +437,9 @@ class Parser {
                                         << " triangles (the limit max_triangles)");
     for (const Eigen::Vector3i& t : triangles) {
       triangles_.emplace_back(offset + local[t[0]], offset + local[t[1]], offset + local[t[2]]);
+      triangle_face_.push_back(static_cast<int>(result_->face_names.size()));
     }
+    result_->face_names.push_back(std::move(name));
     ++result_->faces;
   }
 
@@ -465,6 +483,7 @@ class Parser {
   CaoReadResult* result_;
   std::vector<Eigen::Vector3d> vertices_;
   std::vector<Eigen::Vector3i> triangles_;
+  std::vector<int> triangle_face_;
 };
 
 }  // namespace

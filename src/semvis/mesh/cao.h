@@ -14,8 +14,8 @@
 //   P      then P faces   "n p1 .. pn"   a face from n point indices, in order
 //   C      then C cylinders "p1 p2 r"    optional section (older files end before it)
 //   K      then K circles "r c p1 p2"    optional section
-// Trailing `name=... useLod=... minPolygonAreaThreshold=...` on a record are ViSP's level of
-// detail settings and are ignored. Indices are 0-based and local to their file.
+// Of the trailing `name=... useLod=... minPolygonAreaThreshold=...` on a record, a face's name
+// is kept (CaoReadResult::face_names); the rest are ViSP's level-of-detail settings, ignored. Indices are 0-based and local to their file.
 //
 // Mesh: each face is triangulated by ear clipping in the plane of its Newell normal (sec.
 // 4.2: the diagonals come out coplanar, so ClassifyEdges calls them invisible), keeping the
@@ -66,6 +66,9 @@ struct CaoReadResult {
   int skipped_cylinders = 0;
   int skipped_circles = 0;
   int skipped_faces = 0;        // zero area
+  // Per face triangulated: its `name=` (without quotes) or, without one, "file:line".
+  std::vector<std::string> face_names;
+  std::vector<int> triangle_face;  // per mesh triangle: index into face_names
   std::vector<std::filesystem::path> files;  // the main file first, then each load() in order
   std::vector<std::string> warnings;         // "file:line: ..." each
 };

@@ -61,6 +61,11 @@ TEST(Cao, BoxFromPointsIsClosedAndOutward) {
   EXPECT_EQ(c.sharp, 12);
   EXPECT_EQ(c.invisible, 6);  // one diagonal per face
   EXPECT_TRUE(r.warnings.empty());
+  ASSERT_EQ(r.face_names.size(), 6u);
+  EXPECT_EQ(r.face_names[0], "bottom");
+  EXPECT_EQ(r.face_names[1], "t.cao:17");
+  ASSERT_EQ(r.triangle_face.size(), 12u);
+  for (int t = 0; t < 12; ++t) EXPECT_EQ(r.triangle_face[t], t / 2);
 }
 
 TEST(Cao, WindingFollowsTheFile) {
