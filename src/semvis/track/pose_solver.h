@@ -39,6 +39,7 @@ struct NormalEquations {
 struct SolveSummary {
   int rank = 0;
   double weighted_residual_variance = 0.0;  // r^T W r / (sum w) after the step, px^2
+  int prior_directions = 0;  // eigendirections where the weak-direction prior outweighs the data
 };
 
 // Pseudo-inverse of the column-scaled normal matrix; singular values below

@@ -9,7 +9,7 @@
 //
 // Run from the repository root (scenarios/*.json are read relative to it). --quick uses
 // fewer frames and seeds, for a smoke test. For diagnosis: SEMVIS_EVAL_ONLY=precision|
-// cantilever|moving|loss runs one section, SEMVIS_EVAL_PRIOR overrides weak_direction_prior,
+// cantilever|moving|loss runs one section, SEMVIS_EVAL_PRIOR overrides weak_direction_sigma_px,
 // SEMVIS_EVAL_TRACE=1 prints the loss sections frame by frame on stderr, SEMVIS_EVAL_COARSE,
 // _PREDICT and _REJECT override coarse_half_length_px, motion_prediction and reject_fraction,
 // SEMVIS_EVAL_DUMP="FIRST LAST" (with --trace) prints every sample of those frames and
@@ -166,7 +166,8 @@ TrackerOptions ThesisSE3Options() {
   o.search.half_length_px = 16;
   o.sampling.border_px = 18;
   o.weights.reject_fraction = 0.05;
-  if (const char* prior = std::getenv("SEMVIS_EVAL_PRIOR")) o.weak_direction_prior = std::atof(prior);
+  o.optical_axis_constraint = true;  // the thesis's remaining experiments use it (sec. 4.7.1)
+  if (const char* prior = std::getenv("SEMVIS_EVAL_PRIOR")) o.weak_direction_sigma_px = std::atof(prior);
   if (const char* p = std::getenv("SEMVIS_EVAL_PREDICT")) o.motion_prediction = std::atoi(p) != 0;
   if (const char* c = std::getenv("SEMVIS_EVAL_COARSE")) o.coarse_half_length_px = std::atoi(c);
   if (const char* r = std::getenv("SEMVIS_EVAL_REJECT")) o.weights.reject_fraction = std::atof(r);
@@ -179,7 +180,7 @@ TrackerOptions ThesisSE2Options() {
   o.search.half_length_px = 10;
   o.sampling.border_px = 12;
   o.weights.reject_fraction = 0.02;
-  if (const char* prior = std::getenv("SEMVIS_EVAL_PRIOR")) o.weak_direction_prior = std::atof(prior);
+  if (const char* prior = std::getenv("SEMVIS_EVAL_PRIOR")) o.weak_direction_sigma_px = std::atof(prior);
   return o;
 }
 
@@ -563,7 +564,7 @@ int Trace(const std::string& path, int frames, double prior) {
   Session s = Open(path, {});
   const double t0 = s.sem->now_s() + 0.5 * s.sem->EstimateDuration(s.request);
   TrackerOptions options = ThesisSE3Options();
-  options.weak_direction_prior = prior;
+  options.weak_direction_sigma_px = prior;
   Tracker tracker(s.camera, s.models, Truth(s, t0), options);
   for (int f = 0; f < frames; ++f) {
     const ScanResult scan = s.sem->Scan(s.request);

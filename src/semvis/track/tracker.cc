@@ -2,11 +2,15 @@
 
 #include <algorithm>
 #include <Eigen/Eigenvalues>
+#include <Eigen/SVD>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 
 #include "semvis/core/check.h"
+#include "semvis/track/constrained_lsq.h"
 #include "semvis/track/pose_solver.h"
+#include "semvis/track/leverage.h"
 #include "semvis/track/smoothing.h"
 
 namespace semvis {
@@ -24,56 +28,51 @@ SE3 Embed(const SE2& q, double z) {
   return SE3(SO3::FromMatrix(r), Eigen::Vector3d(q.translation().x(), q.translation().y(), z));
 }
 
-// Minimises sum w (J a - d)^2 + (c + a)^T P (c + a) over the update a, where c is the current
-// offset from the prior centre (the pose at the start of the image) and P the Tikhonov prior of
-// TrackerOptions::weak_direction_prior. `metric` (SPD) measures an update as the squared motion
-// it causes on the body (translations in m, rotations times the body radius), so that of two
-// motions the image cannot tell apart the prior keeps the smaller physical one (a shift, not
-// a tilt). P is diagonal in the eigenbasis of J^T W J relative to `metric` (A v = e G v).
-// Returns false when no row carries weight.
-template <int N>
-bool SolveWithPrior(const NormalEquations<N>& ne, const Eigen::Matrix<double, N, N>& metric,
-                    const Eigen::Matrix<double, N, 1>& offset, double tau,
-                    Eigen::Matrix<double, N, 1>* alpha, SolveSummary* summary) {
-  if (tau <= 0.0) return Solve<N>(ne, alpha, summary);
-  if (ne.rows == 0 || ne.weight_sum <= 0.0) return false;
-  using Vec = Eigen::Matrix<double, N, 1>;
-  Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::Matrix<double, N, N>> eig(ne.jtwj, metric);
-  if (eig.info() != Eigen::Success) return Solve<N>(ne, alpha, summary);
-  const Vec& e = eig.eigenvalues();  // ascending; V^T G V = I, V^T A V = diag(e)
-  const auto& v = eig.eigenvectors();
-  const double e_max = e(N - 1);
-  if (!(e_max > 0.0)) return false;
-  const Vec g = v.transpose() * ne.jtwd;
-  const Vec q = v.transpose() * (metric * offset);  // offset = V q
-  const double mu = tau * e_max;
-  Vec y;
-  int rank = 0;
-  for (int k = 0; k < N; ++k) {
-    const double ek = std::max(0.0, e(k));
-    const double r = ek / mu;
-    const double lambda = mu / (1.0 + r * r);
-    y(k) = (g(k) - lambda * q(k)) / (ek + lambda);
-    if (ek > 1e-9 * e_max) ++rank;
+}  // namespace
+
+// Fixed-capacity workspace of the coupled solve (no allocation per iteration).
+using GroupMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxCoupledUnknowns, kMaxCoupledUnknowns>;
+using GroupVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxCoupledUnknowns, 1>;
+
+struct Tracker::GroupWorkspace {
+  GroupMatrix h, z, reduced, cov_u;
+  GroupVector g, offset, scale, gr, qr, lambda, y, u, x, inverse_e;
+  ConstraintRows rows;
+  ConstraintMatrix equality_u;
+  Eigen::JacobiSVD<ConstraintMatrix> svd;
+  Eigen::SelfAdjointEigenSolver<GroupMatrix> eigen;
+  Eigen::MatrixXd qp_h, qp_c, qp_e;
+  Eigen::VectorXd qp_g, qp_b, qp_eb, qp_x;
+  ConstrainedLsqSolver qp;
+};
+
+namespace {
+
+// With inequality rows (eq. 4.30): the reduced problem with the prior, min 0.5 y^T (A + P) y -
+// (g_r - P q)^T y subject to C S Z V y <= c, by the active-set solver (constrained_lsq.h).
+void SolveInequalities(const GroupMatrix& z, const GroupVector& scale, int free, Tracker::GroupWorkspace* workspace) {
+  Tracker::GroupWorkspace& w = *workspace;
+  const auto& e = w.eigen.eigenvalues();
+  const auto& v = w.eigen.eigenvectors();
+  w.qp_h = (e + w.lambda).asDiagonal();
+  w.qp_g = w.gr - w.lambda.cwiseProduct(w.qr);
+  w.qp_c = w.rows.inequality * scale.asDiagonal() * z * v;
+  w.qp_b = w.rows.bound;
+  w.qp_e.resize(0, free);
+  w.qp_eb.resize(0);
+  const ConstrainedLsqProblem problem{w.qp_h, w.qp_g, w.qp_e, w.qp_eb, w.qp_c, w.qp_b};
+  w.qp_x.resize(free);
+  const ConstrainedLsqResult result = w.qp.Solve(problem, w.qp_x);
+  if (result.status == LsqStatus::kOk || result.status == LsqStatus::kIterationLimit) {
+    w.y = w.qp_x;
+  } else {
+    w.y.setZero(free);  // infeasible at this pose (checked at construction): stay put
   }
-  *alpha = v * y;
-  if (summary) {
-    summary->rank = rank;
-    const double rtwr = ne.dtwd - 2.0 * alpha->dot(ne.jtwd) + alpha->dot(ne.jtwj * *alpha);
-    summary->weighted_residual_variance = std::max(0.0, rtwr) / ne.weight_sum;
-  }
-  return rank > 0;
 }
 
-// diag(1, 1, 1, r^2, r^2, r^2): a twist's squared motion on a body of radius r.
-Eigen::Matrix<double, 6, 6> BodyMetric(double radius_m) {
-  const double r2 = std::max(radius_m, 1e-12) * std::max(radius_m, 1e-12);
-  Eigen::Matrix<double, 6, 1> d;
-  d << 1, 1, 1, r2, r2, r2;
-  return d.asDiagonal();
-}
 
 }  // namespace
+
 
 const char* TrackStatusName(TrackStatus status) {
   return status == TrackStatus::kOk ? "ok" : "lost";
@@ -87,8 +86,8 @@ bool LossOptions::Check() const {
 
 bool TrackerOptions::Check() const {
   return max_iterations >= 1 && min_iterations >= 1 && min_iterations <= max_iterations &&
-         convergence_px > 0 && std::isfinite(weak_direction_prior) && weak_direction_prior >= 0 &&
-         weak_direction_prior < 1 && std::isfinite(smoothing_sigma_px) && smoothing_sigma_px >= 0 &&
+         convergence_px > 0 && std::isfinite(weak_direction_sigma_px) && weak_direction_sigma_px >= 0 &&
+         std::isfinite(smoothing_sigma_px) && smoothing_sigma_px >= 0 &&
          smoothing_sigma_px <= 10 &&
          (coarse_half_length_px == 0 || (coarse_half_length_px >= search.half_length_px &&
                                          coarse_half_length_px <= EdgeSearchOptions::kMaxHalfLength)) &&
@@ -101,10 +100,16 @@ bool TrackResult::AllOk() const {
                      [](const BodyTrackResult& b) { return b.status == TrackStatus::kOk; });
 }
 
+Tracker::~Tracker() = default;
+Tracker::Tracker(Tracker&&) noexcept = default;
+Tracker& Tracker::operator=(Tracker&&) noexcept = default;
+
 Tracker::Tracker(const Camera& camera, std::vector<EdgeModel> models,
-                 std::vector<SE3> initial_camera_from_model, const TrackerOptions& options)
+                 std::vector<SE3> initial_camera_from_model, const TrackerOptions& options,
+                 const ConstraintSet& constraints)
     : camera_(camera), options_(options), models_(std::move(models)),
-      poses_(std::move(initial_camera_from_model)) {
+      poses_(std::move(initial_camera_from_model)), constraints_(constraints),
+      work_(std::make_unique<GroupWorkspace>()) {
   SEMVIS_CHECK(CheckCamera(camera_), "invalid camera");
   SEMVIS_CHECK(options_.Check(), "invalid tracker options");
   SEMVIS_CHECK(!models_.empty(), "no model to track");
@@ -141,6 +146,48 @@ Tracker::Tracker(const Camera& camera, std::vector<EdgeModel> models,
                                           "initial pose (no visible edge samples)");
   }
   kernel_ = GaussianKernel(options_.smoothing_sigma_px);
+  CheckConstraints();
+}
+
+// Groups, buffers, and the constraints at the initial poses: each group must keep a degree of
+// freedom, and its inequalities must admit a step (x = 0 satisfies every homogeneous row).
+void Tracker::CheckConstraints() {
+  const int bodies = static_cast<int>(models_.size());
+  constraints_.Check(bodies, options_.se2);
+  groups_ = CoupledGroups(constraints_, bodies);
+  normal_.resize(bodies);
+  body_range_.resize(bodies);
+  planar_poses_.resize(bodies);
+  for (int b = 0; b < bodies; ++b) planar_poses_[b] = state_[b].planar;
+  GroupWorkspace& w = *work_;
+  w.qp.Reserve(kMaxCoupledUnknowns, 0, kMaxConstraintRows);
+  const int dof = options_.se2 ? 3 : 6;
+  for (const std::vector<int>& group : groups_) {
+    BuildConstraintRows(constraints_, group, options_.se2,
+                        options_.optical_axis_constraint || IsParallel(camera_), poses_, planar_poses_,
+                        &w.rows);
+    const int size = dof * static_cast<int>(group.size());
+    int rank = 0;
+    if (w.rows.equality.rows() > 0) {
+      w.svd.compute(w.rows.equality, Eigen::ComputeFullV);
+      const auto& sv = w.svd.singularValues();
+      for (int i = 0; i < sv.size(); ++i) rank += sv(i) > 1e-9 * sv(0);
+    }
+    SEMVIS_CHECK(rank < size, "the constraints leave no degree of freedom to body " << group.front()
+                                  << (group.size() > 1 ? " and the bodies linked to it" : ""));
+    if (w.rows.inequality.rows() == 0) continue;
+    const Eigen::MatrixXd h = Eigen::MatrixXd::Identity(size, size);
+    const Eigen::VectorXd g = Eigen::VectorXd::Zero(size);
+    const Eigen::MatrixXd e = w.rows.equality;
+    const Eigen::MatrixXd c = w.rows.inequality;
+    const Eigen::VectorXd zero_e = Eigen::VectorXd::Zero(e.rows());
+    const Eigen::VectorXd bound = w.rows.bound;
+    Eigen::VectorXd x(size);
+    const ConstrainedLsqResult result = w.qp.Solve({h, g, e, zero_e, c, bound}, x);
+    SEMVIS_CHECK(result.status != LsqStatus::kInfeasible,
+                 "the inequality constraints on body " << group.front() << " contradict each other ("
+                                                       << result.reason << ")");
+  }
 }
 
 int Tracker::InitialHalfLength() const {
@@ -195,6 +242,17 @@ void Tracker::Smooth(const ImageView<std::uint16_t>& image) {
                &smoothed_);
 }
 
+Tracker::FreeBasis Tracker::FreeDirections(int body) const {
+  if (options_.se2) return Eigen::Matrix<double, 6, 6>::Identity().leftCols<3>();
+  if (options_.optical_axis_constraint || IsParallel(camera_)) {
+    // Eq. 4.22: the null space of c Ad(H), c = [0 0 1 0 0 0].
+    const Eigen::Matrix<double, 1, 6> c = poses_[body].Adjoint().row(2);
+    Eigen::JacobiSVD<Eigen::Matrix<double, 1, 6>> svd(c, Eigen::ComputeFullV);
+    return svd.matrixV().rightCols<5>();
+  }
+  return Eigen::Matrix<double, 6, 6>::Identity();
+}
+
 SE3 Tracker::PoseFromPlanar(int body) const {
   const BodyState& s = state_[body];
   return Embed(s.planar, s.plane_z) * s.tilt;
@@ -237,109 +295,203 @@ double Tracker::Iterate(BodyTrackResult* results, bool last) {
     rows_[i] = row;
   }
 
-  double max_motion_px = 0.0;
-  // Samples are grouped by body (SampleVisibleEdges emits them body by body).
+  // Per body: residual-free weights, leverage in the body's free directions, then the robust
+  // weights (leverage-protected) and the body's normal equations.
   std::size_t begin = 0;
+  leverage_.resize(n);
   for (int b = 0; b < static_cast<int>(models_.size()); ++b) {
     std::size_t end = begin;
     while (end < n && samples_[end].body == b) ++end;
     BodyTrackResult& r = results[b];
     r.samples = static_cast<int>(end - begin);
+    body_range_[b] = {begin, end};
     const std::span<const EdgeObservation> obs(observations_.data() + begin, end - begin);
     const std::span<double> w(weights_.data() + begin, end - begin);
-    const WeightStats stats = ComputeWeights(obs, options_.weights, w, &weight_scratch_);
+    const std::span<double> h(leverage_.data() + begin, end - begin);
+    // Leverage of each sample in the directions the body may move (sec. 4.6), judged with the
+    // residual-free weights, protects the samples that alone pin a direction from rejection.
+    EdgeWeights(obs, options_.weights, w, &weight_scratch_);
+    const int rank = leverage_qr_.Compute(std::span<const JacobianRow>(rows_.data() + begin, end - begin),
+                                          w, FreeDirections(b), h);
+    const WeightStats stats = ComputeWeights(obs, options_.weights, w, &weight_scratch_, h, rank);
     r.used = stats.used;
+    r.protected_samples = stats.protected_from_rejection;
     ++r.iterations;
-    if (stats.used == 0) {
-      begin = end;
-      continue;
-    }
-    const int dof = options_.se2 ? 3 : 6;
-    // No prior toward the start pose while acquiring from a far start (coarse to fine).
-    const double tau = state_[b].acquiring ? 0.0 : options_.weak_direction_prior;
-    NormalEquations<6> ne6;
-    NormalEquations<3> ne3;
+    NormalEquations<6>& ne = normal_[b];
+    ne.Clear();
     for (std::size_t i = begin; i < end; ++i) {
-      if (weights_[i] <= 0) continue;
-      if (dof == 3) {
-        ne3.Add(rows_[i].head<3>(), observations_[i].distance_px, weights_[i]);
-      } else {
-        ne6.Add(rows_[i], observations_[i].distance_px, weights_[i]);
-      }
-    }
-    SolveSummary summary;
-    Eigen::Matrix<double, 6, 1> alpha = Eigen::Matrix<double, 6, 1>::Zero();
-    bool solved = false;
-    Eigen::MatrixXd inv;
-    int m = 0;
-    if (dof == 3) {
-      Eigen::Vector3d a3;
-      const Eigen::Vector3d offset = (anchor_planar_[b].Inverse() * state_[b].planar).Log();
-      const double radius = std::max(models_[b].radius_m, 1e-12);
-      const Eigen::Matrix3d metric = Eigen::Vector3d(1, 1, radius * radius).asDiagonal();
-      solved = SolveWithPrior<3>(ne3, metric, offset, tau, &a3, &summary);
-      if (solved) alpha.head<3>() = a3;
-      if (last) inv = PseudoInverse<3>(ne3.jtwj);
-      m = ne3.rows;
-    } else if (options_.optical_axis_constraint || IsParallel(camera_)) {
-      // Eq. 4.22: alpha = N beta with N spanning the null space of c Ad(H).
-      const Eigen::Matrix<double, 1, 6> c = poses_[b].Adjoint().row(2);
-      Eigen::JacobiSVD<Eigen::Matrix<double, 1, 6>> svd(c, Eigen::ComputeFullV);
-      const Eigen::Matrix<double, 6, 5> null = svd.matrixV().rightCols<5>();
-      NormalEquations<5> ne5;
-      ne5.jtwj = null.transpose() * ne6.jtwj * null;
-      ne5.jtwd = null.transpose() * ne6.jtwd;
-      ne5.dtwd = ne6.dtwd;
-      ne5.weight_sum = ne6.weight_sum;
-      ne5.rows = ne6.rows;
-      Eigen::Matrix<double, 5, 1> beta;
-      const Eigen::Matrix<double, 5, 1> offset =
-          null.transpose() * (anchor_[b].Inverse() * poses_[b]).Log();
-      const Eigen::Matrix<double, 5, 5> metric = null.transpose() * BodyMetric(models_[b].radius_m) * null;
-      solved = SolveWithPrior<5>(ne5, metric, offset, tau, &beta, &summary);
-      if (solved) alpha = null * beta;
-      if (last) inv = null * PseudoInverse<5>(ne5.jtwj) * null.transpose();
-      m = ne6.rows;
-    } else {
-      const SE3::Tangent offset = (anchor_[b].Inverse() * poses_[b]).Log();
-      solved = SolveWithPrior<6>(ne6, BodyMetric(models_[b].radius_m), offset,
-                                 tau, &alpha, &summary);
-      if (last) inv = PseudoInverse<6>(ne6.jtwj);
-      m = ne6.rows;
-    }
-    if (solved) {
-      if (dof == 3) {
-        state_[b].planar = state_[b].planar * SE2::Exp(alpha.head<3>());
-        poses_[b] = PoseFromPlanar(b);
-      } else {
-        poses_[b] = poses_[b] * SE3::Exp(alpha);  // eq. 4.12
-      }
-      double body_motion_px = 0.0;
-      for (std::size_t i = begin; i < end; ++i) {
-        body_motion_px = std::max(body_motion_px, std::abs(rows_[i].dot(alpha)));
-      }
-      max_motion_px = std::max(max_motion_px, body_motion_px);
-      // Coarse to fine: shrink the search to three times the motion just made, never below
-      // the fine length and never growing back.
-      int& half_length = state_[b].search_half_length;
-      const double wanted = std::ceil(3.0 * body_motion_px);
-      if (wanted < half_length) {
-        half_length = std::max(options_.search.half_length_px, static_cast<int>(wanted));
-      }
-      if (state_[b].acquiring && half_length == options_.search.half_length_px &&
-          body_motion_px < kAcquiredMotionPx) {
-        state_[b].acquiring = false;
-      }
-    }
-    r.rms_px = std::sqrt(summary.weighted_residual_variance);
-    if (last && solved) {
-      // sigma^2 (J^T W J)^-1 with sigma^2 = r^T W r / (m - p), the weights' scale cancels.
-      const double rtwr = summary.weighted_residual_variance * (dof == 3 ? ne3.weight_sum : ne6.weight_sum);
-      const int free = dof == 6 && (options_.optical_axis_constraint || IsParallel(camera_)) ? 5 : dof;
-      const double sigma2 = m > free ? rtwr / (m - free) : 0.0;
-      r.covariance = sigma2 * inv;
+      if (weights_[i] > 0) ne.Add(rows_[i], observations_[i].distance_px, weights_[i]);
     }
     begin = end;
+  }
+  for (std::size_t b = 0; b < state_.size(); ++b) planar_poses_[b] = state_[b].planar;
+  double max_motion_px = 0.0;
+  for (const std::vector<int>& group : groups_) {
+    max_motion_px = std::max(max_motion_px, SolveGroup(group, results, last));
+  }
+  return max_motion_px;
+}
+
+double Tracker::PixelSizeAt(int body) const {
+  if (const auto* parallel = std::get_if<ParallelCamera>(&camera_)) return 1.0 / parallel->k;
+  const double z = (poses_[body] * models_[body].centre_in_model).z();
+  return std::abs(z) / std::get<PerspectiveCamera>(camera_).fu;
+}
+
+// The coupled bodies' update x = [alpha_1; ...] (eq. 4.23) minimises sum w (J x - d)^2 plus the
+// weak-direction prior, subject to the constraint rows (eq. 4.15). Work in u = S^-1 x, S the
+// diagonal metric's inverse square root, so that a unit of u is one pixel of motion on the body
+// (rotations times the body's radius): the null space, ranks and the prior then compare like
+// with like. Returns the largest predicted sample motion of the group (px).
+double Tracker::SolveGroup(const std::vector<int>& group, BodyTrackResult* results, bool last) {
+  GroupWorkspace& w = *work_;
+  const int dof = options_.se2 ? 3 : 6;
+  const int size = dof * static_cast<int>(group.size());
+  GroupMatrix& hu = w.h;
+  GroupVector& gu = w.g;
+  GroupVector& offset = w.offset;
+  GroupVector& scale = w.scale;
+  hu.setZero(size, size);
+  gu.setZero(size);
+  offset.setZero(size);
+  scale.setOnes(size);
+  double dtwd = 0.0, weight_sum = 0.0;
+  int m = 0;
+  bool acquiring = false;
+  for (std::size_t k = 0; k < group.size(); ++k) {
+    const int b = group[k], c = dof * static_cast<int>(k);
+    const NormalEquations<6>& ne = normal_[b];
+    const double pixel = std::max(PixelSizeAt(b), 1e-15);
+    const double radius_px = std::max(models_[b].radius_m, 1e-12) / pixel;
+    for (int i = 0; i < dof; ++i) {
+      const bool rotation = options_.se2 ? i == 2 : i >= 3;
+      scale(c + i) = rotation ? 1.0 / radius_px : pixel;  // x = S u
+    }
+    if (options_.se2) {
+      offset.segment(c, 3) = (anchor_planar_[b].Inverse() * state_[b].planar).Log();
+    } else {
+      offset.segment(c, 6) = (anchor_[b].Inverse() * poses_[b]).Log();
+    }
+    hu.block(c, c, dof, dof) = ne.jtwj.topLeftCorner(dof, dof);
+    gu.segment(c, dof) = ne.jtwd.head(dof);
+    dtwd += ne.dtwd;
+    weight_sum += ne.weight_sum;
+    m += ne.rows;
+    acquiring = acquiring || state_[b].acquiring;
+  }
+  if (weight_sum <= 0.0) return 0.0;
+  hu = scale.asDiagonal() * hu * scale.asDiagonal();
+  gu = scale.asDiagonal() * gu;
+  offset = offset.cwiseQuotient(scale);
+
+  // Z: orthonormal basis of the null space of the equality rows, in u.
+  BuildConstraintRows(constraints_, group, options_.se2,
+                      options_.optical_axis_constraint || IsParallel(camera_), poses_,
+                      planar_poses_, &w.rows);
+  GroupMatrix& z = w.z;
+  if (w.rows.equality.rows() == 0) {
+    z.setIdentity(size, size);
+  } else {
+    w.equality_u = w.rows.equality * scale.asDiagonal();
+    w.svd.compute(w.equality_u, Eigen::ComputeFullV);
+    const auto& sv = w.svd.singularValues();
+    int rank = 0;
+    for (int i = 0; i < sv.size(); ++i) rank += sv(i) > 1e-9 * sv(0);
+    z = w.svd.matrixV().rightCols(size - rank);
+  }
+  const int free = static_cast<int>(z.cols());
+  if (free == 0) return 0.0;
+
+  // Reduced problem A y = g_r in the eigenbasis of A (unit metric: a unit of y is one pixel).
+  w.reduced = z.transpose() * hu * z;
+  w.eigen.compute(w.reduced);
+  const auto& e = w.eigen.eigenvalues();  // ascending
+  const auto& v = w.eigen.eigenvectors();
+  const double e_max = e(free - 1);
+  if (!(e_max > 0.0)) return 0.0;
+  w.gr = v.transpose() * (z.transpose() * gu);
+  w.qr = v.transpose() * (z.transpose() * offset);
+  int rank = 0;
+  double explained = 0.0;
+  for (int k = 0; k < free; ++k) {
+    if (e(k) > 1e-12 * e_max) {
+      ++rank;
+      explained += w.gr(k) * w.gr(k) / e(k);
+    }
+  }
+  // Weak-direction prior (TrackerOptions::weak_direction_sigma_px): a direction whose standard
+  // deviation from the data, sigma_k = sqrt(s2 / e_k) px, exceeds sigma_p gets a Gaussian prior
+  // of that width toward the image's start pose; the weight s2 / sigma_p^2 is ramped in by
+  // r^4 / (1 + r^4), r = sigma_k / sigma_p, so well-determined directions keep no bias.
+  const double sigma_p = acquiring ? 0.0 : options_.weak_direction_sigma_px;
+  const double s2 = m > rank ? std::max(0.0, dtwd - explained) / (m - rank) : 0.0;
+  w.lambda.setZero(free);
+  int prior_directions = 0;
+  if (sigma_p > 0.0 && s2 > 0.0) {
+    const double full = s2 / (sigma_p * sigma_p);
+    for (int k = 0; k < free; ++k) {
+      const double ek = std::max(0.0, e(k));
+      const double r2 = ek > 0.0 ? full / ek : INFINITY;
+      const double ramp = std::isinf(r2) ? 1.0 : r2 * r2 / (1.0 + r2 * r2);
+      w.lambda(k) = full * ramp;
+      if (w.lambda(k) > ek) ++prior_directions;
+    }
+  }
+  w.y.setZero(free);
+  for (int k = 0; k < free; ++k) {
+    const double denominator = std::max(0.0, e(k)) + w.lambda(k);
+    if (denominator > 1e-12 * e_max) w.y(k) = (w.gr(k) - w.lambda(k) * w.qr(k)) / denominator;
+  }
+  if (w.rows.inequality.rows() > 0) SolveInequalities(z, scale, free, &w);
+  w.u = z * (v * w.y);
+  w.x = scale.asDiagonal() * w.u;
+
+  // Per body: update, residuals, covariance, coarse-to-fine bookkeeping.
+  const double rtwr_total = std::max(0.0, dtwd - 2.0 * w.u.dot(gu) + w.u.dot(hu * w.u));
+  const double sigma2 = m > rank ? rtwr_total / (m - rank) : 0.0;
+  if (last) {
+    w.inverse_e.setZero(free);
+    for (int k = 0; k < free; ++k) {
+      if (e(k) > 1e-12 * e_max) w.inverse_e(k) = 1.0 / e(k);
+    }
+    w.cov_u = z * v * w.inverse_e.asDiagonal() * v.transpose() * z.transpose();
+  }
+  double max_motion_px = 0.0;
+  for (std::size_t k = 0; k < group.size(); ++k) {
+    const int b = group[k], c = dof * static_cast<int>(k);
+    BodyTrackResult& r = results[b];
+    Eigen::Matrix<double, 6, 1> alpha = Eigen::Matrix<double, 6, 1>::Zero();
+    alpha.head(dof) = w.x.segment(c, dof);
+    const NormalEquations<6>& ne = normal_[b];
+    const double rtwr = ne.dtwd - 2.0 * alpha.dot(ne.jtwd) + alpha.dot(ne.jtwj * alpha);
+    r.rms_px = ne.weight_sum > 0 ? std::sqrt(std::max(0.0, rtwr) / ne.weight_sum) : 0.0;
+    r.prior_directions = prior_directions;
+    if (last) {
+      r.covariance = sigma2 * scale.segment(c, dof).asDiagonal() * w.cov_u.block(c, c, dof, dof) *
+                     scale.segment(c, dof).asDiagonal();
+    }
+    if (options_.se2) {
+      state_[b].planar = state_[b].planar * SE2::Exp(alpha.head<3>());
+      poses_[b] = PoseFromPlanar(b);
+    } else {
+      poses_[b] = poses_[b] * SE3::Exp(alpha);  // eq. 4.12
+    }
+    double body_motion_px = 0.0;
+    for (std::size_t i = body_range_[b].first; i < body_range_[b].second; ++i) {
+      body_motion_px = std::max(body_motion_px, std::abs(rows_[i].dot(alpha)));
+    }
+    max_motion_px = std::max(max_motion_px, body_motion_px);
+    // Coarse to fine: shrink the search to three times the motion just made, never below
+    // the fine length and never growing back.
+    int& half_length = state_[b].search_half_length;
+    const double wanted = std::ceil(3.0 * body_motion_px);
+    if (wanted < half_length) {
+      half_length = std::max(options_.search.half_length_px, static_cast<int>(wanted));
+    }
+    if (state_[b].acquiring && half_length == options_.search.half_length_px &&
+        body_motion_px < kAcquiredMotionPx) {
+      state_[b].acquiring = false;
+    }
   }
   return max_motion_px;
 }

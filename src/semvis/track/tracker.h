@@ -17,6 +17,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -24,8 +25,11 @@
 #include "semvis/core/image.h"
 #include "semvis/lie/se2.h"
 #include "semvis/lie/se3.h"
+#include "semvis/track/constraints.h"
 #include "semvis/track/edge_search.h"
+#include "semvis/track/leverage.h"
 #include "semvis/track/visible_edges.h"
+#include "semvis/track/pose_solver.h"
 #include "semvis/track/weights.h"
 
 namespace semvis {
@@ -52,21 +56,22 @@ struct LossOptions {
 struct TrackerOptions {
   bool se2 = false;                  // SE(2) with a parallel camera (sec. 4.5)
   // SE(3) only: forbid motion along the optical axis in the camera frame, c Ad(H) alpha = 0
-  // with c = [0 0 1 0 0 0] (sec. 4.4.2, eq. 4.18-4.22). Under parallel projection that
-  // motion is unobservable, so the constraint is always applied there; with a perspective
-  // camera it is weakly observable and the thesis applied it for its best figures (Table 4.2).
-  bool optical_axis_constraint = true;
-  // Prior toward the pose at the start of the image on weakly observable directions. A flat
-  // plate seen frontally barely constrains its out-of-plane rotations (at 500x, rotating a
-  // gripper arm about its x axis and shifting it along y leaves the image nearly unchanged), and
-  // plain Gauss-Newton amplifies noise along such a direction by 1/sqrt(eigenvalue) until the
-  // pose lands where other edges become visible. Updates are measured by the motion they cause
-  // on the body (rotations times the model's radius), so among motions the image cannot tell
-  // apart the prior keeps the smaller one. With e_k the eigenvalues of J^T W J relative to that
-  // metric (largest e_max), eigendirection k gets the Tikhonov weight mu / (1 + (e_k / mu)^2),
-  // mu = weak_direction_prior * e_max: about mu where e_k << mu, vanishing (no bias) where the
-  // data constrain the pose well. 0: plain Gauss-Newton.
-  double weak_direction_prior = 1e-2;
+  // with c = [0 0 1 0 0 0] (sec. 4.4.2, eq. 4.18-4.22). Under parallel projection that motion
+  // is unobservable, so it is always fixed there. With a perspective camera it is observable
+  // (weakly at SEM focal lengths) and a general scene moves along it, so it is opt-in: the
+  // thesis applied it for its best SEM figures (Table 4.2), and a ConstraintSet can apply it
+  // per body.
+  bool optical_axis_constraint = false;
+  // Prior toward the pose at the start of the image on the directions the data cannot
+  // determine, decided per iteration from the information matrix: a direction of the update
+  // whose standard deviation from the data, sqrt(s^2 / e_k) in pixels of motion on the body
+  // (rotations times the model's radius; e_k an eigenvalue of J^T W J in that metric, s^2 the
+  // weighted residual variance), exceeds this many pixels gets a Gaussian prior of this width,
+  // ramped in by r^4 / (1 + r^4) with r the ratio, so that a well-determined direction keeps no
+  // bias. A flat plate seen frontally barely constrains its out-of-plane rotations (Table 4.3's
+  // ill-posed y at 200x), and plain Gauss-Newton would amplify noise along such a direction
+  // until the pose lands where other edges show. 0: plain Gauss-Newton everywhere.
+  double weak_direction_sigma_px = 1.0;
   // Coarse to fine: the first image after construction or ResetPose is searched over
   // +-coarse_half_length_px; after every iteration a body's search shrinks to
   // max(search.half_length_px, 3 x the largest sample motion of its last update), never
@@ -100,6 +105,8 @@ struct BodyTrackResult {
   Eigen::MatrixXd covariance;  // 6x6 [v w] (SE3) or 3x3 [v1 v2 w] (SE2), body frame
   int samples = 0;             // searched
   int used = 0;                // weight > 0 in the last iteration
+  int protected_samples = 0;
+  int prior_directions = 0;    // directions the weak-direction prior held (last iteration)   // kept against reject_fraction for their leverage (weights.h)
   double found_fraction = 0.0;
   double rms_px = 0.0;         // weighted RMS of the normal residuals after the update
   int iterations = 0;
@@ -117,8 +124,15 @@ class Tracker {
   // `initial_camera_from_model[i]` poses `models[i]` at the first image. Throws
   // InvalidArgument for invalid options or camera, SE(2) without a parallel camera, a
   // non-finite pose, or a model that does not project into the image at its initial pose.
+  // `constraints` (sec. 4.4, constraints.h) couple or restrict the bodies; throws
+  // InvalidArgument when they name a missing body, leave no degree of freedom at the initial
+  // poses, or contradict each other.
   Tracker(const Camera& camera, std::vector<EdgeModel> models,
-          std::vector<SE3> initial_camera_from_model, const TrackerOptions& options);
+          std::vector<SE3> initial_camera_from_model, const TrackerOptions& options,
+          const ConstraintSet& constraints = {});
+  ~Tracker();
+  Tracker(Tracker&&) noexcept;
+  Tracker& operator=(Tracker&&) noexcept;
 
   // Tracks one image (16-bit counts, the camera's size). Throws InvalidArgument for an empty
   // image or one whose size differs from the camera's.
@@ -133,6 +147,8 @@ class Tracker {
   const std::vector<EdgeObservation>& last_observations() const { return observations_; }
   const std::vector<EdgeModel>& models() const { return models_; }
   const Camera& camera() const { return camera_; }
+  const ConstraintSet& constraints() const { return constraints_; }
+  struct GroupWorkspace;  // tracker.cc
   // Re-initialises a body (e.g. after a loss, from another localiser).
   void ResetPose(int body, const SE3& camera_from_model);
 
@@ -159,8 +175,15 @@ class Tracker {
   int InitialHalfLength() const;
   void Restore(int body, const SE3& camera_from_model);
   double Iterate(BodyTrackResult* results, bool last);
+  double SolveGroup(const std::vector<int>& group, BodyTrackResult* results, bool last);
+  double PixelSizeAt(int body) const;  // metres per pixel at the body's centre
+  void CheckConstraints();
   void Finish(std::vector<BodyTrackResult>* results);
   SE3 PoseFromPlanar(int body) const;
+  // Columns: the twist directions body `body` may move in (6, 5 under the optical-axis
+  // constraint, 3 in SE(2)); fixed capacity, so no allocation.
+  using FreeBasis = Eigen::Matrix<double, 6, Eigen::Dynamic, 0, 6, 6>;
+  FreeBasis FreeDirections(int body) const;
   Eigen::Vector2d ProjectCentre(int body, const SE3& pose) const;
 
   Camera camera_;
@@ -179,6 +202,14 @@ class Tracker {
   std::vector<EdgeObservation> observations_;
   std::vector<double> weights_;
   std::vector<double> weight_scratch_;
+  std::vector<double> leverage_;
+  LeverageQr leverage_qr_;
+  ConstraintSet constraints_;
+  std::vector<std::vector<int>> groups_;         // bodies solved together (linked)
+  std::vector<NormalEquations<6>> normal_;       // per body, this iteration
+  std::vector<std::pair<std::size_t, std::size_t>> body_range_;  // samples_ of each body
+  std::vector<SE2> planar_poses_;
+  std::unique_ptr<GroupWorkspace> work_;
   std::vector<double> spacing_;
   std::vector<Eigen::Matrix<double, 1, 6>> rows_;
 };

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <nlohmann/json.hpp>
 #include <set>
+#include <span>
 
 #include "semvis/camera/camera_json.h"
 #include "semvis/core/check.h"
@@ -74,10 +75,13 @@ TrackerOptions TrackerOptionsFromJson(std::string_view text, std::string_view so
   } catch (const json::parse_error& e) {
     SEMVIS_CHECK(false, source << ": not valid JSON: " << e.what());
   }
+  SEMVIS_CHECK(!(root.is_object() && root.contains("weak_direction_prior")),
+               source << ": weak_direction_prior: replaced by weak_direction_sigma_px (the prior now "
+                         "acts only on directions the data determine worse than this many pixels; 0: off)");
   Reader r(root, "", source);
   r.Bool("se2", &o.se2);
   r.Bool("optical_axis_constraint", &o.optical_axis_constraint);
-  r.Number("weak_direction_prior", &o.weak_direction_prior);
+  r.Number("weak_direction_sigma_px", &o.weak_direction_sigma_px);
   r.Integer("coarse_half_length_px", &o.coarse_half_length_px);
   r.Bool("motion_prediction", &o.motion_prediction);
   r.Integer("max_iterations", &o.max_iterations);
@@ -107,6 +111,7 @@ TrackerOptions TrackerOptionsFromJson(std::string_view text, std::string_view so
     w.Number("quality_high", &o.weights.quality_high);
     w.Number("reject_fraction", &o.weights.reject_fraction);
     w.Number("min_sigma_px", &o.weights.min_sigma_px);
+    w.Number("protect_leverage", &o.weights.protect_leverage);
     w.CheckNoUnknownKeys();
   }
   if (const json* v = r.Object("sampling")) {
@@ -144,6 +149,153 @@ TrackerOptions TrackerOptionsFromJson(std::string_view text, std::string_view so
                                  << ", coarse_half_length_px 0 or half_length_px..64, weights.quality_high > quality_low, "
                                     "reject_fraction < 0.5)");
   return o;
+}
+
+namespace {
+
+// A JSON array of `size` finite numbers at `where`.
+Eigen::VectorXd Vector(const json& v, int size, const std::string& where) {
+  SEMVIS_CHECK(v.is_array() && static_cast<int>(v.size()) == size,
+               where << ": expected an array of " << size << " numbers");
+  Eigen::VectorXd out(size);
+  for (int i = 0; i < size; ++i) {
+    SEMVIS_CHECK(v[i].is_number() && std::isfinite(v[i].get<double>()),
+                 where << "[" << i << "]: expected a finite number");
+    out(i) = v[i].get<double>();
+  }
+  return out;
+}
+
+int BodyIndex(const json& v, std::span<const std::string> bodies, const std::string& where) {
+  if (v.is_number_integer()) {
+    const int b = v.get<int>();
+    SEMVIS_CHECK(b >= 0 && b < static_cast<int>(bodies.size()),
+                 where << ": no body " << b << " (" << bodies.size() << " bodies)");
+    return b;
+  }
+  SEMVIS_CHECK(v.is_string(), where << ": expected a body name or index");
+  const std::string name = v.get<std::string>();
+  for (std::size_t b = 0; b < bodies.size(); ++b) {
+    if (bodies[b] == name) return static_cast<int>(b);
+  }
+  std::string known;
+  for (const std::string& b : bodies) known += (known.empty() ? "" : ", ") + b;
+  SEMVIS_CHECK(false, where << ": no body named \"" << name << "\" (bodies: " << known << ")");
+  return -1;
+}
+
+}  // namespace
+
+ConstraintSet ConstraintsFromJson(std::string_view text, std::string_view source,
+                                  std::span<const std::string> bodies, bool se2) {
+  json root;
+  try {
+    root = json::parse(text);
+  } catch (const json::parse_error& e) {
+    SEMVIS_CHECK(false, source << ": not valid JSON: " << e.what());
+  }
+  SEMVIS_CHECK(root.is_object() && root.contains("constraints") && root["constraints"].is_array(),
+               source << ": expected {\"constraints\": [...]}");
+  for (const auto& [key, value] : root.items()) {
+    SEMVIS_CHECK(key == "constraints" || key == "comment", source << ": " << key << ": unknown key");
+  }
+  const int dof = se2 ? 3 : 6;
+  ConstraintSet set;
+  const json& list = root["constraints"];
+  for (std::size_t i = 0; i < list.size(); ++i) {
+    const std::string at = "constraints[" + std::to_string(i) + "]";
+    const std::string where = std::string(source) + ": " + at;
+    const json& c = list[i];
+    SEMVIS_CHECK(c.is_object() && c.contains("type") && c["type"].is_string(),
+                 where << ": expected an object with a \"type\"");
+    const std::string type = c["type"].get<std::string>();
+    std::set<std::string> allowed = {"type", "comment"};
+    TrackConstraint t;
+    auto body = [&](const char* key) {
+      allowed.insert(key);
+      SEMVIS_CHECK(c.contains(key), where << "." << key << ": missing");
+      return BodyIndex(c[key], bodies, where + "." + key);
+    };
+    if (type == "optical_axis" || type == "planar") {
+      t.type = type == "planar" ? ConstraintType::kPlanar : ConstraintType::kOpticalAxis;
+      t.body = body("body");
+      if (t.type == ConstraintType::kPlanar && c.contains("normal")) {
+        t.normal_in_model = Vector(c["normal"], 3, where + ".normal");
+        SEMVIS_CHECK(t.normal_in_model.norm() > 0, where << ".normal: must not be zero");
+      }
+      allowed.insert("normal");
+    } else if (type == "linked") {
+      t.type = ConstraintType::kLinked;
+      t.body = body("body");
+      t.other_body = body("other");
+      SEMVIS_CHECK(t.other_body != t.body, where << ".other: must differ from body");
+      allowed.insert("free");
+      if (c.contains("free")) {
+        SEMVIS_CHECK(c["free"].is_array(), where << ".free: expected an array of twists");
+        for (std::size_t k = 0; k < c["free"].size(); ++k) {
+          t.free.push_back(Vector(c["free"][k], dof, where + ".free[" + std::to_string(k) + "]"));
+          SEMVIS_CHECK(t.free.back().norm() > 0, where << ".free[" << k << "]: must not be zero");
+        }
+      }
+    } else if (type == "kinematics") {
+      t.type = ConstraintType::kKinematics;
+      t.body = body("body");
+      allowed.insert({"joints", "station_from_model"});
+      if (c.contains("station_from_model")) {
+        t.station_from_model = PoseFromJsonValue(c["station_from_model"], where + ".station_from_model");
+      }
+      SEMVIS_CHECK(c.contains("joints") && c["joints"].is_array() && !c["joints"].empty() &&
+                       c["joints"].size() <= 6,
+                   where << ".joints: expected an array of 1 to 6 joints");
+      for (std::size_t k = 0; k < c["joints"].size(); ++k) {
+        const std::string jw = where + ".joints[" + std::to_string(k) + "]";
+        const json& j = c["joints"][k];
+        SEMVIS_CHECK(j.is_object() && j.contains("twist"), jw << ": expected {\"twist\": [6], \"position\": theta}");
+        for (const auto& [key, value] : j.items()) {
+          SEMVIS_CHECK(key == "twist" || key == "position", jw << "." << key << ": unknown key");
+        }
+        Joint joint;
+        joint.twist = Vector(j["twist"], 6, jw + ".twist");
+        SEMVIS_CHECK(joint.twist.norm() > 0, jw << ".twist: must not be zero");
+        if (j.contains("position")) {
+          SEMVIS_CHECK(j["position"].is_number() && std::isfinite(j["position"].get<double>()),
+                       jw << ".position: expected a finite number");
+          joint.position = j["position"].get<double>();
+        }
+        t.joints.push_back(joint);
+      }
+    } else if (type == "direction" || type == "inequality") {
+      t.type = type == "direction" ? ConstraintType::kDirection : ConstraintType::kInequality;
+      t.body = body("body");
+      allowed.insert({"twist", "max"});
+      SEMVIS_CHECK(c.contains("twist"), where << ".twist: missing");
+      t.twist = Vector(c["twist"], dof, where + ".twist");
+      SEMVIS_CHECK(t.twist.norm() > 0, where << ".twist: must not be zero");
+      if (t.type == ConstraintType::kInequality) {
+        SEMVIS_CHECK(c.contains("max") && c["max"].is_number() && std::isfinite(c["max"].get<double>()),
+                     where << ".max: expected a finite number");
+        t.max = c["max"].get<double>();
+      }
+    } else {
+      SEMVIS_CHECK(false, where << ".type: unknown constraint type \"" << type
+                                << "\" (planar, optical_axis, linked, kinematics, direction, inequality)");
+    }
+    for (const auto& [key, value] : c.items()) {
+      SEMVIS_CHECK(allowed.count(key), where << "." << key << ": unknown key for a " << type << " constraint");
+    }
+    set.constraints.push_back(std::move(t));
+  }
+  try {
+    set.Check(static_cast<int>(bodies.size()), se2);
+  } catch (const InvalidArgument& e) {
+    SEMVIS_CHECK(false, source << ": " << e.what());
+  }
+  return set;
+}
+
+ConstraintSet ReadConstraints(const std::filesystem::path& path, std::span<const std::string> bodies,
+                              bool se2) {
+  return ConstraintsFromJson(ReadFile(path, 1 << 20), path.string(), bodies, se2);
 }
 
 TrackerOptions ReadTrackerOptions(const std::filesystem::path& path, TrackerOptions defaults) {

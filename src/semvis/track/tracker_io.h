@@ -2,7 +2,7 @@
 // JSON line per frame and body for POSES.jsonl.
 //
 // Options JSON mirrors TrackerOptions; every key is optional, unknown keys are errors:
-// {"se2": false, "optical_axis_constraint": true, "weak_direction_prior": 0.01,
+// {"se2": false, "optical_axis_constraint": false, "weak_direction_sigma_px": 1.0,
 //  "coarse_half_length_px": 0, "motion_prediction": false,
 //  "max_iterations": 10, "min_iterations": 1, "convergence_px": 0.02,
 //  "smoothing_sigma_px": 1.0,
@@ -19,6 +19,7 @@
 #pragma once
 
 #include <filesystem>
+#include <span>
 #include <string>
 #include <string_view>
 
@@ -30,6 +31,25 @@ namespace semvis {
 TrackerOptions TrackerOptionsFromJson(std::string_view text, std::string_view source,
                                       TrackerOptions defaults = {});
 TrackerOptions ReadTrackerOptions(const std::filesystem::path& path, TrackerOptions defaults = {});
+
+// Constraints JSON (the `--constraints FILE` of `semvis track`; sec. 4.4, constraints.h). Bodies
+// are named by index or by name (for `semvis track`: the model file's stem); twists are
+// [v1 v2 v3 w1 w2 w3] in the body's model frame (SE(2): [v1 v2 w]), SI units; unknown keys are
+// errors and every bad value is named by its JSON path:
+// {"constraints": [
+//   {"type": "optical_axis", "body": "gripper_left"},                      // eq. 4.22
+//   {"type": "planar", "body": 0, "normal": [0, 0, 1]},                     // eq. 4.16-4.17
+//   {"type": "linked", "body": "gripper_left", "other": "gripper_right",
+//    "free": [[1, 0, 0, 0, 0, 0]]},                                         // eq. 4.23-4.26
+//   {"type": "kinematics", "body": "probe", "station_from_model": POSE,     // eq. 4.27-4.28
+//    "joints": [{"twist": [1, 0, 0, 0, 0, 0], "position": 0}, ...]},
+//   {"type": "direction", "body": "probe", "twist": [1, 0, 0, 0, 0, 0]},    // eq. 4.30
+//   {"type": "inequality", "body": "probe", "twist": [0, 0, 0, 0, 0, 1], "max": 0.01}]}
+// POSE is {"rotation": [[...]], "translation": [...]} (camera_json.h). "comment" keys are allowed.
+ConstraintSet ConstraintsFromJson(std::string_view text, std::string_view source,
+                                  std::span<const std::string> bodies, bool se2);
+ConstraintSet ReadConstraints(const std::filesystem::path& path, std::span<const std::string> bodies,
+                              bool se2);
 
 // {"frame":i, "body":k, "rotation":[[...]], "translation":[...], "covariance":[...],
 //  "samples":n, "used":m, "rms_px":r, "iterations":it, "status":"ok"|"lost"[, "reason":...]}

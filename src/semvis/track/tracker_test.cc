@@ -236,11 +236,13 @@ TEST(Tracker, WeakDirectionPriorHoldsOutOfPlaneRotationOfAFlatPlate) {
   EXPECT_LT(worst, 0.01);  // rad; without the prior the estimate wanders by ~0.1 rad
 }
 
-TEST(Tracker, WeakDirectionPriorIsValidated) {
+TEST(Tracker, WeakDirectionSigmaIsValidated) {
   TrackerOptions options;
-  options.weak_direction_prior = -1.0;
+  options.weak_direction_sigma_px = -1.0;
   EXPECT_FALSE(options.Check());
-  options.weak_direction_prior = 0.0;
+  options.weak_direction_sigma_px = NAN;
+  EXPECT_FALSE(options.Check());
+  options.weak_direction_sigma_px = 0.0;
   EXPECT_TRUE(options.Check());
 }
 
