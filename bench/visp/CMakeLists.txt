@@ -22,3 +22,24 @@ semvis_add_test(MODULE visp NAME cao_model SRCS cao_model_test.cc cao_model.cc D
 if(TARGET test_visp_cao_model)
   target_include_directories(test_visp_cao_model PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 endif()
+
+# ViSP on image files (real video), ViSP only, for the whole-process timing against
+# `semvis track` (scripts/visp_castel.sh).
+add_executable(visp_track_images visp_track_images.cc)
+set_target_properties(visp_track_images PROPERTIES CXX_STANDARD 17)
+target_compile_options(visp_track_images PRIVATE ${SEMVIS_WARNINGS})
+target_include_directories(visp_track_images SYSTEM PRIVATE ${VISP_INCLUDE_DIRS})
+target_link_libraries(visp_track_images PRIVATE ${VISP_LIBRARIES})
+
+# The semvis side of the real-video comparison: pose agreement, overlays, per-edge diagnosis.
+add_executable(bench_visp_castel visp_castel.cc)
+target_compile_options(bench_visp_castel PRIVATE ${SEMVIS_WARNINGS})
+target_link_libraries(bench_visp_castel PRIVATE semvis::microscope semvis::track
+  nlohmann_json::nlohmann_json CLI11::CLI11)
+
+# Reference poses for the castle video from its depth images (ViSP's dense depth tracker).
+add_executable(visp_rgbd_reference visp_rgbd_reference.cc)
+set_target_properties(visp_rgbd_reference PROPERTIES CXX_STANDARD 17)
+target_compile_options(visp_rgbd_reference PRIVATE ${SEMVIS_WARNINGS})
+target_include_directories(visp_rgbd_reference SYSTEM PRIVATE ${VISP_INCLUDE_DIRS})
+target_link_libraries(visp_rgbd_reference PRIVATE ${VISP_LIBRARIES})

@@ -43,6 +43,9 @@
 #include "semvis/microscope/scenario.h"
 #include "semvis/microscope/simulated_sem.h"
 #include "semvis/track/tracker.h"
+#include "semvis/track/tracker_io.h"
+#include "semvis/core/image_io.h"
+#include "semvis/track/overlay.h"
 
 namespace semvis::visp_bench {
 namespace {
@@ -155,6 +158,7 @@ struct RunSummary {
   double features = 0;        // mean samples / moving-edge sites used per frame
   std::string per_frame;      // JSON lines, one per frame
   FrameError mean, max;
+  std::vector<SE3> poses;     // per frame (the truth where the tracker gave no finite pose)
 };
 
 void Accumulate(const FrameError& e, int frame, double lost_px, double ms, bool self_lost, RunSummary* s) {
@@ -203,14 +207,15 @@ double Ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::ti
   return std::chrono::duration<double, std::milli>(b - a).count();
 }
 
-RunSummary RunSemvis(const Sequence& seq, const SE3& init, double lost_px) {
+RunSummary RunSemvis(const Sequence& seq, const SE3& init, double lost_px, const TrackerOptions& options,
+                      const std::string& label) {
   RunSummary s;
-  s.tracker = "semvis Tracker";
+  s.tracker = label;
   s.sequence = seq.name;
   s.frames = static_cast<int>(seq.frames.size());
   std::vector<EdgeModel> models;
   models.push_back(BuildEdgeModel(seq.mesh));
-  Tracker tracker(seq.camera, std::move(models), {init}, TrackerOptions{});
+  Tracker tracker(seq.camera, std::move(models), {init}, options);
   std::vector<double> ms;
   for (int k = 0; k < s.frames; ++k) {
     const auto t0 = std::chrono::steady_clock::now();
@@ -227,6 +232,7 @@ RunSummary RunSemvis(const Sequence& seq, const SE3& init, double lost_px) {
       ++s.self_lost;
     }
     Accumulate(Compare(seq, k, b.camera_from_model), k, lost_px, ms.back(), b.status == TrackStatus::kLost, &s);
+    s.poses.push_back(b.camera_from_model);
   }
   Finish(std::move(ms), &s);
   return s;
@@ -251,7 +257,8 @@ void ToU8(const ImageU16& image, std::pair<double, double> levels, unsigned char
 }
 
 // `focal_px` > 0: fake the parallel camera by a pinhole of that focal length.
-RunSummary RunVisp(const Sequence& seq, const SE3& init, VispSettings settings, double focal_px, double lost_px) {
+RunSummary RunVisp(const Sequence& seq, const SE3& init, VispSettings settings, double focal_px, double lost_px,
+                    const std::string& label = "ViSP vpMbGenericTracker (edges)") {
   RunSummary s;
   s.sequence = seq.name;
   s.frames = static_cast<int>(seq.frames.size());
@@ -262,7 +269,7 @@ RunSummary RunVisp(const Sequence& seq, const SE3& init, VispSettings settings, 
     settings.py = p->fv;
     settings.u0 = p->u0;
     settings.v0 = p->v0;
-    s.tracker = "ViSP vpMbGenericTracker (edges)";
+    s.tracker = label;
   } else {
     const auto& q = std::get<ParallelCamera>(seq.camera);
     SEMVIS_CHECK(focal_px > 0, seq.name << ": a parallel camera needs --focal-px for ViSP");
@@ -304,16 +311,36 @@ RunSummary RunVisp(const Sequence& seq, const SE3& init, VispSettings settings, 
     h(2, 3) -= dz;
     FrameError e;
     e.reprojection_px = std::numeric_limits<double>::infinity();
+    SE3 pose = seq.frames[k].camera_from_model;
     if (h.allFinite()) {
       try {
-        e = Compare(seq, k, SE3::FromMatrix(h, 1e-3));
+        pose = SE3::FromMatrix(h, 1e-3);
+        e = Compare(seq, k, pose);
       } catch (const InvalidArgument&) {
       }
     }
+    s.poses.push_back(pose);
     Accumulate(e, k, lost_px, ms.back(), !ok, &s);
   }
   Finish(std::move(ms), &s);
   return s;
+}
+
+// The middle and last frames with each run's model edges (cyan) at its pose, for looking at.
+void WriteOverlays(const Sequence& seq, const std::vector<const RunSummary*>& runs, const std::filesystem::path& dir) {
+  CreateDirectories(dir);
+  const int n = static_cast<int>(seq.frames.size());
+  for (int k : {n / 2, n - 1}) {
+    WriteImage(dir / ("frame" + std::to_string(k) + "_truth.png"),
+               DrawTrackerOverlay(seq.frames[k].image.view(),
+                                  Tracker(seq.camera, {BuildEdgeModel(seq.mesh)}, {seq.frames[k].camera_from_model}, {})));
+    for (std::size_t r = 0; r < runs.size(); ++r) {
+      if (static_cast<int>(runs[r]->poses.size()) <= k) continue;
+      WriteImage(dir / ("frame" + std::to_string(k) + "_run" + std::to_string(r) + ".png"),
+                 DrawTrackerOverlay(seq.frames[k].image.view(),
+                                    Tracker(seq.camera, {BuildEdgeModel(seq.mesh)}, {runs[r]->poses[k]}, {})));
+    }
+  }
 }
 
 // Error of the fake itself: the parallel projection against the pinhole at depth f / k, over
@@ -347,7 +374,9 @@ int Main(int argc, char** argv) {
   CLI::App app("ViSP vpMbGenericTracker (edges) vs semvis Tracker on simulated SEM sequences", "visp_compare");
   std::string scenarios = std::string(SEMVIS_SOURCE_DIR) + "/scenarios";
   std::string markdown, per_frame_path, work_dir = (std::filesystem::temp_directory_path() / "semvis_visp_compare").string();
-  int static_frames = 30, moving_frames = 40, parallel_frames = 60;
+  int static_frames = 30, moving_frames = 40, parallel_frames = 60, cantilever_frames = 40;
+  std::vector<std::string> only_cases;
+  bool visp_defaults = false;
   double parallel_speed_um_s = 4;
   std::vector<double> focal_px = {1e5, 1e7, 1e9};
   double lost_px = 3.0;
@@ -358,6 +387,14 @@ int Main(int argc, char** argv) {
   app.add_option("--static-frames", static_frames, "frames of the static 500x sequence")->capture_default_str();
   app.add_option("--moving-frames", moving_frames, "frames of the rectangle sequence")->capture_default_str();
   app.add_option("--parallel-frames", parallel_frames, "frames of the parallel 1000x sequence")->capture_default_str();
+  app.add_option("--cantilever-frames", cantilever_frames, "frames of the 50x 6-DoF cantilever sequence")
+      ->capture_default_str();
+  app.add_option("--cases", only_cases, "run only the sequences whose name contains one of these words");
+  std::vector<std::string> semvis_options;
+  app.add_option("--semvis-options", semvis_options,
+                 "also run semvis with these tracker options files (tracker_io.h), one row each");
+  app.add_flag("--visp-defaults", visp_defaults,
+               "on perspective sequences, also run ViSP at its library defaults (only camera and model set)");
   app.add_option("--parallel-speed-um-s", parallel_speed_um_s, "speed of the 1000x parallel rectangle sequence")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
@@ -372,6 +409,9 @@ int Main(int argc, char** argv) {
   app.add_flag("--visp-scanline", visp.scanline, "ViSP scan-line visibility test");
   app.add_option("--work-dir", work_dir, "where the .cao models go")->capture_default_str();
   app.add_option("--markdown", markdown, "also write the table to this file");
+  std::string overlay_dir;
+  app.add_option("--overlay-dir", overlay_dir,
+                 "write PNGs of the middle and last frame of each sequence with each tracker's model edges");
   app.add_option("--per-frame", per_frame_path, "write per-frame errors and times (JSON lines) to this file");
   try {
     app.parse(argc, argv);
@@ -389,6 +429,7 @@ int Main(int argc, char** argv) {
     int frames;
     bool parallel;
     double rectangle_um_s;
+    double offset_scale = 1;  // of --offset-um: the same start error in pixels at lower magnification
   };
   const std::vector<Case> cases = {
       {"gripper_static_500x.json", "static 500x, perspective", static_frames, false, 0},
@@ -396,6 +437,9 @@ int Main(int argc, char** argv) {
       {"gripper_static_1000x.json", "static 1000x, parallel", parallel_frames, true, 0},
       {"gripper_static_1000x.json", "rectangle " + speed_name + " um/s 1000x, parallel", parallel_frames, true,
        parallel_speed_um_s},
+      // Issue 12: 6-DoF motion (24 deg out of plane, 60 um along the optical axis) of a part
+      // with real relief; the start offset x5 keeps it about 1 px at 4.6 um/px.
+      {"perspective_50x_cantilever.json", "cantilever 50x, perspective, 6-DoF", cantilever_frames, false, 0, 5},
   };
   const Eigen::Vector3d offset_m = Eigen::Vector3d(offset_um[0], offset_um[1], offset_um[2]) * 1e-6;
   const Eigen::Vector3d rotation_rad(0, 0, offset_deg * M_PI / 180.0);
@@ -409,8 +453,13 @@ int Main(int argc, char** argv) {
   std::ostringstream notes;
   std::string per_frame;
   for (const Case& c : cases) {
+    if (!only_cases.empty() && std::none_of(only_cases.begin(), only_cases.end(), [&](const std::string& w) {
+          return c.name.find(w) != std::string::npos;
+        })) {
+      continue;
+    }
     const Sequence seq = Render(dir / c.file, c.name, c.frames, c.parallel, c.rectangle_um_s);
-    const SE3 init = Perturb(seq.frames[0].camera_from_model, seq.centre, offset_m, rotation_rad);
+    const SE3 init = Perturb(seq.frames[0].camera_from_model, seq.centre, c.offset_scale * offset_m, rotation_rad);
     const CaoModel cao = MeshToCao(seq.mesh);
     const std::filesystem::path cao_path = std::filesystem::path(work_dir) / (c.file + std::to_string(&c - cases.data()) + ".cao");
     WriteFileAtomic(cao_path, CaoText(cao));
@@ -419,7 +468,12 @@ int Main(int argc, char** argv) {
           << Height(seq.camera) << ", model " << seq.mesh.triangles.size() << " triangles -> " << cao.faces.size()
           << " ViSP polygons; initial reprojection error "
           << Compare(seq, 0, init).reprojection_px << " px\n";
-    const RunSummary ours = RunSemvis(seq, init, lost_px);
+    const RunSummary ours = RunSemvis(seq, init, lost_px, TrackerOptions{}, "semvis Tracker");
+    std::vector<RunSummary> variants;
+    for (const std::string& file : semvis_options) {
+      variants.push_back(RunSemvis(seq, init, lost_px, ReadTrackerOptions(file),
+                                   "semvis Tracker, " + std::filesystem::path(file).filename().string()));
+    }
     std::vector<RunSummary> theirs;
     if (c.parallel) {
       for (double f : focal_px) {
@@ -429,9 +483,24 @@ int Main(int argc, char** argv) {
       }
     } else {
       theirs.push_back(RunVisp(seq, init, visp, 0, lost_px));
+      if (visp_defaults) {
+        VispSettings defaults = visp;
+        defaults.library_defaults = true;
+        theirs.push_back(RunVisp(seq, init, defaults, 0, lost_px, "ViSP vpMbGenericTracker (edges), library defaults"));
+      }
+    }
+    if (!overlay_dir.empty()) {
+      std::vector<const RunSummary*> all = {&ours};
+      for (const RunSummary& v : variants) all.push_back(&v);
+      for (const RunSummary& v : theirs) all.push_back(&v);
+      WriteOverlays(seq, all, std::filesystem::path(overlay_dir) / std::to_string(&c - cases.data()));
     }
     out << Row(ours) << "\n";
     per_frame += ours.per_frame;
+    for (const RunSummary& v : variants) {
+      out << Row(v) << "\n";
+      per_frame += v.per_frame;
+    }
     for (const RunSummary& s : theirs) {
       out << Row(s) << "\n";
       per_frame += s.per_frame;

@@ -25,20 +25,22 @@ VispEdgeTracker::VispEdgeTracker(const VispSettings& s, int width, int height) :
   impl_->image.resize(static_cast<unsigned>(height), static_cast<unsigned>(width));
   vpCameraParameters cam;
   cam.initPersProjWithoutDistortion(s.px, s.py, s.u0, s.v0);
-  vpMe me;
-  me.setMaskSize(5);
-  me.setMaskNumber(180);
-  me.setRange(static_cast<unsigned>(s.range_px));
-  me.setThreshold(s.threshold);
-  me.setMu1(s.mu);
-  me.setMu2(s.mu);
-  me.setSampleStep(s.sample_step_px);
   vpMbGenericTracker& t = impl_->tracker;
-  t.setMovingEdge(me);
+  if (!s.library_defaults) {
+    vpMe me;
+    me.setMaskSize(5);
+    me.setMaskNumber(180);
+    me.setRange(static_cast<unsigned>(s.range_px));
+    me.setThreshold(s.threshold);
+    me.setMu1(s.mu);
+    me.setMu2(s.mu);
+    me.setSampleStep(s.sample_step_px);
+    t.setMovingEdge(me);
+    t.setAngleAppear(vpMath::rad(s.angle_deg));
+    t.setAngleDisappear(vpMath::rad(s.angle_deg));
+    t.setScanLineVisibilityTest(s.scanline);
+  }
   t.setCameraParameters(cam);
-  t.setAngleAppear(vpMath::rad(s.angle_deg));
-  t.setAngleDisappear(vpMath::rad(s.angle_deg));
-  t.setScanLineVisibilityTest(s.scanline);
   t.setDisplayFeatures(false);
   // loadModel prints a summary of the model on stdout even when not verbose; keep stdout for
   // the caller's table.

@@ -18,6 +18,10 @@ struct VispSettings {
   double mu = 0.5;                        // vpMe mu1 = mu2 (contrast change)
   double angle_deg = 89;                  // face appear / disappear angle
   bool scanline = false;                  // ViSP's scan-line visibility test
+  // Leave ViSP at its library defaults (vpMe range 4, sample step 10, threshold 1500, face
+  // angles 89 deg in ViSP 3.5): only the camera and the model are set; the fields above are
+  // then ignored.
+  bool library_defaults = false;
   std::string cao_path;                   // model
 };
 
