@@ -77,8 +77,24 @@ GroundTruth ReadGroundTruth(const std::string& path) {
 }
 
 struct ErrorStats {
-  double sum_um = 0, max_um = 0, sum_deg = 0, max_deg = 0;
+  double sum_um = 0, max_um = 0, sum_deg = 0, max_deg = 0, sum_px = 0, max_px = 0;
   int count = 0;
+  // Mean image distance of the body's tracked edge points between estimate and truth: where
+  // on the image the model is off (the origin's translation alone says little when the origin
+  // is out of view and the rotation is slightly off).
+  void AddImage(const Camera& camera, const Tracker& tracker, int body, const SE3& estimate,
+                const SE3& truth) {
+    double sum = 0;
+    int n = 0;
+    for (const EdgeSample& s : tracker.last_samples()) {
+      if (s.body != body) continue;
+      sum += (Project(camera, estimate * s.p_in_model) - Project(camera, truth * s.p_in_model)).norm();
+      ++n;
+    }
+    if (n == 0) return;
+    sum_px += sum / n;
+    max_px = std::max(max_px, sum / n);
+  }
   void Add(const SE3& estimate, const SE3& truth) {
     const double t_um = (estimate.translation() - truth.translation()).head<2>().norm() * 1e6;
     const double r_deg = (truth.so3().Inverse() * estimate.so3()).Log().norm() * 180.0 / 3.14159265358979323846;
@@ -101,10 +117,14 @@ double PixelSizeM(const Camera& camera, const SE3& camera_from_model) {
 // (sigma of x and y from the pose covariance, averaged over ok frames) and the sample counts.
 struct BodyStats {
   int ok_frames = 0;
+  int prior_frames = 0;      // the weak-direction prior held at least one direction
+  long protected_samples = 0;
   double sigma_x_m = 0, sigma_y_m = 0, pixel_m = 0;
   long samples = 0, used = 0, iterations = 0;
   void Add(const BodyTrackResult& r, const Camera& camera) {
     iterations += r.iterations;
+    prior_frames += r.prior_directions > 0;
+    protected_samples += r.protected_samples;
     if (r.status != TrackStatus::kOk) return;
     ++ok_frames;
     // The covariance is of the body-frame twist (H <- H Exp(xi)): to first order the camera-frame
@@ -132,6 +152,39 @@ std::string Fixed(double value, int digits) {
 
 // One paragraph of plain text for a person: frames tracked, precision, error against the
 // ground truth when known, and the speed measured around Tracker::Track.
+// Which priors and constraints shaped the poses (issue 12: never silently).
+std::string PriorsSentence(const TrackerOptions& options, const Camera& camera,
+                           const ConstraintSet& constraints, const std::vector<BodyStats>& stats,
+                           std::size_t frames) {
+  std::ostringstream p;
+  p << " Priors: motion along the optical axis "
+    << (options.se2 ? "excluded (SE(2))"
+                    : IsParallel(camera) ? "fixed (unobservable under parallel projection)"
+                                         : options.optical_axis_constraint ? "fixed (optical_axis_constraint)"
+                                                                           : "free");
+  p << "; weak-direction prior ";
+  if (options.weak_direction_sigma_px <= 0) {
+    p << "off";
+  } else {
+    p << "(directions determined worse than " << Fixed(options.weak_direction_sigma_px, 2) << " px) held";
+    for (std::size_t b = 0; b < stats.size(); ++b) {
+      p << (b ? "," : "") << " body " << b << " in " << stats[b].prior_frames << "/" << frames << " frames";
+    }
+  }
+  p << "; constraints: ";
+  if (constraints.empty()) p << "none";
+  for (std::size_t i = 0; i < constraints.constraints.size(); ++i) {
+    const TrackConstraint& c = constraints.constraints[i];
+    p << (i ? ", " : "") << ConstraintTypeName(c.type) << " (body " << c.body;
+    if (c.other_body >= 0) p << " with body " << c.other_body;
+    p << ")";
+  }
+  long protected_samples = 0;
+  for (const BodyStats& s : stats) protected_samples += s.protected_samples;
+  p << "; " << protected_samples << " high-leverage samples kept against the rejection.";
+  return p.str();
+}
+
 std::string SummaryParagraph(std::size_t frames, const std::vector<BodyStats>& stats,
                              const std::vector<ErrorStats>& errors, double track_seconds,
                              bool se2) {
@@ -152,7 +205,8 @@ std::string SummaryParagraph(std::size_t frames, const std::vector<BodyStats>& s
     }
     if (b < errors.size() && errors[b].count > 0) {
       const ErrorStats& e = errors[b];
-      p << ", lateral error against the ground truth mean " << Fixed(e.sum_um / e.count, 2)
+      p << ", image error of its edge points against the ground truth mean " << Fixed(e.sum_px / e.count, 3)
+        << " px, max " << Fixed(e.max_px, 3) << " px; model origin lateral error mean " << Fixed(e.sum_um / e.count, 2)
         << " um, max " << Fixed(e.max_um, 2) << " um, rotation mean "
         << Fixed(e.sum_deg / e.count, 3) << " deg";
     }
@@ -186,6 +240,10 @@ int RunTrack(int argc, char** argv) {
                  "--init is not given, and the error against it in the summary (bodies in file order)");
   app.add_flag("--se2", se2, "track in SE(2) with the parallel camera (planar objects, sec. 4.5)");
   app.add_option("--options", options_file, "tracker options JSON (see semvis/track/tracker_io.h)");
+  std::string constraints_file;
+  app.add_option("--constraints", constraints_file,
+                 "constraints JSON (sec. 4.4: planar, optical_axis, linked, kinematics, direction, "
+                 "inequality; bodies by index or model file stem; see semvis/track/tracker_io.h)");
   app.add_option("--overlay", overlay_dir, "write each frame with model edges and samples to this folder");
   app.add_option("--summary", summary_file,
                  "write a one-paragraph text summary (frames tracked, precision, error against "
@@ -247,7 +305,21 @@ int RunTrack(int argc, char** argv) {
   SEMVIS_CHECK(first.pixels.width() == Width(camera) && first.pixels.height() == Height(camera),
                images[0] << ": image is " << first.pixels.width() << "x" << first.pixels.height()
                          << " but the camera is " << Width(camera) << "x" << Height(camera));
-  Tracker tracker(camera, std::move(edge_models), poses, options);
+  ConstraintSet constraints;
+  if (!constraints_file.empty()) {
+    std::vector<std::string> names;
+    for (const std::string& m : models) names.push_back(std::filesystem::path(m).stem().string());
+    constraints = ReadConstraints(constraints_file, names, options.se2);
+  }
+  Tracker tracker = [&] {
+    try {
+      return Tracker(camera, std::move(edge_models), poses, options, constraints);
+    } catch (const InvalidArgument& e) {
+      if (constraints_file.empty()) throw;
+      SEMVIS_CHECK(false, constraints_file << ": " << e.what());
+      throw;
+    }
+  }();
   if (!overlay_dir.empty()) CreateDirectories(overlay_dir);
 
   std::ofstream out(output, std::ios::trunc);
@@ -266,7 +338,10 @@ int RunTrack(int argc, char** argv) {
     for (std::size_t b = 0; b < result.bodies.size(); ++b) {
       out << TrackLineJson(static_cast<int>(f), static_cast<int>(b), result.bodies[b]) << '\n';
       auto gt = truth.poses.find({static_cast<int>(f), static_cast<int>(b)});
-      if (gt != truth.poses.end()) errors[b].Add(result.bodies[b].camera_from_model, gt->second);
+      if (gt != truth.poses.end()) {
+        errors[b].Add(result.bodies[b].camera_from_model, gt->second);
+        errors[b].AddImage(camera, tracker, static_cast<int>(b), result.bodies[b].camera_from_model, gt->second);
+      }
       stats[b].Add(result.bodies[b], camera);
       if (result.bodies[b].status == TrackStatus::kLost) {
         LogWarning("frame " + std::to_string(f) + " body " + std::to_string(b) + ": lost: " +
@@ -291,6 +366,8 @@ int RunTrack(int argc, char** argv) {
     for (const ErrorStats& e : errors) {
       if (e.count == 0) continue;
       per_body.push_back({{"frames", e.count},
+                          {"mean_image_error_px", e.sum_px / e.count},
+                          {"max_image_error_px", e.max_px},
                           {"mean_lateral_error_um", e.sum_um / e.count},
                           {"max_lateral_error_um", e.max_um},
                           {"mean_rotation_error_deg", e.sum_deg / e.count},
@@ -300,7 +377,8 @@ int RunTrack(int argc, char** argv) {
   }
   if (!summary_file.empty()) {
     WriteFileAtomic(summary_file,
-                    SummaryParagraph(images.size(), stats, errors, track_seconds, options.se2) + "\n");
+                    SummaryParagraph(images.size(), stats, errors, track_seconds, options.se2) +
+                        PriorsSentence(options, camera, constraints, stats, images.size()) + "\n");
   }
   std::printf("%s\n", summary.dump().c_str());
   return kExitOk;

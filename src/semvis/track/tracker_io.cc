@@ -72,7 +72,7 @@ TrackerOptions TrackerOptionsFromJson(std::string_view text, std::string_view so
   json root;
   try {
     root = json::parse(text);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {  // parse errors, and numbers such as 1e999 out of range
     SEMVIS_CHECK(false, source << ": not valid JSON: " << e.what());
   }
   SEMVIS_CHECK(!(root.is_object() && root.contains("weak_direction_prior")),
@@ -191,7 +191,7 @@ ConstraintSet ConstraintsFromJson(std::string_view text, std::string_view source
   json root;
   try {
     root = json::parse(text);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {  // parse errors, and numbers such as 1e999 out of range
     SEMVIS_CHECK(false, source << ": not valid JSON: " << e.what());
   }
   SEMVIS_CHECK(root.is_object() && root.contains("constraints") && root["constraints"].is_array(),
