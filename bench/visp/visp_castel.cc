@@ -240,9 +240,11 @@ int RunDiagnose(const std::string& camera_file, const std::string& model_file, c
         x->w += w;
       }
     }
-    std::printf("frame %d: status %s%s%s, rms %.2f px, %d samples, %d used, found fraction %.2f, %d iterations\n", f,
-                TrackStatusName(r.status), r.reason.empty() ? "" : " (", r.reason.empty() ? "" : (r.reason + ")").c_str(),
-                r.rms_px, r.samples, r.used, r.found_fraction, r.iterations);
+    std::printf("frame %d: status %s%s%s, rms %.2f px, %d samples, %d used, found fraction %.2f, %d iterations, "
+                "%d direction(s) held by the weak-direction prior\n",
+                f, TrackStatusName(r.status), r.reason.empty() ? "" : " (",
+                r.reason.empty() ? "" : (r.reason + ")").c_str(), r.rms_px, r.samples, r.used, r.found_fraction,
+                r.iterations, r.prior_directions);
     std::printf("  last iteration, before its update: sum w d^2 / sum w = %.2f px^2 (rms %.2f px); "
                 "%d of %d found edges lie over 3 px away\n",
                 total.w > 0 ? total.wd2 / total.w : 0.0, total.w > 0 ? std::sqrt(total.wd2 / total.w) : 0.0, total.far,

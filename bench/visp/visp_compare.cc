@@ -29,6 +29,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <nlohmann/json.hpp>
+#include <cstdint>
 #include <optional>
 #include <span>
 #include <sstream>
@@ -67,7 +68,7 @@ struct Sequence {
 // Renders a scenario; `force_parallel` replaces its projection by the parallel model, and
 // `rectangle_um_s` > 0 adds a 30 x 20 um rectangle path at that speed to every body.
 Sequence Render(const std::filesystem::path& path, const std::string& name, int frames,
-                bool force_parallel, double rectangle_um_s) {
+                bool force_parallel, double rectangle_um_s, std::optional<std::uint64_t> seed) {
   nlohmann::json j = nlohmann::json::parse(ReadFile(path, 1 << 20));
   if (force_parallel) j["microscope"]["projection"] = "parallel";
   if (rectangle_um_s > 0) {
@@ -78,6 +79,7 @@ Sequence Render(const std::filesystem::path& path, const std::string& name, int 
   }
   ScenarioOverrides overrides;
   overrides.frames = frames;
+  overrides.seed = seed;
   const Scenario scenario = ParseScenario(j.dump(), path.string(), path.parent_path(), overrides);
   SimulatedSem sem(scenario.scene, scenario.sem);
   Sequence seq;
@@ -389,6 +391,8 @@ int Main(int argc, char** argv) {
   app.add_option("--parallel-frames", parallel_frames, "frames of the parallel 1000x sequence")->capture_default_str();
   app.add_option("--cantilever-frames", cantilever_frames, "frames of the 50x 6-DoF cantilever sequence")
       ->capture_default_str();
+  long long seed = -1;
+  app.add_option("--seed", seed, "noise seed of every sequence (default: each scenario's own)");
   app.add_option("--cases", only_cases, "run only the sequences whose name contains one of these words");
   std::vector<std::string> semvis_options;
   app.add_option("--semvis-options", semvis_options,
@@ -458,7 +462,8 @@ int Main(int argc, char** argv) {
         })) {
       continue;
     }
-    const Sequence seq = Render(dir / c.file, c.name, c.frames, c.parallel, c.rectangle_um_s);
+    const Sequence seq = Render(dir / c.file, c.name, c.frames, c.parallel, c.rectangle_um_s,
+                                seed >= 0 ? std::optional<std::uint64_t>(seed) : std::nullopt);
     const SE3 init = Perturb(seq.frames[0].camera_from_model, seq.centre, c.offset_scale * offset_m, rotation_rad);
     const CaoModel cao = MeshToCao(seq.mesh);
     const std::filesystem::path cao_path = std::filesystem::path(work_dir) / (c.file + std::to_string(&c - cases.data()) + ".cao");
