@@ -19,8 +19,8 @@
 #
 # Timing: the whole process (start-up, model, every image read from disk, tracking, pose file)
 # of `semvis track` and of visp_track_images, alternated REPS times, each pinned with
-# `taskset -c 0` and OMP_NUM_THREADS=1; medians and their ratio. `uptime` is printed before
-# and after: the machine may be shared.
+# `taskset -c 0` and OMP_NUM_THREADS=1; medians of wall and of CPU (user + sys) time and their
+# ratios. `uptime` is printed before and after: the machine may be shared.
 #
 # usage: scripts/visp_castel.sh [--build DIR] [--out DIR] [--reps N] [--semvis-options FILE ...]
 #   --build DIR   build with semvis and the bench/visp targets (default build)
@@ -101,6 +101,7 @@ run_visp() {  # OUTPUT [CONFIG.xml]
 echo "== accuracy runs ($frames frames of $data/castel)"
 # With the CLI's own overlays (samples coloured by weight) of every frame.
 run_semvis "$out/semvis.jsonl" --overlay "$out/overlays/semvis_frames" > "$out/semvis_summary.json" 2> "$out/semvis_warnings.txt"
+run_semvis "$out/semvis_summary_run.jsonl" --summary "$out/semvis_summary.txt" > /dev/null 2>&1
 run_visp "$out/visp.jsonl" > "$out/visp_summary.json"
 run_visp "$out/visp_xml.jsonl" "$data/chateau.xml" > "$out/visp_xml_summary.json"
 # The SR300 depth distortion (inverse Brown-Conrady) of ViSP's castle example; the depth
@@ -144,30 +145,38 @@ done
 
 echo "== timing: $reps x (semvis track, visp_track_images), alternated, taskset -c 0, OMP_NUM_THREADS=1"
 load_before=$(uptime)
-now() { date +%s.%N; }
-semvis_s=(); visp_s=()
+# Wall time, and CPU time (user + sys: what a shared machine's load changes least).
+TIMEFORMAT='%R %U %S'
+timed() {  # FILE COMMAND...: appends "wall cpu" to FILE
+  local file=$1
+  shift
+  local t
+  t=$({ time "$@" >/dev/null 2>&1; } 2>&1 | tail -1)
+  awk '{printf "%s %.3f\n", $1, $2 + $3}' <<<"$t" >> "$file"
+}
+rm -f "$out/timing_semvis.txt" "$out/timing_visp.txt"
 for ((k = 0; k < reps; ++k)); do
-  t0=$(now); OMP_NUM_THREADS=1 taskset -c 0 "$semvis" track --camera "$out/camera.json" --model "$data/chateau.cao" \
-    --init "$out/init.json" -o "$out/timing_semvis.jsonl" "${images[@]}" >/dev/null 2>&1 || true
-  t1=$(now); OMP_NUM_THREADS=1 taskset -c 0 "$visp" --cao "$data/chateau.cao" --camera "$px" "$py" "$u0" "$v0" \
-    --init-pos "$data/chateau.0.pos" -o "$out/timing_visp.jsonl" "${images[@]}" >/dev/null
-  t2=$(now)
-  semvis_s+=("$(echo "$t1 - $t0" | bc -l)"); visp_s+=("$(echo "$t2 - $t1" | bc -l)")
+  timed "$out/timing_semvis.txt" env OMP_NUM_THREADS=1 taskset -c 0 "$semvis" track --camera "$out/camera.json" \
+    --model "$data/chateau.cao" --init "$out/init.json" -o "$out/timing_semvis.jsonl" "${images[@]}"
+  timed "$out/timing_visp.txt" env OMP_NUM_THREADS=1 taskset -c 0 "$visp" --cao "$data/chateau.cao" \
+    --camera "$px" "$py" "$u0" "$v0" --init-pos "$data/chateau.0.pos" -o "$out/timing_visp.jsonl" "${images[@]}"
 done
 load_after=$(uptime)
-median() { printf '%s\n' "$@" | sort -g | awk '{a[NR]=$1} END {print (NR % 2) ? a[(NR+1)/2] : (a[NR/2]+a[NR/2+1])/2}'; }
-ms=$(median "${semvis_s[@]}"); mv_=$(median "${visp_s[@]}")
-ratio=$(echo "$ms / $mv_" | bc -l)
+median() { sort -g | awk '{a[NR]=$1} END {print (NR % 2) ? a[(NR+1)/2] : (a[NR/2]+a[NR/2+1])/2}'; }
+sw=$(cut -d' ' -f1 "$out/timing_semvis.txt" | median); vw=$(cut -d' ' -f1 "$out/timing_visp.txt" | median)
+sc=$(cut -d' ' -f2 "$out/timing_semvis.txt" | median); vc=$(cut -d' ' -f2 "$out/timing_visp.txt" | median)
+visp_ms=$(jq -s 'map(.track_ms) | add' "$out/visp.jsonl")
 {
   echo
-  printf 'Whole process, %d frames, median of %d (taskset -c 0, OMP_NUM_THREADS=1): semvis track %.3f s, ViSP %.3f s; ratio semvis / ViSP %.2f.\n' \
-    "$frames" "$reps" "$ms" "$mv_" "$ratio"
-  echo "All semvis times (s): ${semvis_s[*]}"
-  echo "All ViSP times (s): ${visp_s[*]}"
+  printf 'Whole process, %d frames, median of %d (taskset -c 0, OMP_NUM_THREADS=1): wall semvis track %.3f s, ViSP %.3f s, ratio semvis / ViSP %.2f; CPU (user + sys) semvis %.3f s, ViSP %.3f s, ratio %.2f.\n' \
+    "$frames" "$reps" "$sw" "$vw" "$(echo "$sw / $vw" | bc -l)" "$sc" "$vc" "$(echo "$sc / $vc" | bc -l)"
+  printf 'ViSP track() calls alone: %.1f ms for %d frames (visp_track_images); semvis: see its --summary line below.\n' "$visp_ms" "$frames"
+  echo "All runs, wall and CPU seconds: semvis $(tr '\n' ';' < "$out/timing_semvis.txt") ViSP $(tr '\n' ';' < "$out/timing_visp.txt")"
   echo "Load before: $load_before"
   echo "Load after: $load_after"
   echo "ViSP settings (library defaults): $(jq -c .settings "$out/visp_summary.json")"
   echo "semvis: $(cat "$out/semvis_summary.json")"
+  echo "semvis summary: $(cat "$out/semvis_summary.txt")"
   echo "Overlays of frame $last: $out/overlays/*_last.png"
 } >> "$table"
 cat "$table"

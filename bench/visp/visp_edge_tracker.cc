@@ -7,11 +7,9 @@
 #include <visp3/mbt/vpMbGenericTracker.h>
 #include <visp3/me/vpMe.h>
 
-#include <fcntl.h>
-#include <unistd.h>
-
-#include <cstdio>
 #include <exception>
+
+#include "visp_util.h"
 
 namespace semvis::visp_bench {
 
@@ -42,25 +40,8 @@ VispEdgeTracker::VispEdgeTracker(const VispSettings& s, int width, int height) :
   }
   t.setCameraParameters(cam);
   t.setDisplayFeatures(false);
-  // loadModel prints a summary of the model on stdout even when not verbose; keep stdout for
-  // the caller's table.
-  std::fflush(stdout);
-  const int saved = dup(1);
-  const int null = open("/dev/null", O_WRONLY);
-  if (saved >= 0 && null >= 0) dup2(null, 1);
-  try {
-    t.loadModel(s.cao_path);
-  } catch (...) {
-    std::fflush(stdout);
-    if (saved >= 0) dup2(saved, 1);
-    throw;
-  }
-  std::fflush(stdout);
-  if (saved >= 0) {
-    dup2(saved, 1);
-    close(saved);
-  }
-  if (null >= 0) close(null);
+  // loadModel prints a summary of the model on stdout; keep stdout for the caller's table.
+  WithoutStdout([&] { t.loadModel(s.cao_path); });
 }
 
 VispEdgeTracker::~VispEdgeTracker() = default;

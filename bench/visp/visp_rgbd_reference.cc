@@ -26,9 +26,6 @@
 #include <visp3/io/vpImageIo.h>
 #include <visp3/mbt/vpMbGenericTracker.h>
 
-#include <fcntl.h>
-#include <unistd.h>
-
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -39,6 +36,8 @@
 #include <sstream>
 #include <string>
 #include <vector>
+
+#include "visp_util.h"
 
 namespace {
 
@@ -60,9 +59,8 @@ struct Args {
 }
 
 double Number(const char* text, const char* what) {
-  char* end = nullptr;
-  const double v = std::strtod(text, &end);
-  if (end == text || *end != '\0' || !std::isfinite(v)) Usage(std::string(what) + ": '" + text + "' is not a number");
+  double v = 0;
+  if (!semvis::visp_bench::ParseFiniteNumber(text, &v)) Usage(std::string(what) + ": '" + text + "' is not a number");
   return v;
 }
 
@@ -146,27 +144,6 @@ vpHomogeneousMatrix ReadPos(const std::string& path) {
   return vpHomogeneousMatrix(vpPoseVector(v[0], v[1], v[2], v[3], v[4], v[5]));
 }
 
-template <typename F>
-void Quiet(F call) {
-  std::fflush(stdout);
-  const int saved = dup(1);
-  const int null = open("/dev/null", O_WRONLY);
-  if (saved >= 0 && null >= 0) dup2(null, 1);
-  try {
-    call();
-  } catch (...) {
-    std::fflush(stdout);
-    if (saved >= 0) dup2(saved, 1);
-    throw;
-  }
-  std::fflush(stdout);
-  if (saved >= 0) {
-    dup2(saved, 1);
-    close(saved);
-  }
-  if (null >= 0) close(null);
-}
-
 int Run(const Args& a) {
   vpHomogeneousMatrix depth_M_color;
   {
@@ -186,7 +163,7 @@ int Run(const Args& a) {
   // One camera is named "Camera"; two are "Camera1" (colour, the reference) and "Camera2".
   const std::string color_name = "Camera1", depth_name = a.with_edges ? "Camera2" : "Camera";
   vpCameraParameters depth_cam;
-  Quiet([&] {
+  semvis::visp_bench::WithoutStdout([&] {
     if (a.with_edges) {
       tracker.loadConfigFile(a.color_config, a.depth_config, false);
       tracker.loadModel(a.cao, a.cao);

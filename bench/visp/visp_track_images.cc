@@ -27,9 +27,6 @@
 #include <visp3/mbt/vpMbGenericTracker.h>
 #include <visp3/me/vpMe.h>
 
-#include <fcntl.h>
-#include <unistd.h>
-
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -40,6 +37,8 @@
 #include <sstream>
 #include <string>
 #include <vector>
+
+#include "visp_util.h"
 
 namespace {
 
@@ -57,9 +56,8 @@ struct Args {
 }
 
 double ParseNumber(const char* text, const char* what) {
-  char* end = nullptr;
-  const double v = std::strtod(text, &end);
-  if (end == text || *end != '\0' || !std::isfinite(v)) Usage(std::string(what) + ": '" + text + "' is not a number");
+  double v = 0;
+  if (!semvis::visp_bench::ParseFiniteNumber(text, &v)) Usage(std::string(what) + ": '" + text + "' is not a number");
   return v;
 }
 
@@ -103,30 +101,6 @@ Args Parse(int argc, char** argv) {
   return a;
 }
 
-// ViSP prints model summaries on stdout; the summary JSON owns stdout.
-template <typename F>
-void Quiet(F call) {
-  std::fflush(stdout);
-  const int saved = dup(1);
-  const int null = open("/dev/null", O_WRONLY);
-  if (saved >= 0 && null >= 0) dup2(null, 1);
-  auto restore = [&] {
-    std::fflush(stdout);
-    if (saved >= 0) {
-      dup2(saved, 1);
-      close(saved);
-    }
-    if (null >= 0) close(null);
-  };
-  try {
-    call();
-  } catch (...) {
-    restore();
-    throw;
-  }
-  restore();
-}
-
 std::string Escape(const std::string& s) {
   std::string out;
   for (char c : s) {
@@ -167,7 +141,7 @@ int Run(const Args& a) {
   }
   vpMbGenericTracker tracker(1, vpMbGenericTracker::EDGE_TRACKER);
   try {
-    Quiet([&] {
+    semvis::visp_bench::WithoutStdout([&] {
       if (!a.config.empty()) tracker.loadConfigFile(a.config, false);
       if (a.have_camera) {
         vpCameraParameters cam;
