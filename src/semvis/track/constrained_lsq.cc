@@ -141,6 +141,23 @@ void SymmetricEigen(Eigen::Ref<Eigen::MatrixXd> a, Eigen::Ref<Eigen::MatrixXd> v
   for (int j = 0; j < m; ++j) values(j) = a(j, j);
 }
 
+// Rows of `a` in the scaled unknowns (a D), normalised to unit length (a zero row keeps factor 1),
+// with their right-hand sides; returns the largest scaled |rhs|.
+double NormalizedRows(const Eigen::Ref<const Eigen::MatrixXd>& a, const Eigen::Ref<const Eigen::VectorXd>& rhs,
+                      const Eigen::Ref<const Eigen::VectorXd>& d, Eigen::Ref<Eigen::MatrixXd> out,
+                      Eigen::Ref<Eigen::VectorXd> out_rhs, Eigen::Ref<Eigen::VectorXd> inv_norm) {
+  double largest = 0.0;
+  for (Eigen::Index i = 0; i < out.rows(); ++i) {
+    for (Eigen::Index j = 0; j < out.cols(); ++j) out(i, j) = a(i, j) * d(j);
+    const double norm = out.row(i).norm();
+    inv_norm(i) = norm > 0.0 ? 1.0 / norm : 1.0;
+    out.row(i) *= inv_norm(i);
+    out_rhs(i) = rhs(i) * inv_norm(i);
+    largest = std::max(largest, std::abs(out_rhs(i)));
+  }
+  return largest;
+}
+
 void Symmetrize(Eigen::Ref<Eigen::MatrixXd> a) {
   for (Eigen::Index j = 0; j < a.cols(); ++j) {
     for (Eigen::Index i = 0; i < j; ++i) a(i, j) = a(j, i) = 0.5 * (a(i, j) + a(j, i));
@@ -185,6 +202,7 @@ void ConstrainedLsqSolver::Reserve(int max_unknowns, int max_equalities, int max
   for (Eigen::VectorXd* v : {&d_, &gu_, &up_, &gr_, &y_, &u_, &r_}) v->resize(n);
   for (Eigen::MatrixXd* m : {&hu_, &qe_q_, &hr_, &v0_, &free_basis_}) m->resize(n, n);
   qe_a_.resize(n, s);
+  eu_rows_.resize(s, n);
   for (Eigen::VectorXd* v : {&qe_tau_, &eu_, &e_inv_norm_, &lambda_}) v->resize(s);
   qe_perm_.resize(s);
   cu_.resize(q, n);
@@ -440,15 +458,9 @@ ConstrainedLsqResult ConstrainedLsqSolver::Solve(const ConstrainedLsqProblem& pr
   }
 
   // Equalities: unit rows in u, column-pivoted QR of E_u^T.
-  double rhs_scale = 0.0;
-  for (int i = 0; i < s; ++i) {
-    for (int j = 0; j < n; ++j) qe_a_(j, i) = eq(i, j) * d_(j);
-    const double norm = qe_a_.col(i).head(n).norm();
-    e_inv_norm_(i) = norm > 0.0 ? 1.0 / norm : 1.0;
-    qe_a_.col(i).head(n) *= e_inv_norm_(i);
-    eu_(i) = eq_rhs(i) * e_inv_norm_(i);
-    rhs_scale = std::max(rhs_scale, std::abs(eu_(i)));
-  }
+  double rhs_scale = NormalizedRows(eq, eq_rhs, d_.head(n), eu_rows_.topLeftCorner(s, n), eu_.head(s),
+                                    e_inv_norm_.head(s));
+  qe_a_.topLeftCorner(n, s) = eu_rows_.topLeftCorner(s, n).transpose();
   rank_e_ = HouseholderQr(qe_a_.topLeftCorner(n, s), qe_tau_.head(s), qe_perm_.head(s), true,
                           kRankTolerance, qe_q_.topLeftCorner(n, n));
   const int rank = rank_e_;
@@ -468,14 +480,8 @@ ConstrainedLsqResult ConstrainedLsqSolver::Solve(const ConstrainedLsqProblem& pr
   up_.head(n).noalias() = qe_q_.topLeftCorner(n, rank) * z;
   const double up_norm = up_.head(n).norm();
 
-  for (int i = 0; i < q; ++i) {
-    for (int j = 0; j < n; ++j) cu_(i, j) = in(i, j) * d_(j);
-    const double norm = cu_.row(i).head(n).norm();
-    c_inv_norm_(i) = norm > 0.0 ? 1.0 / norm : 1.0;
-    cu_.row(i).head(n) *= c_inv_norm_(i);
-    cuv_(i) = in_rhs(i) * c_inv_norm_(i);
-    rhs_scale = std::max(rhs_scale, std::abs(cuv_(i)));
-  }
+  rhs_scale = std::max(rhs_scale, NormalizedRows(in, in_rhs, d_.head(n), cu_.topLeftCorner(q, n),
+                                                  cuv_.head(q), c_inv_norm_.head(q)));
   const double feasibility_tol = kFeasibilityTolerance * std::max(rhs_scale, up_norm);
   if (eq_residual > feasibility_tol) {
     return Fail(LsqStatus::kInfeasible, "the equalities contradict each other", x);

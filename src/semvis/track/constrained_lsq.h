@@ -132,6 +132,7 @@ class ConstrainedLsqSolver {
   Eigen::VectorXd d_;              // x = D u
   Eigen::MatrixXd hu_;             // D H D
   Eigen::VectorXd gu_;             // D g
+  Eigen::MatrixXd eu_rows_;        // E_u (s x n)
   Eigen::VectorXd eu_;             // e_u
   Eigen::VectorXd e_inv_norm_;     // E row i in u is (E_i D) * e_inv_norm_(i)
   Eigen::VectorXd c_inv_norm_;
