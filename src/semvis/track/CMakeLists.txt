@@ -1,7 +1,6 @@
 semvis_add_library(NAME track
   SRCS edge_search.cc smoothing.cc weights.cc visible_edges.cc leverage.cc constraints.cc tracker.cc tracker_io.cc overlay.cc
        constrained_lsq.cc
-       constrained_lsq.cc
   DEPS semvis::core semvis::lie semvis::camera semvis::mesh semvis::render
   PRIVATE_DEPS nlohmann_json::nlohmann_json ${OpenCV_LIBS})
 target_include_directories(semvis_track SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
@@ -18,20 +17,12 @@ if(TARGET test_track_constrained_lsq_alloc)
   target_link_options(test_track_constrained_lsq_alloc PRIVATE
     -Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc,--wrap=free,--wrap=posix_memalign,--wrap=aligned_alloc)
 endif()
-semvis_add_test(MODULE track NAME constrained_lsq SRCS constrained_lsq_test.cc DEPS semvis::track)
-semvis_add_test(MODULE track NAME constrained_lsq_alloc SRCS constrained_lsq_alloc_test.cc DEPS semvis::track)
-if(TARGET test_track_constrained_lsq_alloc)
-  target_link_options(test_track_constrained_lsq_alloc PRIVATE
-    -Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc,--wrap=free,--wrap=posix_memalign,--wrap=aligned_alloc)
-endif()
 
 semvis_add_benchmark(NAME track SRCS tracker_bench.cc
   DEPS semvis::track semvis::microscope nlohmann_json::nlohmann_json)
 if(TARGET bench_track)
   target_compile_definitions(bench_track PRIVATE SEMVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
-
-semvis_add_benchmark(NAME track_constrained_lsq SRCS constrained_lsq_bench.cc DEPS semvis::track)
 
 semvis_add_benchmark(NAME track_constrained_lsq SRCS constrained_lsq_bench.cc DEPS semvis::track)
 
