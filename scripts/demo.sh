@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The main job on the built-in simulated microscope (`make demo`): model generation, the SEM
 # camera at several magnifications, a simulated gripper sequence with a contact sheet, and
-# tracking of the gripper arms with a one-paragraph summary, and 3D reconstruction of a simulated
+# tracking of the gripper arms with a one-paragraph summary, force sensing with a simulated
+# nanospring (probe and cantilever tracked, load curve fitted), and 3D reconstruction of a simulated
 # pollen rotation series and of the real brassica series. Results go to demo-out/.
 set -euo pipefail
 build=${1:-build}
@@ -33,6 +34,22 @@ echo "== tracking the gripper arms (SE(3), perspective, from the first frame's t
   -o "$out.tmp/track_poses.jsonl" "$seq"/frame_*.tif > "$out.tmp/track_summary.json"
 "$semvis" plot "$out.tmp/track_poses.jsonl" -o "$out.tmp/track_poses.png"
 cat "$out.tmp/track_summary.txt"
+
+echo "== force sensing (sec. 4.9.1): probe, nanospring and AFM cantilever (k_c = 0.03 N/m), 1000x, 54 frames =="
+force="$out.tmp/force_nanospring"
+"$semvis" simulate scenarios/force_nanospring.json -o "$force" > /dev/null
+"$semvis" track --se2 --camera "$force/camera.json" \
+  --model "$out.tmp/models/probe.stl" --model "$out.tmp/models/cantilever.stl" \
+  --ground-truth "$force/ground_truth.jsonl" -o "$out.tmp/force_poses.jsonl" "$force"/frame_*.tif > /dev/null
+# The spring hangs from the cantilever's tip apex, model point (215, 0, -15) um.
+force_summary=$("$semvis" force "$out.tmp/force_poses.jsonl" --stiffness 0.03 \
+  --cantilever-point-um 215 0 -15 -o "$out.tmp/force")
+k_s=$(grep -o '"stiffness_n_per_m":[^,}]*' <<< "$force_summary" | cut -d: -f2)
+ci90=$(grep -o '"ci90":\[[^]]*\]' <<< "$force_summary" | cut -d: -f2 | tr -d '[]')
+truth=$(grep -o 'k_s = [0-9.]* N/m' scenarios/force_nanospring.json | head -1 | cut -d' ' -f3)
+awk -v k="$k_s" -v ci="$ci90" -v t="$truth" 'BEGIN { split(ci, c, ",");
+  printf "spring stiffness %.5f N/m, 90%% CI [%.5f, %.5f] N/m; truth %.5f N/m (%+.2f%%); plot: force/force.png\n",
+         k, c[1], c[2], t, 100 * (k - t) / t }'
 
 echo "== 3D reconstruction: simulated pollen grain on a nanohelix, 36 frames over 360 degrees =="
 pollen="$out.tmp/pollen_nanohelix"

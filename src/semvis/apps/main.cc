@@ -24,6 +24,7 @@ constexpr Command kCommands[] = {
     {"model", semvis::apps::RunModel, "write a CAD model (gripper, probe, pollen, from-mask, ...) as STL"},
     {"track", semvis::apps::RunTrack, "track rigid bodies through SEM images (model-based edges)"},
     {"plot", semvis::apps::RunPlot, "plot tracked poses against frame number (PNG)"},
+    {"force", semvis::apps::RunForce, "force sensing: spring stiffness from tracked probe and cantilever poses (sec. 4.9.1)"},
     {"mesh-info", semvis::apps::RunMeshInfo, "triangles, edge classes, bounding box of an STL model, as JSON"},
     {"simulate", semvis::apps::RunSimulate, "render a scenario with the simulated SEM: TIFF frames, ground truth"},
     {"factorize", semvis::apps::RunFactorize, "missing-data matrix factorization (CBC + VarPro) of a measurement matrix"},

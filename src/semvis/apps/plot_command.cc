@@ -1,6 +1,5 @@
 // `semvis plot POSES.jsonl -o FILE.png`: position (um) and rotation (rad, rotation vector)
 // of every body against frame number, one panel per quantity, drawn with OpenCV.
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
@@ -13,9 +12,9 @@
 
 #include "semvis/apps/cli.h"
 #include "semvis/apps/commands.h"
+#include "semvis/apps/plot_util.h"
 #include "semvis/camera/camera_json.h"
 #include "semvis/core/check.h"
-#include "semvis/core/file.h"
 
 namespace semvis::apps {
 namespace {
@@ -41,10 +40,8 @@ void DrawPanel(cv::Mat& canvas, cv::Rect box, const std::string& title,
   if (hi - lo < 1e-12) { hi += 0.5; lo -= 0.5; }
   if (f1 <= f0) f1 = f0 + 1;
   const cv::Scalar colours[] = {{200, 60, 0}, {0, 120, 220}, {40, 160, 40}, {160, 0, 160}};
-  auto to_px = [&](double f, double y) {
-    return cv::Point2d(box.x + 50 + (f - f0) / (f1 - f0) * (box.width - 60),
-                       box.y + box.height - 20 - (y - lo) / (hi - lo) * (box.height - 40));
-  };
+  const PlotBox plot(cv::Rect(box.x + 50, box.y + 20, box.width - 60, box.height - 40), f0, f1, lo, hi);
+  auto to_px = [&](double f, double y) { return plot.ToPixel(f, y); };
   for (const auto& [body, s] : series) {
     for (std::size_t i = 1; i < s.frame.size(); ++i) {
       cv::line(canvas, to_px(s.frame[i - 1], s.value[component][i - 1]),
@@ -53,10 +50,9 @@ void DrawPanel(cv::Mat& canvas, cv::Rect box, const std::string& title,
   }
   char label[96];
   std::snprintf(label, sizeof(label), "%s  [%.4g, %.4g]", title.c_str(), lo, hi);
-  cv::putText(canvas, label, {box.x + 6, box.y + 16}, cv::FONT_HERSHEY_SIMPLEX, 0.45, {0, 0, 0}, 1, cv::LINE_AA);
+  PlotText(canvas, label, {box.x + 6, box.y + 16});
   std::snprintf(label, sizeof(label), "frame %.0f..%.0f", f0, f1);
-  cv::putText(canvas, label, {box.x + box.width - 130, box.y + box.height - 4}, cv::FONT_HERSHEY_SIMPLEX,
-              0.4, {80, 80, 80}, 1, cv::LINE_AA);
+  PlotText(canvas, label, {box.x + box.width - 130, box.y + box.height - 4}, 0.4, {80, 80, 80});
 }
 
 }  // namespace
@@ -101,9 +97,7 @@ int RunPlot(int argc, char** argv) {
   for (int c = 0; c < 6; ++c) {
     DrawPanel(canvas, cv::Rect((c / 3) * panel_w, (c % 3) * panel_h, panel_w, panel_h), titles[c], series, c);
   }
-  std::vector<unsigned char> png;
-  SEMVIS_CHECK_IO(cv::imencode(".png", canvas, png), output << ": cannot encode PNG");
-  WriteFileAtomic(output, std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
+  WritePng(output, canvas);
   return kExitOk;
 }
 

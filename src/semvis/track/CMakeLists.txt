@@ -1,11 +1,12 @@
 semvis_add_library(NAME track
-  SRCS edge_search.cc smoothing.cc weights.cc visible_edges.cc leverage.cc constraints.cc tracker.cc tracker_io.cc overlay.cc
+  SRCS edge_search.cc smoothing.cc weights.cc visible_edges.cc leverage.cc constraints.cc tracker.cc tracker_io.cc overlay.cc force_sensing.cc
        constrained_lsq.cc
   DEPS semvis::core semvis::lie semvis::camera semvis::mesh semvis::render
   PRIVATE_DEPS nlohmann_json::nlohmann_json ${OpenCV_LIBS})
 target_include_directories(semvis_track SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 
 semvis_add_test(MODULE track NAME edge_search SRCS edge_search_test.cc DEPS semvis::track)
+semvis_add_test(MODULE track NAME force_sensing SRCS force_sensing_test.cc DEPS semvis::track semvis::microscope)
 semvis_add_test(MODULE track NAME constraints SRCS constraints_test.cc DEPS semvis::track)
 semvis_add_test(MODULE track NAME leverage SRCS leverage_test.cc DEPS semvis::track)
 semvis_add_test(MODULE track NAME smoothing SRCS smoothing_test.cc DEPS semvis::track)
