@@ -26,14 +26,16 @@
 // ||u|| = ||D^-1 x||, so x moves in unobservable directions only as far as the constraints force.
 //
 // Preconditions: H symmetric positive semi-definite (read as (H + H^T)/2), and g in the range
-// of H plus the constraint rows, which holds for g = J^T W d. A component of g that no curvature
-// or constraint bounds is ignored (as a pseudo-inverse ignores it) instead of being reported as
-// an unbounded problem.
+// of H plus the span of the equality rows, which holds for g = J^T W d. A component of g outside
+// it is ignored (as a pseudo-inverse ignores it), even where an inequality would bound it,
+// instead of being reported as an unbounded problem.
 //
-// Solve never throws and, after Reserve covers the problem's sizes, allocates nothing (the
-// decompositions are written out on preallocated storage because Eigen's reallocate whenever a
-// problem's size differs from the last one; constrained_lsq_alloc_test.cc counts). A problem
-// larger than the reservation grows the workspace once.
+// Solve throws nothing (but std::bad_alloc while growing) and, after Reserve covers the problem's
+// sizes, allocates nothing: the decompositions are written out on preallocated storage because
+// Eigen's reallocate whenever the size changes (ColPivHouseholderQR sized 12 x 7, then given a
+// 10 x 5 block: 7 allocations; SelfAdjointEigenSolver: 1 even at its own size, 5 on a smaller
+// block); constrained_lsq_alloc_test.cc counts. A problem larger than the reservation grows the
+// workspace once.
 #pragma once
 
 #include <Eigen/Core>
