@@ -27,10 +27,10 @@
 // (S / (n - 2) is the reduced chi-square, or MSWD). Where the points scatter more than their
 // stated errors allow (unmodelled errors, such as the scan-time lag of a body that moves while it
 // is scanned), the errors are inflated by sqrt(S / (n - 2)); where they scatter less, the stated
-// errors stand (the usual convention for York fits): a small scatter is as likely chance or
-// luck as overstated covariances, and the tracker's systematic errors, which no scatter shows,
-// would otherwise be hidden by an ever narrower interval. Student's t with n - 2 degrees of
-// freedom, as for an estimated scale.
+// errors stand (the usual convention for York fits): a small scatter may be chance as well as
+// overstated covariances, and the tracker's systematic errors, which no scatter shows, should
+// not meet an ever narrower interval. Student's t with n - 2 degrees of freedom, as for an
+// estimated scale.
 //
 // Units: SI (metres, newtons, N/m). Throws InvalidArgument for invalid options, a body that is
 // not in the poses, too few usable frames or a load curve without spread in e.

@@ -297,7 +297,6 @@ TEST(ParseTrackedPoses, ReadsWhatTheTrackerWrites) {
   r.covariance(0, 2) = r.covariance(2, 0) = 1e-13;
   r.status = TrackStatus::kLost;
   r.reason = "left the field";
-  const std::string text = TrackLineJson(4, 1, r) + "\n\n" + TrackLineJson(5, 0, BodyTrackResult{}) + "\n";
   BodyTrackResult identity;
   identity.covariance = Eigen::MatrixXd::Identity(6, 6);
   const std::vector<TrackedPose> poses =
@@ -321,8 +320,10 @@ TEST(ParseTrackedPoses, ReadsWhatTheTrackerWrites) {
   };
   EXPECT_NE(message("{\"frame\": 1}\n").find("p.jsonl:1"), std::string::npos);
   EXPECT_NE(message("\nnot json\n").find("p.jsonl:2"), std::string::npos);
-  // A 3x3 covariance with an empty (0x0) one: a BodyTrackResult{} line has no covariance rows.
-  EXPECT_NE(message(text).find("covariance"), std::string::npos);
+  // A default BodyTrackResult has an empty covariance: not 3x3 or 6x6.
+  EXPECT_NE(message(TrackLineJson(5, 0, BodyTrackResult{})).find("p.jsonl:1: covariance"), std::string::npos);
+  EXPECT_NE(message(TrackLineJson(5, 0, identity) + "\n" + TrackLineJson(6, 0, r).replace(0, 1, "[")).find("p.jsonl:2"),
+            std::string::npos);
 }
 
 // Issue 12 acceptance: scenarios/force_nanospring.json simulated and tracked in process, the
