@@ -20,6 +20,8 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
+#include <iterator>
 #include <iostream>
 #include <memory>
 #include <random>
@@ -35,6 +37,7 @@
 #include "semvis/track/smoothing.h"
 #include "semvis/track/track_test_util.h"
 #include "semvis/track/tracker.h"
+#include "semvis/track/tracker_io.h"
 
 namespace semvis {
 namespace {
@@ -100,6 +103,7 @@ struct Spread {
   double bias_x = 0, bias_y = 0;  // mean - truth, metres
   int samples = 0;
   int lost_frames = 0;
+  int measured_frames = 0;     // measured frames in which the body was ok (the sigmas use these)
   double vertex_error_px = 0;  // mean over frames of the visible vertices' largest error
   double rotation_error = 0;   // mean |Log(R_truth^T R)|, rad
 };
@@ -108,6 +112,10 @@ double MaxVertexDisplacementPx(const struct Session& s, int body, const SE3& a, 
 
 Spread Measure(const std::vector<SE3>& poses, const std::vector<SE3>& truths) {
   Spread out;
+  if (poses.empty()) {  // every measured frame lost: no spread to give
+    out.sx = out.sy = out.sz = out.rx = out.ry = out.rz = out.bias_x = out.bias_y = NAN;
+    return out;
+  }
   std::vector<double> x, y, z, a, b, c, ex, ey;
   for (std::size_t i = 0; i < poses.size(); ++i) {
     x.push_back(poses[i].translation().x());
@@ -126,12 +134,14 @@ Spread Measure(const std::vector<SE3>& poses, const std::vector<SE3>& truths) {
   return out;
 }
 
-// Tracks a static scenario from the truth: converge frames, then measured frames.
+// Tracks a static scenario from the truth: converge frames, then measured frames. A frame in
+// which a body is lost returns its last good pose, so only its ok frames enter the sigmas.
 std::vector<Spread> StaticPrecision(const std::string& path, const TrackerOptions& options,
-                                    const Config& cfg, ScenarioOverrides overrides = {}) {
+                                    const Config& cfg, ScenarioOverrides overrides = {},
+                                    const ConstraintSet& constraints = {}) {
   Session s = Open(path, overrides);
   const double t0 = s.sem->now_s() + 0.5 * s.sem->EstimateDuration(s.request);
-  Tracker tracker(s.camera, s.models, Truth(s, t0), options);
+  Tracker tracker(s.camera, s.models, Truth(s, t0), options, constraints);
   const std::size_t nb = s.models.size();
   std::vector<std::vector<SE3>> poses(nb), truths(nb);
   std::vector<Spread> out(nb);
@@ -143,7 +153,7 @@ std::vector<Spread> StaticPrecision(const std::string& path, const TrackerOption
     const std::vector<SE3> truth = Truth(s, scan.MidTime());
     for (std::size_t b = 0; b < nb; ++b) {
       if (r.bodies[b].status != TrackStatus::kOk) ++lost[b];
-      if (f < cfg.converge_frames) continue;
+      if (f < cfg.converge_frames || r.bodies[b].status != TrackStatus::kOk) continue;
       poses[b].push_back(r.bodies[b].camera_from_model);
       truths[b].push_back(truth[b]);
       samples[b] += r.bodies[b].samples;
@@ -152,11 +162,13 @@ std::vector<Spread> StaticPrecision(const std::string& path, const TrackerOption
     }
   }
   for (std::size_t b = 0; b < nb; ++b) {
+    const int measured = static_cast<int>(poses[b].size());
     out[b] = Measure(poses[b], truths[b]);
-    out[b].samples = samples[b] / std::max(1, cfg.precision_frames);
+    out[b].measured_frames = measured;
+    out[b].samples = samples[b] / std::max(1, measured);
     out[b].lost_frames = lost[b];
-    out[b].vertex_error_px = vertex_error[b] / std::max(1, cfg.precision_frames);
-    out[b].rotation_error = rotation_error[b] / std::max(1, cfg.precision_frames);
+    out[b].vertex_error_px = vertex_error[b] / std::max(1, measured);
+    out[b].rotation_error = rotation_error[b] / std::max(1, measured);
   }
   return out;
 }
@@ -187,6 +199,7 @@ TrackerOptions ThesisSE2Options() {
 struct Doc {
   std::ostringstream md;
   std::vector<std::string> misses;
+  std::vector<std::string> notes;  // a section's verdict lines, printed under its tables
 };
 
 void PrecisionSection(const Config& cfg, Doc* doc) {
@@ -543,6 +556,329 @@ void LossSection(const Config& cfg, Doc* doc) {
         "pose leaves fewer than `min_samples` edge samples in view.\n\n";
 }
 
+// ---- Issue 12: constraints and linked arms (thesis secs. 4.4.2-4.4.3, 4.7.1, Tables 4.2,
+// 4.4, 4.5) and the opening gripper. Every case tracks the gripper's two arms as two bodies;
+// the constraints are those of the shipped example (arms linked except along the left arm's x,
+// the opening direction; optical axis per arm), so the figures are what
+// `semvis track --constraints examples/constraints/gripper_linked.json` does.
+
+constexpr const char* kLinkedExample = "examples/constraints/gripper_linked.json";
+
+struct ConstraintMode {
+  const char* name;
+  bool linked;
+  bool optical_axis;
+};
+// Table 4.2's rows, in its order.
+constexpr ConstraintMode kTable42Modes[] = {{"unconstrained", false, false},
+                                            {"multiple object", true, false},
+                                            {"optical axis", false, true},
+                                            {"multiple object + optical axis", true, true}};
+constexpr ConstraintMode kBothConstraints = kTable42Modes[3];
+
+// The thesis's figures, um and rad, in the order of the rows above.
+struct ThesisRow {
+  double x, y, z, phi, beta, gamma;
+};
+constexpr ThesisRow kThesisTable42[] = {{0.102, 0.279, 40.686, 0.002, 0.009, 0.001},
+                                        {0.094, 0.081, 28.105, 0.002, 0.001, 0.001},
+                                        {0.076, 0.047, 0.002, 0.004, 0.001, 0.001},
+                                        {0.035, 0.037, 0.000, 0.004, 0.001, 0.001}};
+
+// The example's constraints, keeping the linked one and/or the optical-axis ones.
+ConstraintSet GripperConstraints(const Session& s, const ConstraintMode& mode) {
+  std::vector<std::string> names;
+  for (const SceneBody& b : s.scenario.scene.bodies) names.push_back(b.name);
+  const ConstraintSet all = ReadConstraints(kLinkedExample, names, false);
+  ConstraintSet out;
+  int linked = 0, optical = 0;
+  for (const TrackConstraint& c : all.constraints) {
+    if (c.type == ConstraintType::kLinked && mode.linked) ++linked, out.constraints.push_back(c);
+    if (c.type == ConstraintType::kOpticalAxis && mode.optical_axis) ++optical, out.constraints.push_back(c);
+  }
+  SEMVIS_CHECK(linked == (mode.linked ? 1 : 0) && optical == (mode.optical_axis ? 2 : 0),
+               kLinkedExample << ": expected one linked and two optical_axis constraints");
+  return out;
+}
+
+// Sec. 4.7.1's settings with `prior` for the weak-direction prior (0: plain Gauss-Newton, as
+// the thesis) and the spacing chosen for `total_samples` over both arms: when linked, the
+// thesis spaced the samples wider so that both arms together had the ~480 of one arm alone.
+// The optical axis comes from the constraint set, not the option.
+TrackerOptions ConstraintModeOptions(const ConstraintMode& mode, double prior, int total_samples) {
+  TrackerOptions o = ThesisSE3Options();
+  o.optical_axis_constraint = false;
+  o.weak_direction_sigma_px = prior;
+  o.sampling.target_samples_per_body = mode.linked ? total_samples / 2 : total_samples;
+  return o;
+}
+
+// The priors of every table: plain Gauss-Newton (the thesis) and the library default.
+std::vector<double> Priors() { return {0.0, TrackerOptions{}.weak_direction_sigma_px}; }
+std::string PriorName(double prior) { return prior == 0.0 ? "0 (plain GN)" : Fmt("%g", prior); }
+
+// One arm's row: sigmas (um, px), angles, error against the truth, ok frames.
+std::string SpreadCells(const Spread& s, double pixel_m) {
+  return Fmt("%.4f", s.sx / kUm) + " (" + Fmt("%.3f", s.sx / pixel_m) + ") | " + Fmt("%.4f", s.sy / kUm) +
+         " (" + Fmt("%.3f", s.sy / pixel_m) + ") | " + Fmt("%.4f", s.sz / kUm) + " | " + Fmt("%.4f", s.rx) +
+         ", " + Fmt("%.4f", s.ry) + ", " + Fmt("%.4f", s.rz) + " | " + Fmt("%.3f", s.vertex_error_px) + ", " +
+         Fmt("%.3f", s.bias_x / pixel_m) + ", " + Fmt("%.3f", s.bias_y / pixel_m);
+}
+
+std::string OkFrames(const std::vector<Spread>& sp, const Config& cfg) {
+  std::string out;
+  for (const Spread& s : sp) out += (out.empty() ? "" : ", ") + std::to_string(s.measured_frames);
+  return out + " of " + std::to_string(cfg.precision_frames);
+}
+
+void Table42Section(const Config& cfg, Doc* doc) {
+  std::ostringstream& md = doc->md;
+  const std::string path = "scenarios/gripper_static_1000x.json";
+  const Session s = Open(path, {});
+  md << "## Constraints on one gripper arm (Table 4.2)\n\n"
+     << "`" << path << "`: perspective camera (so that the unconstrained mode has a free z), 1000x, pixel "
+     << Fmt("%.3f", s.pixel_m / kUm) << " um, 500x500 px at 500 ns; search +-16 px, 5% largest "
+     << "displacements rejected; tracked from the truth, " << cfg.converge_frames
+     << " frames to converge, then sigma over the " << cfg.precision_frames
+     << " measured frames in which the arm is `ok`. Both arms are tracked, the left arm is "
+        "reported (camera-frame translation; angles: the rotation vector of R_first^T R). "
+        "Constraints from `" << kLinkedExample << "` (linked: eq. 4.23-4.26, free along the left "
+        "arm's x; optical axis: eq. 4.22 per arm). Samples: ~480 per arm unlinked, ~240 per arm "
+        "linked (the thesis's ~480 in all). Error vs truth: mean over frames of the largest "
+        "image displacement of the arm's visible vertices, and the mean x, y offsets (px).\n\n"
+     << "| mode | prior px | samples left, right | ok frames left, right | sigma x um (px) | sigma y um (px) | "
+        "sigma z um | sigma phi, beta, gamma rad | error vs truth px: vertices, x, y | "
+        "thesis sigma x, y, z um | thesis phi, beta, gamma rad |\n"
+     << "|---|---|---|---|---|---|---|---|---|---|---|\n";
+  for (double prior : Priors()) {
+    std::vector<Spread> left;
+    for (std::size_t m = 0; m < std::size(kTable42Modes); ++m) {
+      const ConstraintMode& mode = kTable42Modes[m];
+      const std::vector<Spread> sp = StaticPrecision(
+          path, ConstraintModeOptions(mode, prior, 480), cfg, {}, GripperConstraints(s, mode));
+      left.push_back(sp[0]);
+      const ThesisRow& t = kThesisTable42[m];
+      md << "| " << mode.name << " | " << PriorName(prior) << " | " << sp[0].samples << ", " << sp[1].samples
+         << " | " << OkFrames(sp, cfg) << " | " << SpreadCells(sp[0], s.pixel_m) << " | " << Fmt("%.3f", t.x)
+         << ", " << Fmt("%.3f", t.y) << ", " << Fmt("%.3f", t.z) << " | " << Fmt("%.3f", t.phi) << ", "
+         << Fmt("%.3f", t.beta) << ", " << Fmt("%.3f", t.gamma) << " |\n";
+      std::cerr << "table 4.2 " << mode.name << " prior " << prior << " done\n";
+    }
+    // The thesis's ordering: the optical-axis modes hold z (0.002 and 0.000 um there), and
+    // both constraints together are best in x and y.
+    const double z_limit = 0.005 * kUm;
+    const bool z_held = left[2].sz <= z_limit && left[3].sz <= z_limit;
+    bool best = true;
+    for (int m = 0; m < 3; ++m) best = best && !(left[m].sx < left[3].sx) && !(left[m].sy < left[3].sy);
+    const std::string label = "Table 4.2, prior " + PriorName(prior);
+    if (!z_held) doc->misses.push_back(label + ": an optical-axis mode leaves sigma z above 0.005 um");
+    if (!best) doc->misses.push_back(label + ": multiple object + optical axis not best in x and y");
+    doc->notes.push_back(label + ": sigma z <= 0.005 um in the optical-axis modes " +
+                         (z_held ? "held" : "**missed**") + "; multiple object + optical axis best in x and y " +
+                         (best ? "held" : "**missed**") + ".");
+  }
+  md << "\n";
+  for (const std::string& n : doc->notes) md << "- " << n << "\n";
+  doc->notes.clear();
+  md << "\n";
+}
+
+void Table44Section(const Config& cfg, Doc* doc) {
+  std::ostringstream& md = doc->md;
+  const std::string path = "scenarios/gripper_static_1000x.json";
+  const Session s = Open(path, {});
+  constexpr ThesisRow kThesis[] = {{0.075, 0.063, 0.001, 0, 0, 0}, {0.055, 0.043, 0.001, 0, 0, 0},
+                                   {0.035, 0.037, 0.000, 0, 0, 0}, {0.036, 0.024, 0.000, 0, 0, 0}};
+  md << "## Number of samples (Table 4.4)\n\n"
+     << "As Table 4.2, multiple object + optical axis, the left arm; the total over both arms set by "
+        "the spacing.\n\n"
+     << "| samples (total) | prior px | samples left, right | ok frames left, right | sigma x um (px) | "
+        "sigma y um (px) | sigma z um | sigma phi, beta, gamma rad | error vs truth px: vertices, x, y | "
+        "thesis sigma x, y, z um |\n"
+     << "|---|---|---|---|---|---|---|---|---|---|\n";
+  for (double prior : Priors()) {
+    std::vector<double> xy;
+    int k = 0;
+    for (int n : {120, 240, 480, 960}) {
+      const std::vector<Spread> sp = StaticPrecision(path, ConstraintModeOptions(kBothConstraints, prior, n),
+                                                     cfg, {}, GripperConstraints(s, kBothConstraints));
+      xy.push_back(std::hypot(sp[0].sx, sp[0].sy));
+      const ThesisRow& t = kThesis[k++];
+      md << "| ~" << n << " | " << PriorName(prior) << " | " << sp[0].samples << ", " << sp[1].samples << " | "
+         << OkFrames(sp, cfg) << " | " << SpreadCells(sp[0], s.pixel_m) << " | " << Fmt("%.3f", t.x) << ", "
+         << Fmt("%.3f", t.y) << ", " << Fmt("%.3f", t.z) << " |\n";
+      std::cerr << "table 4.4 " << n << " prior " << prior << " done\n";
+    }
+    // "Improves with the number of points, but plateaus": from 120 to 480 the combined x-y
+    // sigma falls, and by more than from 480 to 960.
+    const bool trend = xy[0] > xy[2] && xy[0] - xy[2] > xy[2] - xy[3];
+    const std::string label = "Table 4.4, prior " + PriorName(prior);
+    if (!trend) doc->misses.push_back(label + ": sigma does not improve then plateau with the samples");
+    doc->notes.push_back(label + ": hypot(sigma x, sigma y) " + Fmt("%.4f", xy[0] / kUm) + ", " +
+                         Fmt("%.4f", xy[1] / kUm) + ", " + Fmt("%.4f", xy[2] / kUm) + ", " +
+                         Fmt("%.4f", xy[3] / kUm) + " um; improves then plateaus: " +
+                         (trend ? "held" : "**missed**") + ".");
+  }
+  md << "\n";
+  for (const std::string& n : doc->notes) md << "- " << n << "\n";
+  doc->notes.clear();
+  md << "\n";
+}
+
+void Table45Section(const Config& cfg, Doc* doc) {
+  std::ostringstream& md = doc->md;
+  // Table 4.1: at 500x500 px, 250 ns gives 16 Hz ... 4000 ns 1 Hz (pixels x dwell, no overheads).
+  struct Rate {
+    int hz, dwell_ns;
+    double thesis_250x[2], thesis_500x[2];  // sigma x, y um
+  };
+  constexpr Rate kRates[] = {{16, 250, {0.950, 8.429}, {0.682, 0.481}},
+                             {8, 500, {0.180, 0.215}, {0.243, 0.315}},
+                             {4, 1000, {0.076, 0.107}, {0.093, 0.097}},
+                             {2, 2000, {0.106, 0.109}, {0.056, 0.088}},
+                             {1, 4000, {0.051, 0.120}, {0.021, 0.063}}};
+  md << "## Frame rate (Table 4.5)\n\n"
+     << "As Table 4.2, multiple object + optical axis, ~480 samples in all, the left arm, at 250x "
+        "(`scenarios/gripper_static_250x.json`) and 500x (`scenarios/gripper_static_500x.json`), "
+        "500x500 px. The rate is the thesis's (Table 4.1: 500 x 500 pixels x dwell); the simulated "
+        "frame also pays the line flyback and request overhead of timing.h (frame time in the "
+        "table). Noise: shot noise of the primary electrons per dwell (simulated_sem.h).\n\n"
+     << "| magnification | rate Hz | dwell ns | frame s | prior px | ok frames left, right | sigma x um (px) | "
+        "sigma y um (px) | sigma z um | sigma phi, beta, gamma rad | error vs truth px: vertices, x, y | "
+        "thesis sigma x, y um |\n"
+     << "|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+  for (const char* mag : {"250x", "500x"}) {
+    const std::string path = std::string("scenarios/gripper_static_") + mag + ".json";
+    const Session s = Open(path, {});
+    for (double prior : Priors()) {
+      std::vector<double> xy;
+      for (const Rate& rate : kRates) {
+        ScenarioOverrides ov;
+        ov.dwell_s = rate.dwell_ns * 1e-9;
+        const Session at = Open(path, ov);
+        const std::vector<Spread> sp =
+            StaticPrecision(path, ConstraintModeOptions(kBothConstraints, prior, 480), cfg, ov,
+                            GripperConstraints(s, kBothConstraints));
+        xy.push_back(std::hypot(sp[0].sx, sp[0].sy));
+        const double* t = mag == std::string("250x") ? rate.thesis_250x : rate.thesis_500x;
+        md << "| " << mag << " | " << rate.hz << " | " << rate.dwell_ns << " | "
+           << Fmt("%.3f", at.sem->EstimateDuration(at.request)) << " | " << PriorName(prior) << " | "
+           << OkFrames(sp, cfg) << " | " << SpreadCells(sp[0], s.pixel_m) << " | " << Fmt("%.3f", t[0]) << ", "
+           << Fmt("%.3f", t[1]) << " |\n";
+        std::cerr << "table 4.5 " << mag << " " << rate.hz << " Hz prior " << prior << " done\n";
+      }
+      // "Sigma falls with lower rates, tapering": 16 Hz worse than 1 Hz, and the fall from
+      // 16 to 4 Hz larger than from 4 to 1 Hz.
+      const bool trend = xy[0] > xy[4] && xy[0] - xy[2] > xy[2] - xy[4];
+      const std::string label = std::string("Table 4.5, ") + mag + ", prior " + PriorName(prior);
+      if (!trend) doc->misses.push_back(label + ": sigma does not fall and taper with lower rates");
+      std::string values;
+      for (double v : xy) values += (values.empty() ? "" : ", ") + Fmt("%.4f", v / kUm);
+      doc->notes.push_back(label + ": hypot(sigma x, sigma y) at 16, 8, 4, 2, 1 Hz " + values +
+                           " um; falls and tapers: " + (trend ? "held" : "**missed**") + ".");
+    }
+  }
+  md << "\n";
+  for (const std::string& n : doc->notes) md << "- " << n << "\n";
+  doc->notes.clear();
+  md << "\n";
+}
+
+// The opening width's error: the left-to-right arm translation along the left arm's x (the
+// opening direction; both arm models share the gripper's frame, so at zero opening it is 0),
+// estimated against the truth.
+struct OpeningStats {
+  double rms_px = 0, mean_px = 0, max_px = 0;
+  double width_min_um = 0, width_max_um = 0;  // truth, relative to the closed gap
+  double vertex_error_px[2] = {0, 0};         // mean per arm
+  int lost_frames = 0, measured = 0;
+  int samples = 0;                            // mean, both arms
+};
+
+double OpeningOffset(const SE3& camera_from_left, const SE3& camera_from_right) {
+  return (camera_from_left.Inverse() * camera_from_right).translation().x();
+}
+
+OpeningStats TrackOpening(const std::string& path, const TrackerOptions& options, const ConstraintMode& mode,
+                          int converge, int frames) {
+  Session s = Open(path, {});
+  const double t0 = s.sem->now_s() + 0.5 * s.sem->EstimateDuration(s.request);
+  Tracker tracker(s.camera, s.models, Truth(s, t0), options, GripperConstraints(s, mode));
+  OpeningStats out;
+  std::vector<double> err;
+  double wmin = INFINITY, wmax = -INFINITY;
+  for (int f = 0; f < converge + frames; ++f) {
+    const ScanResult scan = s.sem->Scan(s.request);
+    const TrackResult r = tracker.Track(scan.image.view(), scan.MidTime());
+    const std::vector<SE3> truth = Truth(s, scan.MidTime());
+    const bool ok = r.AllOk();
+    if (!ok) ++out.lost_frames;
+    if (f < converge || !ok) continue;
+    const double w_true = OpeningOffset(truth[0], truth[1]);
+    err.push_back((OpeningOffset(r.bodies[0].camera_from_model, r.bodies[1].camera_from_model) - w_true) /
+                  s.pixel_m);
+    wmin = std::min(wmin, w_true), wmax = std::max(wmax, w_true);
+    for (int b = 0; b < 2; ++b) {
+      out.vertex_error_px[b] += MaxVertexDisplacementPx(s, b, r.bodies[b].camera_from_model, truth[b]);
+      out.samples += r.bodies[b].samples;
+    }
+  }
+  out.measured = static_cast<int>(err.size());
+  if (err.empty()) return out;
+  double sq = 0;
+  for (double e : err) sq += e * e, out.max_px = std::max(out.max_px, std::abs(e));
+  out.rms_px = std::sqrt(sq / err.size());
+  out.mean_px = Mean(err);
+  out.width_min_um = wmin / kUm, out.width_max_um = wmax / kUm;
+  for (double& v : out.vertex_error_px) v /= out.measured;
+  out.samples /= out.measured;
+  return out;
+}
+
+void OpeningSection(const Config& cfg, Doc* doc) {
+  std::ostringstream& md = doc->md;
+  const std::string path = "scenarios/gripper_open_close.json";
+  const Session s = Open(path, {});
+  md << "## Gripper opening and closing, arms linked\n\n"
+     << "`" << path << "`: 500x (pixel " << Fmt("%.3f", s.pixel_m / kUm) << " um), 512x512 px at 500 ns ("
+     << Fmt("%.3f", s.sem->EstimateDuration(s.request)) << " s per frame); each arm moves 10 um along "
+        "its opening direction, 4 s period, in opposite senses. Search +-16 px, 5% rejected, ~480 "
+        "samples in all; tracked from the truth, "
+     << cfg.converge_frames << " frames to converge, then " << cfg.precision_frames
+     << " frames measured (frames with both arms `ok`). Opening width error: the left-to-right arm "
+        "translation along the left arm's x, estimate minus truth (px). Goal (issue 12): rms <= 0.1 px "
+        "with the arms linked.\n\n"
+     << "| constraints | prior px | samples | opening width error px: rms, mean, max abs | truth opening range um | "
+        "vertex error px: left, right | lost frames |\n"
+     << "|---|---|---|---|---|---|---|\n";
+  struct Case {
+    ConstraintMode mode;
+    double prior;
+  };
+  const double def = TrackerOptions{}.weak_direction_sigma_px;
+  for (const Case& c : {Case{kBothConstraints, 0.0}, Case{kBothConstraints, def}, Case{kTable42Modes[1], def},
+                        Case{kTable42Modes[2], def}, Case{kTable42Modes[0], def}}) {
+    const OpeningStats o = TrackOpening(path, ConstraintModeOptions(c.mode, c.prior, 480), c.mode,
+                                        cfg.converge_frames, cfg.precision_frames);
+    md << "| " << c.mode.name << " | " << PriorName(c.prior) << " | " << o.samples << " | "
+       << Fmt("%.3f", o.rms_px) << ", " << Fmt("%.3f", o.mean_px) << ", " << Fmt("%.3f", o.max_px) << " | "
+       << Fmt("%.1f", o.width_min_um) << " .. " << Fmt("%.1f", o.width_max_um) << " | "
+       << Fmt("%.3f", o.vertex_error_px[0]) << ", " << Fmt("%.3f", o.vertex_error_px[1]) << " | "
+       << o.lost_frames << " |\n";
+    if (c.mode.linked && c.mode.optical_axis && c.prior == def) {
+      const bool met = o.measured > 0 && o.rms_px <= 0.1;
+      if (!met) doc->misses.push_back("Opening: rms opening width error above 0.1 px with the arms linked");
+      doc->notes.push_back("Opening, arms linked + optical axis, default prior: rms " + Fmt("%.3f", o.rms_px) +
+                           " px against the goal of 0.1 px: " + (met ? "met" : "**missed**") + ".");
+    }
+    std::cerr << "opening " << c.mode.name << " prior " << c.prior << " done\n";
+  }
+  md << "\n";
+  for (const std::string& n : doc->notes) md << "- " << n << "\n";
+  doc->notes.clear();
+  md << "\n";
+}
+
 // SEMVIS_EVAL_DUMP="FIRST LAST": with --trace, every sample of the last iteration of those
 // frames (body, pixel, normal, distance, strength, edges on the line, weight) on stderr.
 void DumpSamples(const Tracker& tracker, int frame) {
@@ -674,6 +1010,71 @@ int FrameDiff(const std::string& path, int frames) {
   return 0;
 }
 
+// The sections `--section` can regenerate alone, by name, and the prefix of their misses.
+struct NamedSection {
+  const char* name;
+  void (*run)(const Config&, Doc*);
+  const char* miss_prefix;
+};
+constexpr NamedSection kSections[] = {{"table4.2", Table42Section, "Table 4.2"},
+                                      {"table4.4", Table44Section, "Table 4.4"},
+                                      {"table4.5", Table45Section, "Table 4.5"},
+                                      {"opening", OpeningSection, "Opening"}};
+
+// Splits markdown into blocks, each starting at a "## " heading (the first block: the text
+// before the first heading).
+std::vector<std::string> SplitSections(const std::string& text) {
+  std::vector<std::string> blocks(1);
+  std::istringstream in(text);
+  for (std::string line; std::getline(in, line);) {
+    if (line.rfind("## ", 0) == 0) blocks.emplace_back();
+    blocks.back() += line + "\n";
+  }
+  return blocks;
+}
+std::string Heading(const std::string& block) { return block.substr(0, block.find('\n')); }
+
+// --section: replaces the regenerated sections in the existing document (a new one goes
+// before "## Goals missed"), and in "## Goals missed" replaces the misses of those sections,
+// keeping everything else, hand-written notes included.
+std::string Splice(const std::string& old_text, const std::string& new_sections,
+                   const std::vector<const NamedSection*>& regenerated, const std::vector<std::string>& misses) {
+  std::vector<std::string> blocks = SplitSections(old_text);
+  const std::vector<std::string> fresh = SplitSections(new_sections);
+  for (std::size_t i = 1; i < fresh.size(); ++i) {
+    auto same = std::find_if(blocks.begin() + 1, blocks.end(),
+                             [&](const std::string& b) { return Heading(b) == Heading(fresh[i]); });
+    if (same != blocks.end()) {
+      *same = fresh[i];
+      continue;
+    }
+    auto goals = std::find_if(blocks.begin() + 1, blocks.end(),
+                              [](const std::string& b) { return Heading(b) == "## Goals missed"; });
+    blocks.insert(goals, fresh[i]);
+  }
+  for (std::string& b : blocks) {
+    if (Heading(b) != "## Goals missed") continue;
+    std::vector<std::string> kept, rest;
+    std::istringstream in(b);
+    std::string line;
+    std::getline(in, line);  // the heading
+    while (std::getline(in, line)) {
+      bool ours = false;
+      for (const NamedSection* n : regenerated) ours = ours || line.rfind(std::string("- ") + n->miss_prefix, 0) == 0;
+      if (line.rfind("- ", 0) == 0 && !ours) kept.push_back(line);
+      else if (line.rfind("- ", 0) != 0 && line != "None." && !(rest.empty() && line.empty())) rest.push_back(line);
+    }
+    for (const std::string& m : misses) kept.push_back("- " + m);
+    b = "## Goals missed\n\n";
+    if (kept.empty()) b += "None.\n";
+    for (const std::string& k : kept) b += k + "\n";
+    for (const std::string& r : rest) b += r + "\n";
+  }
+  std::string out;
+  for (const std::string& b : blocks) out += b;
+  return out;
+}
+
 int Main(int argc, char** argv) {
   if (argc >= 4 && std::string(argv[1]) == "--frame-diff") return FrameDiff(argv[2], std::stoi(argv[3]));
   if (argc >= 3 && std::string(argv[1]) == "--bias") return Bias(argv[2]);
@@ -682,6 +1083,7 @@ int Main(int argc, char** argv) {
   }
   Config cfg;
   std::string doc_path;
+  std::vector<const NamedSection*> sections;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--quick") {
@@ -691,10 +1093,31 @@ int Main(int argc, char** argv) {
       cfg.moving_seeds = 1;
     } else if (a == "--doc" && i + 1 < argc) {
       doc_path = argv[++i];
+    } else if (a == "--section" && i + 1 < argc) {
+      const std::string name = argv[++i];
+      const auto* found = std::find_if(std::begin(kSections), std::end(kSections),
+                                       [&](const NamedSection& n) { return name == n.name; });
+      if (found == std::end(kSections)) {
+        std::cerr << "semvis_track_eval: --section " << name << ": expected table4.2, table4.4, table4.5 or opening\n";
+        return 2;
+      }
+      sections.push_back(found);
     } else {
-      std::cerr << "usage: semvis_track_eval [--quick] [--doc PATH]\n";
+      std::cerr << "usage: semvis_track_eval [--quick] [--doc PATH] [--section NAME]...\n";
       return 2;
     }
+  }
+  if (!sections.empty()) {
+    // Only the named sections, spliced into the existing --doc file (or printed).
+    Doc doc;
+    for (const NamedSection* n : sections) n->run(cfg, &doc);
+    std::cout << doc.md.str();
+    for (const std::string& m : doc.misses) std::cout << "missed: " << m << "\n";
+    if (!doc_path.empty()) {
+      const std::string old_text = std::filesystem::exists(doc_path) ? ReadFile(doc_path) : std::string();
+      WriteFileAtomic(doc_path, Splice(old_text, doc.md.str(), sections, doc.misses));
+    }
+    return 0;
   }
   const auto start = std::chrono::steady_clock::now();
   Doc doc;
@@ -709,6 +1132,9 @@ int Main(int argc, char** argv) {
   if (run("cantilever")) CantileverSection(cfg, &doc);
   if (run("moving")) MovingSection(cfg, &doc);
   if (run("loss")) LossSection(cfg, &doc);
+  for (const NamedSection& n : kSections) {
+    if (run(n.name)) n.run(cfg, &doc);
+  }
   doc.md << "## Goals missed\n\n";
   if (doc.misses.empty()) doc.md << "None.\n";
   for (const std::string& m : doc.misses) doc.md << "- " << m << "\n";
