@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <vector>
 
 #include "semvis/core/check.h"
@@ -221,6 +222,63 @@ void ChamferDistance(const ImageU8& seeds, int u0, int v0, int u1, int v1, float
     const float* row = buffer.data() + static_cast<std::size_t>(v - v0 + 1) * w + 1;
     float* out = distance->row(v) + u0;
     for (int u = 0; u < u1 - u0; ++u) out[u] = std::min(row[u], cap) / 3.0f;
+  }
+}
+
+double EdgePointDistance(const EdgePoint& e, double u, double v) {
+  if (!e.valid) return std::numeric_limits<double>::infinity();
+  const double du = u - e.x, dv = v - e.y;
+  const double dn = du * e.nx + dv * e.ny;
+  const double dt = std::max(0.0, std::abs(du * e.ny - dv * e.nx) - 0.5);
+  return std::sqrt(dn * dn + dt * dt);
+}
+
+void PropagateEdgePoints(int u0, int v0, int u1, int v1, Image<EdgePoint>* points) {
+  SEMVIS_CHECK(points != nullptr && u0 >= 0 && v0 >= 0 && u1 <= points->width() &&
+                   v1 <= points->height(),
+               "edge point rectangle outside the image");
+  if (u1 <= u0 || v1 <= v0) return;
+  Image<EdgePoint>& p = *points;
+  auto offer = [&](int u, int v, int un, int vn, double* best) {
+    const EdgePoint& c = p(un, vn);
+    if (!c.valid) return;
+    const double d = EdgePointDistance(c, u, v);
+    if (d < *best) {
+      *best = d;
+      p(u, v) = c;
+    }
+  };
+  // Forward: from the row above and the left, then a right-to-left sweep of the row.
+  for (int v = v0; v < v1; ++v) {
+    for (int u = u0; u < u1; ++u) {
+      double best = EdgePointDistance(p(u, v), u, v);
+      if (u > u0) offer(u, v, u - 1, v, &best);
+      if (v > v0) {
+        if (u > u0) offer(u, v, u - 1, v - 1, &best);
+        offer(u, v, u, v - 1, &best);
+        if (u + 1 < u1) offer(u, v, u + 1, v - 1, &best);
+      }
+    }
+    for (int u = u1 - 2; u >= u0; --u) {
+      double best = EdgePointDistance(p(u, v), u, v);
+      offer(u, v, u + 1, v, &best);
+    }
+  }
+  // Backward: from the row below and the right, then a left-to-right sweep.
+  for (int v = v1 - 1; v >= v0; --v) {
+    for (int u = u1 - 1; u >= u0; --u) {
+      double best = EdgePointDistance(p(u, v), u, v);
+      if (u + 1 < u1) offer(u, v, u + 1, v, &best);
+      if (v + 1 < v1) {
+        if (u + 1 < u1) offer(u, v, u + 1, v + 1, &best);
+        offer(u, v, u, v + 1, &best);
+        if (u > u0) offer(u, v, u - 1, v + 1, &best);
+      }
+    }
+    for (int u = u0 + 1; u < u1; ++u) {
+      double best = EdgePointDistance(p(u, v), u, v);
+      offer(u, v, u - 1, v, &best);
+    }
   }
 }
 

@@ -108,6 +108,32 @@ void GaussianBlur(double sigma_px, int u0, int v0, int u1, int v1, ImageF32* ima
 void ChamferDistance(const ImageU8& seeds, int u0, int v0, int u1, int v1, float max_px,
                      ImageF32* distance);
 
+// Sub-pixel edge distance for the edge brightening (issue 12 item 6). A ChamferDistance from
+// seed pixels is quantised to whole pixels: both pixels beside an outline read 0 wherever the
+// outline lies between their centres, so the brightening jumps as a scene drifts by a
+// fraction of a pixel. Instead each seed pixel holds the point of the edge nearest its centre
+// (pixel coordinates) and the edge's unit normal there; PropagateEdgePoints hands every pixel
+// the point of the seed nearest to it, and EdgePointDistance measures from that point's edge.
+struct EdgePoint {
+  float x = 0, y = 0;    // point on the edge (pixels)
+  float nx = 0, ny = 0;  // unit normal of the edge
+  bool valid = false;    // false: no edge in reach
+};
+
+// Distance (pixels) from (u, v) to the edge through `e`: sqrt(dn^2 + max(0, |dt| - 0.5)^2)
+// with dn, dt the components of (u, v) - e along and across the normal, i.e. to a segment of
+// one pixel along the edge around e (seeds are a pixel apart along an edge, so the true foot
+// lies within half a pixel of some seed's point; beyond a corner this is the distance to the
+// corner). +inf when !e.valid.
+double EdgePointDistance(const EdgePoint& e, double u, double v);
+
+// Two raster passes over the rectangle [u0, u1) x [v0, v1) of `points` (8-neighbour
+// propagation, as in Danielsson's vector distance transform): every pixel ends with the
+// valid point of a nearby seed that is nearest by EdgePointDistance among those its
+// neighbours offer (exact for straight edges, within a small fraction of a pixel elsewhere).
+// Reads and writes only inside the rectangle.
+void PropagateEdgePoints(int u0, int v0, int u1, int v1, Image<EdgePoint>* points);
+
 inline double TiltYield(double delta0, double cos_theta, double min_cos, double exponent) {
   const double c = std::max(cos_theta < 0 ? -cos_theta : cos_theta, min_cos);
   return exponent == 1.0 ? delta0 / c : delta0 / std::pow(c, exponent);

@@ -14,6 +14,9 @@ namespace semvis {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
+// Neighbouring pixel centres on the same body whose normals differ by more than this (0.5 deg)
+// see different faces: their pixels are sub-sampled.
+constexpr float kCosAntialias = 0.99996192f;
 
 bool Finite(double x) { return std::isfinite(x); }
 
@@ -55,7 +58,7 @@ struct PixelRays {
         },
         camera);
   }
-  Ray operator()(int u, int v) const {
+  Ray operator()(double u, double v) const {
     const double y = (v - v0) / fv;
     const double x = (u - u0 - s * y) / fu;
     if (parallel) return {Eigen::Vector3d(x, y, 0), Eigen::Vector3d::UnitZ()};
@@ -125,6 +128,14 @@ struct SimulatedSem::Workspace {
   Image<float> depth;               // of the visible surface, camera z
   std::vector<float> line;
   std::vector<Eigen::Vector2d> snapshot;
+  // Anti-aliasing: sub-samples of the pixels whose footprint may hold more than one surface,
+  // what each sees (as surface_id / normal / depth), and the sub-pixel edge points.
+  SubsampleBuffers sub;
+  std::vector<std::int32_t> sub_id;
+  std::vector<Eigen::Vector3f> sub_normal;
+  std::vector<double> sub_depth;
+  Image<Eigen::Vector2f> crossing;  // signed distance to the nearest edge along u and v; NaN: none
+  Image<EdgePoint> edge_points;
 
   void Resize(int width, int height) {
     if (yield.width() == width && yield.height() == height) return;
@@ -134,6 +145,8 @@ struct SimulatedSem::Workspace {
     surface_id.Resize(width, height);
     normal.Resize(width, height);
     depth.Resize(width, height);
+    crossing.Resize(width, height);
+    edge_points.Resize(width, height);
   }
 };
 
@@ -230,9 +243,13 @@ ScanResult SimulatedSem::Scan(const ScanRequest& request) {
   const int blur_radius = blur_sigma_px > 0.05 ? static_cast<int>(std::ceil(3.0 * blur_sigma_px)) : 0;
   const double jitter_px = scene_.drift.line_jitter_px;
   const int jitter_margin = jitter_px > 0 ? static_cast<int>(std::ceil(4.0 * jitter_px)) + 1 : 0;
+  // The edge points of the surface rectangle's border rows are estimated from one side only;
+  // two more pixels keep them beyond edge_max_distance_px of the shaded rectangle.
   const int edge_margin =
-      contrast.edge_gain > 0 ? static_cast<int>(std::ceil(contrast.edge_max_distance_px)) + 1 : 0;
-  const float cos_sharp = static_cast<float>(std::cos(contrast.sharp_edge_angle_rad));
+      contrast.edge_gain > 0 ? static_cast<int>(std::ceil(contrast.edge_max_distance_px)) + 3 : 1;
+  // Creases brighten only when sharp_edges; otherwise no normal difference makes a seed.
+  const float seed_cos =
+      contrast.sharp_edges ? static_cast<float>(std::cos(contrast.sharp_edge_angle_rad)) : -2.0f;
   const double min_cos = std::cos(contrast.max_tilt_rad);
   const PixelRays pixel_ray(camera);
   const float depth_jump_m = static_cast<float>(8.0 * pixel_size_m);
@@ -261,7 +278,7 @@ ScanResult SimulatedSem::Scan(const ScanRequest& request) {
   };
 
   const std::uint64_t scan_index = scan_index_;
-  std::vector<RenderBody> render_bodies(num_bodies);
+  std::vector<RenderBody> render_bodies(num_bodies), thin_bodies;
   const auto& lines = result.lines;
   std::size_t i = 0;
   while (i < lines.size()) {
@@ -317,95 +334,237 @@ ScanResult SimulatedSem::Scan(const ScanRequest& request) {
       return s > 0 ? s : kInf;
     };
 
-    // Pass 1, surface rectangle: what is seen (body index, -1 substrate, -2 nothing), its
-    // normal facing the beam source and its depth; this is all the edge distance needs.
+    // What a sample at (su, sv) sees, given the rasterised body, triangle and depth there:
+    // body index (-1 substrate, -2 nothing), normal facing the beam source, depth (camera z).
+    struct Seen {
+      int id = -2;
+      Eigen::Vector3f normal = Eigen::Vector3f::Zero();
+      double depth = kInf;
+    };
+    auto see = [&](double su, double sv, int id, int t, double body_depth) {
+      Seen out;
+      const Ray ray = pixel_ray(su, sv);
+      const double s = substrate_hit(ray);
+      const double substrate_depth = std::isfinite(s) ? ray.origin.z() + s * ray.direction.z() : kInf;
+      if (id >= 0 && id < num_bodies && body_depth < substrate_depth) {
+        Eigen::Vector3f n = model_normals_[id][t];
+        if (!vertex_normals_[id].empty()) {
+          const double s_hit = (body_depth - ray.origin.z()) / ray.direction.z();
+          n = SmoothNormal(*scene_.bodies[id].mesh, vertex_normals_[id], t,
+                           model_from_camera[id] * (ray.origin + s_hit * ray.direction), n);
+        }
+        n = rotations[id] * n;
+        if (n.dot(ray.direction.cast<float>()) > 0) n = -n;
+        out.id = id;
+        out.normal = n;
+        out.depth = body_depth;
+      } else if (std::isfinite(substrate_depth)) {
+        out.id = -1;
+        out.normal = -substrate_normal.cast<float>();
+        out.depth = substrate_depth;
+      }
+      return out;
+    };
+    // SE yield of a sample with tilt, texture, shading and edge brightening (at distance_px
+    // from the nearest edge).
+    auto shade = [&](double su, double sv, int id, const Eigen::Vector3f& n, double depth,
+                     double distance_px) {
+      const Ray ray = pixel_ray(su, sv);
+      if (id >= 0) {
+        const SceneBody& body = scene_.bodies[id];
+        double delta0 = body.yield;
+        if (body.texture.amplitude > 0) {
+          const double s = (depth - ray.origin.z()) / ray.direction.z();
+          delta0 *= body.texture.Factor(model_from_camera[id] * (ray.origin + s * ray.direction));
+        }
+        double y = TiltYield(delta0, n.cast<double>().dot(ray.direction.normalized()), min_cos,
+                             contrast.tilt_exponent);
+        if (contrast.detector_shading > 0) y *= DetectorShading(n.cast<double>(), contrast);
+        if (distance_px < contrast.edge_max_distance_px) y *= EdgeFactor(distance_px, contrast);
+        return y;
+      }
+      if (id == -1) {
+        const Eigen::Vector3d p_world = world_from_camera * (ray.origin + substrate_hit(ray) * ray.direction);
+        return TiltYield(substrate.yield * substrate.Texture(p_world.x(), p_world.y()),
+                         substrate_normal.dot(ray.direction.normalized()), min_cos,
+                         contrast.tilt_exponent);
+      }
+      return contrast.background_yield;
+    };
+
+    // Pass 1, surface rectangle: what each pixel centre sees; all the edge distance needs.
     for (int v = r0; v < r1; ++v) {
       for (int u = c0; u < c1; ++u) {
-        const Ray ray = pixel_ray(u, v);
-        const double s = substrate_hit(ray);
-        const double substrate_depth = std::isfinite(s) ? ray.origin.z() + s * ray.direction.z() : kInf;
-        const int id = ws.buffers.body_id(u, v);
-        if (id >= 0 && id < num_bodies && ws.buffers.depth(u, v) < substrate_depth) {
-          const int t = ws.buffers.triangle_id(u, v);
-          Eigen::Vector3f n = model_normals_[id][t];
-          if (!vertex_normals_[id].empty()) {
-            const double s_hit = (ws.buffers.depth(u, v) - ray.origin.z()) / ray.direction.z();
-            n = SmoothNormal(*scene_.bodies[id].mesh, vertex_normals_[id], t,
-                             model_from_camera[id] * (ray.origin + s_hit * ray.direction), n);
-          }
-          n = rotations[id] * n;
-          if (n.dot(ray.direction.cast<float>()) > 0) n = -n;
-          ws.surface_id(u, v) = id;
-          ws.normal(u, v) = n;
-          ws.depth(u, v) = static_cast<float>(ws.buffers.depth(u, v));
-        } else if (std::isfinite(substrate_depth)) {
-          ws.surface_id(u, v) = -1;
-          ws.normal(u, v) = -substrate_normal.cast<float>();
-          ws.depth(u, v) = static_cast<float>(substrate_depth);
-        } else {
-          ws.surface_id(u, v) = -2;
-          ws.normal(u, v).setZero();
-          ws.depth(u, v) = std::numeric_limits<float>::infinity();
-        }
+        const Seen seen = see(u, v, ws.buffers.body_id(u, v), ws.buffers.triangle_id(u, v),
+                              ws.buffers.depth(u, v));
+        ws.surface_id(u, v) = seen.id;
+        ws.normal(u, v) = seen.normal;
+        ws.depth(u, v) = static_cast<float>(seen.depth);
       }
     }
 
-    // Edge distance: to outlines (the seen surface changes) and, optionally, creases.
+    // Anti-aliasing (issue 12 item 6): a centre sample alone makes a static scene's image
+    // change as it drifts by a fraction of a pixel (an outline, or a grazing face narrower
+    // than a pixel, is hit or missed). Pixels whose footprint may hold more than one surface
+    // (a 4-neighbour sees another one; or a triangle narrower than a pixel may overlap it)
+    // are sub-sampled (raster.h), and their yield is the mean of the samples' yields.
+    auto differ = [&](int ia, const Eigen::Vector3f& na, float da, int ib, const Eigen::Vector3f& nb,
+                      float db, float cos_min) {
+      if (ia != ib) return true;
+      return ia >= 0 && (std::abs(da - db) > depth_jump_m || na.dot(nb) < cos_min);
+    };
+    ws.sub.Reset(width, height);
+    for (int v = r0; v < r1; ++v) {
+      for (int u = c0; u < c1; ++u) {
+        for (const auto& [du, dv] : {std::pair{1, 0}, std::pair{0, 1}}) {
+          const int un = u + du, vn = v + dv;
+          if (un >= c1 || vn >= r1) continue;
+          if (differ(ws.surface_id(u, v), ws.normal(u, v), ws.depth(u, v), ws.surface_id(un, vn),
+                     ws.normal(un, vn), ws.depth(un, vn), kCosAntialias)) {
+            ws.sub.Select(u, v);
+            ws.sub.Select(un, vn);
+          }
+        }
+      }
+    }
+    {
+      RasterOptions shaded = raster;
+      shaded.row_begin = s0;
+      shaded.row_end = s1;
+      shaded.col_begin = t0;
+      shaded.col_end = t1;
+      thin_bodies.clear();
+      for (int b = 0; b < num_bodies; ++b) {
+        // Smooth-shaded meshes tessellate a smooth surface: their small triangles change
+        // nothing a centre sample misses.
+        if (vertex_normals_[b].empty()) thin_bodies.push_back(render_bodies[b]);
+      }
+      SelectThinTrianglePixels(camera, thin_bodies, shaded, 1.0, &ws.sub);
+    }
+    const int num_sub = ws.sub.size();
+    stats_.subsampled_pixels += num_sub;
+    if (num_sub > 0) RasterizeSubsamples(camera, render_bodies, raster, &ws.sub);
+    ws.sub_id.resize(static_cast<std::size_t>(num_sub) * kSubsamplesPerPixel);
+    ws.sub_normal.resize(ws.sub_id.size());
+    ws.sub_depth.resize(ws.sub_id.size());
+    Eigen::Vector2d offsets[kSubsamplesPerPixel];
+    for (int slot = 0; slot < num_sub; ++slot) {
+      const Eigen::Vector2i& px = ws.sub.pixels[slot];
+      SubsampleOffsets(px.x(), px.y(), offsets);
+      for (int k = 0; k < kSubsamplesPerPixel; ++k) {
+        const std::size_t i_s = static_cast<std::size_t>(slot) * kSubsamplesPerPixel + k;
+        const Eigen::Vector2d& o = offsets[k];
+        const Seen seen = see(px.x() + o.x(), px.y() + o.y(), ws.sub.body_id[i_s],
+                              ws.sub.triangle_id[i_s], ws.sub.depth[i_s]);
+        ws.sub_id[i_s] = seen.id;
+        ws.sub_normal[i_s] = seen.normal;
+        ws.sub_depth[i_s] = seen.depth;
+      }
+    }
+
+    // Edge distance: to outlines (the seen surface changes) and, optionally, creases, from
+    // sub-pixel edge points (contrast.h). Across an edge between the centres of A and B, the
+    // samples of A and B (32, two pixels side by side) that see A's surface fill, for a
+    // straight edge, a length n_A / 16 of the two-pixel strip from A's far side: the edge
+    // lies n_A / 16 - 1/2 px from A's centre (exact when it crosses both long sides of the
+    // strip; resolved to 1/16 px, SubsampleOffset). With crossings f_u and f_v along both
+    // axes, the edge is the line through them, at f_u f_v / hypot(f_u, f_v).
     bool any_seed = false;
     if (contrast.edge_gain > 0) {
-      for (int v = r0; v < r1; ++v) std::fill(ws.seeds.row(v) + c0, ws.seeds.row(v) + c1, 0);
-      auto mark = [&](int ua, int va, int ub, int vb) {
-        const int a = ws.surface_id(ua, va), b = ws.surface_id(ub, vb);
-        bool edge = a != b;
-        if (!edge && a >= 0) {
-          edge = std::abs(ws.depth(ua, va) - ws.depth(ub, vb)) > depth_jump_m ||
-                 (contrast.sharp_edges && ws.normal(ua, va).dot(ws.normal(ub, vb)) < cos_sharp);
+      const float nan = std::numeric_limits<float>::quiet_NaN();
+      for (int v = r0; v < r1; ++v) {
+        std::fill(ws.crossing.row(v) + c0, ws.crossing.row(v) + c1, Eigen::Vector2f(nan, nan));
+      }
+      auto same_side = [&](int ua, int va, int slot, int k) {
+        const std::size_t i_s = static_cast<std::size_t>(slot) * kSubsamplesPerPixel + k;
+        return !differ(ws.surface_id(ua, va), ws.normal(ua, va), ws.depth(ua, va), ws.sub_id[i_s],
+                       ws.sub_normal[i_s], static_cast<float>(ws.sub_depth[i_s]), seed_cos);
+      };
+      // Signed distance from A's centre toward B (+1 along the axis) to the edge.
+      auto crossing = [&](int ua, int va, int ub, int vb) {
+        const int sa = ws.sub.slot(ua, va), sb = ws.sub.slot(ub, vb);
+        int n = 0;
+        for (int k = 0; k < kSubsamplesPerPixel; ++k) {
+          n += same_side(ua, va, sa, k);
+          n += same_side(ua, va, sb, k);
         }
-        if (edge) {
-          ws.seeds(ua, va) = ws.seeds(ub, vb) = 1;
-          any_seed = true;
-        }
+        return std::clamp(n / 16.0f - 0.5f, 0.0f, 1.0f);
+      };
+      auto keep_nearest = [](float* current, float f) {
+        if (std::isnan(*current) || std::abs(f) < std::abs(*current)) *current = f;
       };
       for (int v = r0; v < r1; ++v) {
         for (int u = c0; u < c1; ++u) {
-          if (u + 1 < c1) mark(u, v, u + 1, v);
-          if (v + 1 < r1) mark(u, v, u, v + 1);
+          for (const auto& [du, dv] : {std::pair{1, 0}, std::pair{0, 1}}) {
+            const int un = u + du, vn = v + dv;
+            if (un >= c1 || vn >= r1) continue;
+            if (!differ(ws.surface_id(u, v), ws.normal(u, v), ws.depth(u, v), ws.surface_id(un, vn),
+                        ws.normal(un, vn), ws.depth(un, vn), seed_cos)) {
+              continue;
+            }
+            any_seed = true;
+            const float fa = crossing(u, v, un, vn), fb = crossing(un, vn, u, v);
+            keep_nearest(&ws.crossing(u, v)[dv], fa);
+            keep_nearest(&ws.crossing(un, vn)[dv], -fb);
+          }
         }
       }
       if (any_seed) {
-        ChamferDistance(ws.seeds, c0, r0, c1, r1, static_cast<float>(contrast.edge_max_distance_px),
-                        &ws.distance);
+        for (int v = r0; v < r1; ++v) {
+          for (int u = c0; u < c1; ++u) {
+            const Eigen::Vector2f f = ws.crossing(u, v);
+            EdgePoint& e = ws.edge_points(u, v);
+            e = EdgePoint{};
+            const bool has_u = !std::isnan(f.x()), has_v = !std::isnan(f.y());
+            if (!has_u && !has_v) continue;
+            e.valid = true;
+            Eigen::Vector2f n;
+            float d;
+            if (has_u && has_v) {
+              const float au = std::abs(f.x()), av = std::abs(f.y());
+              const float su = f.x() < 0 ? -1.0f : 1.0f, sv = f.y() < 0 ? -1.0f : 1.0f;
+              const float h = std::hypot(au, av);
+              n = h > 0 ? Eigen::Vector2f(su * av / h, sv * au / h)
+                        : Eigen::Vector2f(su, sv).normalized();
+              d = h > 0 ? au * av / h : 0.0f;
+            } else if (has_u) {
+              n = Eigen::Vector2f(f.x() < 0 ? -1.0f : 1.0f, 0.0f);
+              d = std::abs(f.x());
+            } else {
+              n = Eigen::Vector2f(0.0f, f.y() < 0 ? -1.0f : 1.0f);
+              d = std::abs(f.y());
+            }
+            e.x = static_cast<float>(u) + d * n.x();
+            e.y = static_cast<float>(v) + d * n.y();
+            e.nx = n.x();
+            e.ny = n.y();
+          }
+        }
+        PropagateEdgePoints(c0, r0, c1, r1, &ws.edge_points);
       }
     }
 
-    // Pass 2, shaded rectangle: SE yield with tilt, texture, shading and edge brightening.
+    // Pass 2, shaded rectangle: SE yield, the mean over the sub-samples where there are some.
     for (int v = s0; v < s1; ++v) {
       for (int u = t0; u < t1; ++u) {
-        const int id = ws.surface_id(u, v);
-        float& yield = ws.yield(u, v);
-        if (id >= 0) {
-          const Eigen::Vector3f& n = ws.normal(u, v);
-          const Ray ray = pixel_ray(u, v);
-          const SceneBody& body = scene_.bodies[id];
-          double delta0 = body.yield;
-          if (body.texture.amplitude > 0) {
-            const double s = (ws.buffers.depth(u, v) - ray.origin.z()) / ray.direction.z();
-            delta0 *= body.texture.Factor(model_from_camera[id] * (ray.origin + s * ray.direction));
-          }
-          double y = TiltYield(delta0, n.cast<double>().dot(ray.direction.normalized()), min_cos,
-                               contrast.tilt_exponent);
-          if (contrast.detector_shading > 0) y *= DetectorShading(n.cast<double>(), contrast);
-          if (any_seed) y *= EdgeFactor(ws.distance(u, v), contrast);
-          yield = static_cast<float>(y);
-        } else if (id == -1) {
-          const Ray ray = pixel_ray(u, v);
-          const Eigen::Vector3d p_world = world_from_camera * (ray.origin + substrate_hit(ray) * ray.direction);
-          yield = static_cast<float>(TiltYield(substrate.yield * substrate.Texture(p_world.x(), p_world.y()),
-                                               substrate_normal.dot(ray.direction.normalized()), min_cos,
-                                               contrast.tilt_exponent));
-        } else {
-          yield = static_cast<float>(contrast.background_yield);
+        const int slot = ws.sub.slot(u, v);
+        const EdgePoint* edge = any_seed ? &ws.edge_points(u, v) : nullptr;
+        if (slot < 0) {
+          const double d = edge ? EdgePointDistance(*edge, u, v) : kInf;
+          ws.yield(u, v) = static_cast<float>(
+              shade(u, v, ws.surface_id(u, v), ws.normal(u, v), ws.buffers.depth(u, v), d));
+          continue;
         }
+        double sum = 0;
+        SubsampleOffsets(u, v, offsets);
+        for (int k = 0; k < kSubsamplesPerPixel; ++k) {
+          const std::size_t i_s = static_cast<std::size_t>(slot) * kSubsamplesPerPixel + k;
+          const Eigen::Vector2d& o = offsets[k];
+          const double su = u + o.x(), sv = v + o.y();
+          const double d = edge ? EdgePointDistance(*edge, su, sv) : kInf;
+          sum += shade(su, sv, ws.sub_id[i_s], ws.sub_normal[i_s], ws.sub_depth[i_s], d);
+        }
+        ws.yield(u, v) = static_cast<float>(sum / kSubsamplesPerPixel);
       }
     }
     GaussianBlur(blur_sigma_px, t0, s0, t1, s1, &ws.yield);

@@ -56,6 +56,7 @@ struct SimulatedScanStats {
   int bands = 0;
   long rasterized_pixels = 0;  // band rectangles including margins
   long scanned_pixels = 0;
+  long subsampled_pixels = 0;  // anti-aliased with kSubsamplesPerPixel samples (raster.h)
 };
 
 class SimulatedSem : public ScanController {

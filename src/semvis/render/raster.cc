@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <limits>
 #include <type_traits>
+#include <utility>
 #include <variant>
 
 #include "semvis/core/check.h"
@@ -135,20 +136,30 @@ Snapped Snap(const Eigen::Vector2d& pixel) {
   return s;
 }
 
+// The vertices in the order that makes the edge functions positive inside; false for a
+// degenerate (zero-area) triangle.
+template <typename EdgeT>
+bool Orient(const Snapped& s0, const Snapped& s1, const Snapped& s2, std::int64_t* x,
+            std::int64_t* y) {
+  x[0] = s0.x, x[1] = s1.x, x[2] = s2.x;
+  y[0] = s0.y, y[1] = s1.y, y[2] = s2.y;
+  const EdgeT area = EdgeT(x[1] - x[0]) * EdgeT(y[2] - y[0]) - EdgeT(y[1] - y[0]) * EdgeT(x[2] - x[0]);
+  if (area == 0) return false;
+  if (area < 0) {
+    std::swap(x[1], x[2]);
+    std::swap(y[1], y[2]);
+  }
+  return true;
+}
+
 // Scan-converts one triangle, vertices snapped to 1/256 px (any orientation), into the
 // buffers.
 template <typename EdgeT>
 void DrawTriangle(const Snapped& s0, const Snapped& s1, const Snapped& s2,
                   const DepthPlane& plane, const Scissor& sc, const TriangleTarget& target,
                   RenderBuffers* buffers, RasterStats* stats) {
-  std::int64_t x[3] = {s0.x, s1.x, s2.x};
-  std::int64_t y[3] = {s0.y, s1.y, s2.y};
-  const EdgeT area = EdgeT(x[1] - x[0]) * EdgeT(y[2] - y[0]) - EdgeT(y[1] - y[0]) * EdgeT(x[2] - x[0]);
-  if (area == 0) return;
-  if (area < 0) {
-    std::swap(x[1], x[2]);
-    std::swap(y[1], y[2]);
-  }
+  std::int64_t x[3], y[3];
+  if (!Orient<EdgeT>(s0, s1, s2, x, y)) return;
   const std::int64_t min_x = std::min({x[0], x[1], x[2]});
   const std::int64_t max_x = std::max({x[0], x[1], x[2]});
   const std::int64_t min_y = std::min({y[0], y[1], y[2]});
@@ -227,17 +238,140 @@ void DrawTriangle(const Snapped& s0, const Snapped& s1, const Snapped& s2,
   stats->pixels_written += written;
 }
 
-// Picks the integer width of the edge functions from the coordinate range.
-void DrawSnappedTriangle(const Snapped& s0, const Snapped& s1, const Snapped& s2,
-                         const DepthPlane& plane, const Scissor& sc, const TriangleTarget& target,
-                         RenderBuffers* buffers, RasterStats* stats) {
+// Calls draw(EdgeT{}) with the integer width of the edge functions that the coordinate range
+// needs, or counts the triangle as dropped.
+template <typename Draw>
+void WithEdgeType(const Snapped& s0, const Snapped& s1, const Snapped& s2, RasterStats* stats,
+                  Draw&& draw) {
   const int range = std::max({s0.range, s1.range, s2.range});
   if (range == 0) {
-    DrawTriangle<std::int64_t>(s0, s1, s2, plane, sc, target, buffers, stats);
+    draw(std::int64_t{0});
   } else if (range == 1) {
-    DrawTriangle<Int128>(s0, s1, s2, plane, sc, target, buffers, stats);
+    draw(Int128{0});
   } else {
     ++stats->triangles_dropped;
+  }
+}
+
+// Sub-sample positions (SubsampleOffset) in 1/256 px from the pixel's corner at (-1/2, -1/2):
+// 16 k + 8 and 16 r(k) + 8 before the pixel's shift.
+constexpr int kSubsampleX[kSubsamplesPerPixel] = {8,   24,  40,  56,  72,  88,  104, 120,
+                                                  136, 152, 168, 184, 200, 216, 232, 248};
+constexpr int kSubsampleY[kSubsamplesPerPixel] = {8,   136, 72,  200, 40,  168, 104, 232,
+                                                  24,  152, 88,  216, 56,  184, 120, 248};
+
+// The pixel's shift of the pattern, (jx, jy) in [-8, 8) / 256 px, from a hash of (u, v).
+std::pair<int, int> PatternShift(int u, int v) {
+  std::uint32_t h = static_cast<std::uint32_t>(u) * 0x9E3779B1u ^ static_cast<std::uint32_t>(v) * 0x85EBCA77u;
+  h ^= h >> 15;
+  h *= 0x2C1B3C6Du;
+  h ^= h >> 12;
+  return {static_cast<int>(h & 15u) - 8, static_cast<int>((h >> 4) & 15u) - 8};
+}
+
+// Offset of sample k of pixel (u, v) from the pixel centre, 1/256 px, in [-128, 128): the
+// pattern shifted by the pixel's shift, which keeps each sample in its 1/16 px column and row.
+void SampleOffsets(int u, int v, int* ox, int* oy) {
+  const auto [jx, jy] = PatternShift(u, v);
+  for (int k = 0; k < kSubsamplesPerPixel; ++k) {
+    ox[k] = kSubsampleX[k] + jx - 128;
+    oy[k] = kSubsampleY[k] + jy - 128;
+  }
+}
+
+// Scan-converts one triangle into the sub-samples of the selected pixels.
+template <typename EdgeT>
+void DrawSubsampleTriangle(const Snapped& s0, const Snapped& s1, const Snapped& s2,
+                           const DepthPlane& plane, const Scissor& sc,
+                           const TriangleTarget& target, SubsampleBuffers* buffers,
+                           RasterStats* stats) {
+  std::int64_t x[3], y[3];
+  if (!Orient<EdgeT>(s0, s1, s2, x, y)) return;
+  // A pixel's samples lie within [-128, 128) / 256 px of its centre.
+  constexpr std::int64_t kReach = 128;
+  const std::int64_t min_x = std::min({x[0], x[1], x[2]}), max_x = std::max({x[0], x[1], x[2]});
+  const std::int64_t min_y = std::min({y[0], y[1], y[2]}), max_y = std::max({y[0], y[1], y[2]});
+  const int px0 = static_cast<int>(std::max<std::int64_t>(sc.col_begin, CeilDiv(min_x - kReach, kSubpixel)));
+  const int px1 = static_cast<int>(std::min<std::int64_t>(sc.col_end - 1, FloorDiv(max_x + kReach, kSubpixel)));
+  const int py0 = static_cast<int>(std::max<std::int64_t>(sc.row_begin, CeilDiv(min_y - kReach, kSubpixel)));
+  const int py1 = static_cast<int>(std::min<std::int64_t>(sc.row_end - 1, FloorDiv(max_y + kReach, kSubpixel)));
+  if (px0 > px1 || py0 > py1) return;
+  ++stats->triangles_drawn;
+  // The same edge functions and top-left rule as DrawTriangle, at the sample positions.
+  EdgeT dx[3], dy[3], bias[3];
+  for (int i = 0; i < 3; ++i) {
+    const int j = (i + 1) % 3;
+    dx[i] = EdgeT(x[j] - x[i]);
+    dy[i] = EdgeT(y[j] - y[i]);
+    bias[i] = (dy[i] < 0 || (dy[i] == 0 && dx[i] > 0)) ? 0 : -1;
+  }
+  std::int64_t written = 0;
+  int ox[kSubsamplesPerPixel], oy[kSubsamplesPerPixel];
+  for (int py = py0; py <= py1; ++py) {
+    const std::int32_t* slots = buffers->slot.row(py);
+    for (int px = px0; px <= px1; ++px) {
+      const int slot = slots[px];
+      if (slot < 0) continue;
+      SampleOffsets(px, py, ox, oy);
+      const std::size_t base = static_cast<std::size_t>(slot) * kSubsamplesPerPixel;
+      for (int k = 0; k < kSubsamplesPerPixel; ++k) {
+        const std::int64_t sx = static_cast<std::int64_t>(px) * kSubpixel + ox[k];
+        const std::int64_t sy = static_cast<std::int64_t>(py) * kSubpixel + oy[k];
+        bool inside = true;
+        for (int i = 0; i < 3 && inside; ++i) {
+          inside = dx[i] * EdgeT(sy - y[i]) - dy[i] * EdgeT(sx - x[i]) + bias[i] >= 0;
+        }
+        if (!inside) continue;
+        const double su = px + ox[k] * (1.0 / kSubpixel);
+        const double sv = py + oy[k] * (1.0 / kSubpixel);
+        const double lin = plane.a * su + plane.b * sv + plane.c;
+        double z = plane.perspective ? plane.num / lin : lin;
+        z = z < plane.z_min ? plane.z_min : (z > plane.z_max ? plane.z_max : z);
+        if (z < buffers->depth[base + k]) {
+          buffers->depth[base + k] = z;
+          buffers->body_id[base + k] = target.body_id;
+          buffers->triangle_id[base + k] = target.triangle;
+          ++written;
+        }
+      }
+    }
+  }
+  stats->pixels_written += written;
+}
+
+// Selects the pixels whose squares may overlap a triangle narrower than max_width_px.
+void SelectThinTriangle(const Snapped& s0, const Snapped& s1, const Snapped& s2,
+                        double max_width_px, const Scissor& sc, SubsampleBuffers* buffers) {
+  const double x[3] = {static_cast<double>(s0.x), static_cast<double>(s1.x), static_cast<double>(s2.x)};
+  const double y[3] = {static_cast<double>(s0.y), static_cast<double>(s1.y), static_cast<double>(s2.y)};
+  double area2 = (x[1] - x[0]) * (y[2] - y[0]) - (y[1] - y[0]) * (x[2] - x[0]);
+  double longest = 0;
+  for (int i = 0; i < 3; ++i) {
+    const int j = (i + 1) % 3;
+    longest = std::max(longest, std::hypot(x[j] - x[i], y[j] - y[i]));
+  }
+  // Width = 2 area / longest side, here in 1/256 px; a point (zero area) covers nothing.
+  if (!(longest > 0) || !(std::abs(area2) < max_width_px * kSubpixel * longest)) return;
+  const double sign = area2 < 0 ? -1.0 : 1.0;
+  const double half = 0.5 * kSubpixel;
+  const double min_x = std::min({x[0], x[1], x[2]}), max_x = std::max({x[0], x[1], x[2]});
+  const double min_y = std::min({y[0], y[1], y[2]}), max_y = std::max({y[0], y[1], y[2]});
+  const int px0 = std::max(sc.col_begin, static_cast<int>(std::ceil((min_x - half) / kSubpixel)));
+  const int px1 = std::min(sc.col_end - 1, static_cast<int>(std::floor((max_x + half) / kSubpixel)));
+  const int py0 = std::max(sc.row_begin, static_cast<int>(std::ceil((min_y - half) / kSubpixel)));
+  const int py1 = std::min(sc.row_end - 1, static_cast<int>(std::floor((max_y + half) / kSubpixel)));
+  for (int py = py0; py <= py1; ++py) {
+    for (int px = px0; px <= px1; ++px) {
+      const double cx = static_cast<double>(px) * kSubpixel, cy = static_cast<double>(py) * kSubpixel;
+      bool overlaps = true;
+      for (int i = 0; i < 3 && overlaps; ++i) {
+        const int j = (i + 1) % 3;
+        const double dx = x[j] - x[i], dy = y[j] - y[i];
+        const double e = sign * (dx * (cy - y[i]) - dy * (cx - x[i]));
+        overlaps = e + half * (std::abs(dx) + std::abs(dy)) >= 0;
+      }
+      if (overlaps) buffers->Select(px, py);
+    }
   }
 }
 
@@ -250,6 +384,118 @@ bool OutsideScissor(const Eigen::Vector2d& s0, const Eigen::Vector2d& s1,
   const double min_v = std::min({s0.y(), s1.y(), s2.y()});
   return max_u < sc.col_begin - 1.0 || min_u > sc.col_end || max_v < sc.row_begin - 1.0 ||
          min_v > sc.row_end;
+}
+
+// Transforms, projects, snaps and (perspective) near-clips every triangle of every body and
+// calls draw(s0, s1, s2, plane, target) for each triangle (or clipped piece) that may overlap
+// the scissor; throws for a null mesh or a vertex index outside its mesh.
+template <typename Draw>
+void ForEachTriangle(const Intrinsics& in, const std::vector<RenderBody>& bodies,
+                     const Scissor& sc, double near, internal::RasterScratch* scratch,
+                     RasterStats* stats, Draw&& draw) {
+  std::vector<Eigen::Vector3d>& p_cam = scratch->p_in_camera;
+  std::vector<Eigen::Vector2d>& pix = scratch->pixel;
+  for (std::size_t b = 0; b < bodies.size(); ++b) {
+    const RenderBody& body = bodies[b];
+    SEMVIS_CHECK(body.mesh != nullptr, "Rasterize: bodies[" << b << "] has no mesh");
+    const TriangleMesh& mesh = *body.mesh;
+    const int num_vertices = static_cast<int>(mesh.vertices.size());
+    p_cam.resize(num_vertices);
+    pix.resize(num_vertices);
+    std::vector<Snapped>& snapped = scratch->snapped;
+    snapped.resize(num_vertices);
+    const Eigen::Matrix3d& r = body.camera_from_model.rotation();
+    const Eigen::Vector3d& t = body.camera_from_model.translation();
+    for (int i = 0; i < num_vertices; ++i) {
+      p_cam[i] = r * mesh.vertices[i] + t;
+      pix[i] = in.Project(p_cam[i]);  // garbage for z <= 0 (perspective), never used then
+      snapped[i] = Snap(pix[i]);
+    }
+    const int num_triangles = static_cast<int>(mesh.triangles.size());
+    stats->triangles += num_triangles;
+    for (int ti = 0; ti < num_triangles; ++ti) {
+      const Eigen::Vector3i& tri = mesh.triangles[ti];
+      const int i0 = tri[0], i1 = tri[1], i2 = tri[2];
+      SEMVIS_CHECK(static_cast<unsigned>(i0) < static_cast<unsigned>(num_vertices) &&
+                       static_cast<unsigned>(i1) < static_cast<unsigned>(num_vertices) &&
+                       static_cast<unsigned>(i2) < static_cast<unsigned>(num_vertices),
+                   "Rasterize: bodies[" << b << "] triangle " << ti << " indexes a vertex outside "
+                                        << num_vertices);
+      const Eigen::Vector3d& p0 = p_cam[i0];
+      const Eigen::Vector3d& p1 = p_cam[i1];
+      const Eigen::Vector3d& p2 = p_cam[i2];
+      const TriangleTarget target{body.id, ti};
+      const bool in0 = !in.perspective || p0.z() >= near;
+      const bool in1 = !in.perspective || p1.z() >= near;
+      const bool in2 = !in.perspective || p2.z() >= near;
+      if (in0 && in1 && in2) {
+        if (OutsideScissor(pix[i0], pix[i1], pix[i2], sc)) continue;
+        DepthPlane plane;
+        if (!MakeDepthPlane(in, p0, p1, p2, &plane)) continue;
+        plane.z_min = std::min({p0.z(), p1.z(), p2.z()});
+        plane.z_max = std::max({p0.z(), p1.z(), p2.z()});
+        draw(snapped[i0], snapped[i1], snapped[i2], plane, target);
+        continue;
+      }
+      if (!in0 && !in1 && !in2) continue;
+      // Sutherland-Hodgman against z >= near: a triangle becomes a triangle or a quad.
+      ++stats->triangles_clipped;
+      DepthPlane plane;
+      if (!MakeDepthPlane(in, p0, p1, p2, &plane)) continue;
+      const int idx[3] = {i0, i1, i2};
+      const bool inside[3] = {in0, in1, in2};
+      Eigen::Vector3d poly[4];
+      int n = 0;
+      for (int k = 0; k < 3; ++k) {
+        const int a = idx[k], c = idx[(k + 1) % 3];
+        const bool in_a = inside[k], in_c = inside[(k + 1) % 3];
+        if (in_a) poly[n++] = p_cam[a];
+        if (in_a != in_c) {
+          // Lower vertex index first, so both triangles on this edge get the same point.
+          const int lo = std::min(a, c), hi = std::max(a, c);
+          const Eigen::Vector3d& pl = p_cam[lo];
+          const Eigen::Vector3d& ph = p_cam[hi];
+          const double s = (near - pl.z()) / (ph.z() - pl.z());
+          Eigen::Vector3d q = pl + s * (ph - pl);
+          q.z() = near;
+          poly[n++] = q;
+        }
+      }
+      plane.z_min = near;
+      plane.z_max = std::max({p0.z(), p1.z(), p2.z()});
+      Eigen::Vector2d sp[4];
+      Snapped snap[4];
+      for (int k = 0; k < n; ++k) {
+        // The unclipped vertices reuse their snapped values, so neighbours agree exactly.
+        sp[k] = in.Project(poly[k]);
+        snap[k] = Snap(sp[k]);
+      }
+      for (int k = 1; k + 1 < n; ++k) {
+        if (OutsideScissor(sp[0], sp[k], sp[k + 1], sc)) continue;
+        draw(snap[0], snap[k], snap[k + 1], plane, target);
+      }
+    }
+  }
+}
+
+// The scissor of `options` in an image of the camera's size; throws for invalid options.
+Scissor MakeScissor(const char* who, const Intrinsics& in, const RasterOptions& options) {
+  SEMVIS_CHECK(options.Check(), who << ": invalid RasterOptions (rows " << options.row_begin << ".."
+                                    << options.row_end << ", cols " << options.col_begin << ".."
+                                    << options.col_end << ", near_plane_m " << options.near_plane_m
+                                    << ")");
+  Scissor sc;
+  sc.row_begin = options.row_begin;
+  sc.row_end = options.row_end < 0 ? in.height : options.row_end;
+  sc.col_begin = options.col_begin;
+  sc.col_end = options.col_end < 0 ? in.width : options.col_end;
+  SEMVIS_CHECK(sc.row_begin <= sc.row_end && sc.row_end <= in.height,
+               who << ": rows [" << sc.row_begin << ", " << sc.row_end
+                   << ") outside an image of height " << in.height);
+  SEMVIS_CHECK(sc.col_begin <= sc.col_end && sc.col_end <= in.width,
+               who << ": columns [" << sc.col_begin << ", " << sc.col_end
+                   << ") outside an image of width " << in.width);
+  return sc;
 }
 
 }  // namespace
@@ -284,22 +530,8 @@ bool RasterOptions::Check() const {
 RasterStats Rasterize(const Camera& camera, const std::vector<RenderBody>& bodies,
                       const RasterOptions& options, RenderBuffers* buffers) {
   SEMVIS_CHECK(buffers != nullptr, "Rasterize: buffers must not be null");
-  SEMVIS_CHECK(options.Check(), "Rasterize: invalid RasterOptions (rows "
-                                    << options.row_begin << ".." << options.row_end << ", cols "
-                                    << options.col_begin << ".." << options.col_end
-                                    << ", near_plane_m " << options.near_plane_m << ")");
   const Intrinsics in = GetIntrinsics(camera);
-  Scissor sc;
-  sc.row_begin = options.row_begin;
-  sc.row_end = options.row_end < 0 ? in.height : options.row_end;
-  sc.col_begin = options.col_begin;
-  sc.col_end = options.col_end < 0 ? in.width : options.col_end;
-  SEMVIS_CHECK(sc.row_begin <= sc.row_end && sc.row_end <= in.height,
-               "Rasterize: rows [" << sc.row_begin << ", " << sc.row_end
-                                   << ") outside an image of height " << in.height);
-  SEMVIS_CHECK(sc.col_begin <= sc.col_end && sc.col_end <= in.width,
-               "Rasterize: columns [" << sc.col_begin << ", " << sc.col_end
-                                      << ") outside an image of width " << in.width);
+  const Scissor sc = MakeScissor("Rasterize", in, options);
   buffers->Resize(in.width, in.height);
   if (options.clear) {
     if (sc.col_begin == 0 && sc.col_end == in.width) {
@@ -315,93 +547,112 @@ RasterStats Rasterize(const Camera& camera, const std::vector<RenderBody>& bodie
   }
   RasterStats stats;
   if (sc.row_begin == sc.row_end || sc.col_begin == sc.col_end) return stats;
-  const double near = options.near_plane_m;
-
-  std::vector<Eigen::Vector3d>& p_cam = buffers->scratch.p_in_camera;
-  std::vector<Eigen::Vector2d>& pix = buffers->scratch.pixel;
-  for (std::size_t b = 0; b < bodies.size(); ++b) {
-    const RenderBody& body = bodies[b];
-    SEMVIS_CHECK(body.mesh != nullptr, "Rasterize: bodies[" << b << "] has no mesh");
-    const TriangleMesh& mesh = *body.mesh;
-    const int num_vertices = static_cast<int>(mesh.vertices.size());
-    p_cam.resize(num_vertices);
-    pix.resize(num_vertices);
-    std::vector<Snapped>& snapped = buffers->scratch.snapped;
-    snapped.resize(num_vertices);
-    const Eigen::Matrix3d& r = body.camera_from_model.rotation();
-    const Eigen::Vector3d& t = body.camera_from_model.translation();
-    for (int i = 0; i < num_vertices; ++i) {
-      p_cam[i] = r * mesh.vertices[i] + t;
-      pix[i] = in.Project(p_cam[i]);  // garbage for z <= 0 (perspective), never used then
-      snapped[i] = Snap(pix[i]);
-    }
-    const int num_triangles = static_cast<int>(mesh.triangles.size());
-    stats.triangles += num_triangles;
-    for (int ti = 0; ti < num_triangles; ++ti) {
-      const Eigen::Vector3i& tri = mesh.triangles[ti];
-      const int i0 = tri[0], i1 = tri[1], i2 = tri[2];
-      SEMVIS_CHECK(static_cast<unsigned>(i0) < static_cast<unsigned>(num_vertices) &&
-                       static_cast<unsigned>(i1) < static_cast<unsigned>(num_vertices) &&
-                       static_cast<unsigned>(i2) < static_cast<unsigned>(num_vertices),
-                   "Rasterize: bodies[" << b << "] triangle " << ti << " indexes a vertex outside "
-                                        << num_vertices);
-      const Eigen::Vector3d& p0 = p_cam[i0];
-      const Eigen::Vector3d& p1 = p_cam[i1];
-      const Eigen::Vector3d& p2 = p_cam[i2];
-      const TriangleTarget target{body.id, ti};
-      const bool in0 = !in.perspective || p0.z() >= near;
-      const bool in1 = !in.perspective || p1.z() >= near;
-      const bool in2 = !in.perspective || p2.z() >= near;
-      if (in0 && in1 && in2) {
-        if (OutsideScissor(pix[i0], pix[i1], pix[i2], sc)) continue;
-        DepthPlane plane;
-        if (!MakeDepthPlane(in, p0, p1, p2, &plane)) continue;
-        plane.z_min = std::min({p0.z(), p1.z(), p2.z()});
-        plane.z_max = std::max({p0.z(), p1.z(), p2.z()});
-        DrawSnappedTriangle(snapped[i0], snapped[i1], snapped[i2], plane, sc, target, buffers,
-                            &stats);
-        continue;
-      }
-      if (!in0 && !in1 && !in2) continue;
-      // Sutherland-Hodgman against z >= near: a triangle becomes a triangle or a quad.
-      ++stats.triangles_clipped;
-      DepthPlane plane;
-      if (!MakeDepthPlane(in, p0, p1, p2, &plane)) continue;
-      const int idx[3] = {i0, i1, i2};
-      const bool inside[3] = {in0, in1, in2};
-      Eigen::Vector3d poly[4];
-      int n = 0;
-      for (int k = 0; k < 3; ++k) {
-        const int a = idx[k], c = idx[(k + 1) % 3];
-        const bool in_a = inside[k], in_c = inside[(k + 1) % 3];
-        if (in_a) poly[n++] = p_cam[a];
-        if (in_a != in_c) {
-          // Lower vertex index first, so both triangles on this edge get the same point.
-          const int lo = std::min(a, c), hi = std::max(a, c);
-          const Eigen::Vector3d& pl = p_cam[lo];
-          const Eigen::Vector3d& ph = p_cam[hi];
-          const double s = (near - pl.z()) / (ph.z() - pl.z());
-          Eigen::Vector3d q = pl + s * (ph - pl);
-          q.z() = near;
-          poly[n++] = q;
-        }
-      }
-      plane.z_min = near;
-      plane.z_max = std::max({p0.z(), p1.z(), p2.z()});
-      Eigen::Vector2d sp[4];
-      Snapped snap[4];
-      for (int k = 0; k < n; ++k) {
-        // The unclipped vertices reuse their snapped values, so neighbours agree exactly.
-        sp[k] = in.Project(poly[k]);
-        snap[k] = Snap(sp[k]);
-      }
-      for (int k = 1; k + 1 < n; ++k) {
-        if (OutsideScissor(sp[0], sp[k], sp[k + 1], sc)) continue;
-        DrawSnappedTriangle(snap[0], snap[k], snap[k + 1], plane, sc, target, buffers, &stats);
-      }
-    }
-  }
+  ForEachTriangle(in, bodies, sc, options.near_plane_m, &buffers->scratch, &stats,
+                  [&](const Snapped& a, const Snapped& b, const Snapped& c, const DepthPlane& plane,
+                      const TriangleTarget& target) {
+                    WithEdgeType(a, b, c, &stats, [&](auto zero) {
+                      DrawTriangle<decltype(zero)>(a, b, c, plane, sc, target, buffers, &stats);
+                    });
+                  });
   return stats;
+}
+
+Eigen::Vector2d SubsampleOffset(int u, int v, int k) {
+  SEMVIS_CHECK(0 <= k && k < kSubsamplesPerPixel,
+               "SubsampleOffset: index " << k << " outside [0, " << kSubsamplesPerPixel << ")");
+  int ox[kSubsamplesPerPixel], oy[kSubsamplesPerPixel];
+  SampleOffsets(u, v, ox, oy);
+  return Eigen::Vector2d(ox[k], oy[k]) / static_cast<double>(kSubpixel);
+}
+
+void SubsampleOffsets(int u, int v, Eigen::Vector2d* offsets) {
+  int ox[kSubsamplesPerPixel], oy[kSubsamplesPerPixel];
+  SampleOffsets(u, v, ox, oy);
+  for (int k = 0; k < kSubsamplesPerPixel; ++k) {
+    offsets[k] = Eigen::Vector2d(ox[k], oy[k]) / static_cast<double>(kSubpixel);
+  }
+}
+
+void SubsampleBuffers::Reset(int width, int height) {
+  if (slot.width() != width || slot.height() != height) {
+    slot.Resize(width, height, -1);
+  } else {
+    for (const Eigen::Vector2i& p : pixels) slot(p.x(), p.y()) = -1;
+  }
+  pixels.clear();
+  depth.clear();
+  body_id.clear();
+  triangle_id.clear();
+}
+
+int SubsampleBuffers::Select(int u, int v) {
+  SEMVIS_CHECK(slot.Contains(u, v), "SubsampleBuffers::Select: pixel (" << u << ", " << v
+                                                                         << ") outside the image");
+  std::int32_t& s = slot(u, v);
+  if (s >= 0) return s;
+  s = size();
+  pixels.emplace_back(u, v);
+  depth.insert(depth.end(), kSubsamplesPerPixel, kInf);
+  body_id.insert(body_id.end(), kSubsamplesPerPixel, -1);
+  triangle_id.insert(triangle_id.end(), kSubsamplesPerPixel, -1);
+  return s;
+}
+
+RasterStats RasterizeSubsamples(const Camera& camera, const std::vector<RenderBody>& bodies,
+                                const RasterOptions& options, SubsampleBuffers* buffers) {
+  SEMVIS_CHECK(buffers != nullptr, "RasterizeSubsamples: buffers must not be null");
+  const Intrinsics in = GetIntrinsics(camera);
+  const Scissor sc = MakeScissor("RasterizeSubsamples", in, options);
+  SEMVIS_CHECK(buffers->slot.width() == in.width && buffers->slot.height() == in.height,
+               "RasterizeSubsamples: buffers are " << buffers->slot.width() << "x"
+                                                   << buffers->slot.height() << ", the camera "
+                                                   << in.width << "x" << in.height);
+  RasterStats stats;
+  bool any = false;
+  for (int s = 0; s < buffers->size(); ++s) {
+    const Eigen::Vector2i& p = buffers->pixels[s];
+    if (p.x() < sc.col_begin || p.x() >= sc.col_end || p.y() < sc.row_begin || p.y() >= sc.row_end) {
+      continue;
+    }
+    any = true;
+    const std::size_t base = static_cast<std::size_t>(s) * kSubsamplesPerPixel;
+    std::fill_n(buffers->depth.begin() + base, kSubsamplesPerPixel, kInf);
+    std::fill_n(buffers->body_id.begin() + base, kSubsamplesPerPixel, -1);
+    std::fill_n(buffers->triangle_id.begin() + base, kSubsamplesPerPixel, -1);
+  }
+  if (!any) return stats;
+  ForEachTriangle(in, bodies, sc, options.near_plane_m, &buffers->scratch, &stats,
+                  [&](const Snapped& a, const Snapped& b, const Snapped& c, const DepthPlane& plane,
+                      const TriangleTarget& target) {
+                    WithEdgeType(a, b, c, &stats, [&](auto zero) {
+                      DrawSubsampleTriangle<decltype(zero)>(a, b, c, plane, sc, target, buffers,
+                                                            &stats);
+                    });
+                  });
+  return stats;
+}
+
+void SelectThinTrianglePixels(const Camera& camera, const std::vector<RenderBody>& bodies,
+                              const RasterOptions& options, double max_width_px,
+                              SubsampleBuffers* buffers) {
+  SEMVIS_CHECK(buffers != nullptr, "SelectThinTrianglePixels: buffers must not be null");
+  SEMVIS_CHECK(std::isfinite(max_width_px) && max_width_px > 0,
+               "SelectThinTrianglePixels: max_width_px must be positive, got " << max_width_px);
+  const Intrinsics in = GetIntrinsics(camera);
+  const Scissor sc = MakeScissor("SelectThinTrianglePixels", in, options);
+  SEMVIS_CHECK(buffers->slot.width() == in.width && buffers->slot.height() == in.height,
+               "SelectThinTrianglePixels: buffers are " << buffers->slot.width() << "x"
+                                                        << buffers->slot.height() << ", the camera "
+                                                        << in.width << "x" << in.height);
+  if (sc.row_begin == sc.row_end || sc.col_begin == sc.col_end) return;
+  RasterStats stats;
+  ForEachTriangle(in, bodies, sc, options.near_plane_m, &buffers->scratch, &stats,
+                  [&](const Snapped& a, const Snapped& b, const Snapped& c, const DepthPlane&,
+                      const TriangleTarget&) {
+                    if (std::max({a.range, b.range, c.range}) < 2) {
+                      SelectThinTriangle(a, b, c, max_width_px, sc, buffers);
+                    }
+                  });
 }
 
 namespace {

@@ -101,6 +101,63 @@ struct RasterStats {
 RasterStats Rasterize(const Camera& camera, const std::vector<RenderBody>& bodies,
                       const RasterOptions& options, RenderBuffers* buffers);
 
+// Anti-aliasing (issue 12 item 6): sub-samples of selected pixels, so that a caller can
+// average a signal over a pixel's area where one centre sample would alias (outlines, creases,
+// faces narrower than a pixel, which a centre sample hits or misses as the scene drifts by a
+// fraction of a pixel).
+//
+// Pattern: sub-sample k in [0, kSubsamplesPerPixel) of pixel (u, v) sits at
+// SubsampleOffset(u, v, k) from the pixel centre. The base pattern is ((k + 1/2) / 16,
+// (r(k) + 1/2) / 16) from the pixel's corner, r the 4-bit reversal of k: a Hammersley
+// (0,4,2)-net, so each 1/4 x 1/4 cell of the pixel holds one sample and so does each 1/16 px
+// wide column and each 1/16 px high row; an edge along a row or a column is resolved to 1/16 px
+// (a 4 x 4 grid resolves it to 1/4 px). Each pixel shifts the pattern by its own (jx, jy) in
+// [-1/32, 1/32) px, from a fixed hash of (u, v) (deterministic, no seed), which keeps every
+// sample in its 1/16 px column and row (the stratification holds), and the 1/16 px steps fall at different places in different pixels,
+// so along an edge they average out instead of adding up. Offsets lie in [-1/2, 1/2) px and
+// are multiples of 1/256 px, so they are exact in the snapped integer edge functions.
+inline constexpr int kSubsamplesPerPixel = 16;
+Eigen::Vector2d SubsampleOffset(int u, int v, int k);
+// All kSubsamplesPerPixel offsets of pixel (u, v) at once.
+void SubsampleOffsets(int u, int v, Eigen::Vector2d* offsets);
+
+// The selected pixels and, for each, kSubsamplesPerPixel depth / body / triangle samples
+// (sample k of slot s at index s * kSubsamplesPerPixel + k). Reset() costs O(pixels selected
+// before), not O(image), so a caller may select a few pixels per band of rows.
+struct SubsampleBuffers {
+  Image<std::int32_t> slot;            // per pixel: slot index, -1: not selected
+  std::vector<Eigen::Vector2i> pixels;  // pixel of each slot
+  std::vector<double> depth;            // camera-frame z (m); +inf: none
+  std::vector<std::int32_t> body_id;    // -1: background
+  std::vector<std::int32_t> triangle_id;
+  internal::RasterScratch scratch;
+
+  // Sets the size and deselects every pixel.
+  void Reset(int width, int height);
+  // Selects pixel (u, v) (inside the image) and returns its slot; idempotent.
+  int Select(int u, int v);
+  int size() const { return static_cast<int>(pixels.size()); }
+};
+
+// Z-buffers every body into the sub-samples of the selected pixels inside the scissor, with
+// Rasterize's rules at each sub-sample position (snapped vertices, top-left rule, exact plane
+// depth, near-plane clipping); samples of selected pixels inside the scissor are reset to
+// background first (options.clear is ignored). Cost: one bounds scan of each triangle's
+// footprint plus kSubsamplesPerPixel edge tests per selected pixel it overlaps. Throws as
+// Rasterize; `buffers` must have the camera's image size.
+RasterStats RasterizeSubsamples(const Camera& camera, const std::vector<RenderBody>& bodies,
+                                const RasterOptions& options, SubsampleBuffers* buffers);
+
+// Selects every pixel inside the scissor whose square footprint may overlap a triangle whose
+// projection is narrower than max_width_px (twice its area over its longest side), whether or
+// not the triangle is visible there: where such a face lies between two pixel centres, no
+// centre sample sees it. Conservative: a pixel is selected when every edge function is
+// non-negative at the corner of its square farthest inside that edge. `buffers` must have
+// the camera's image size (Reset).
+void SelectThinTrianglePixels(const Camera& camera, const std::vector<RenderBody>& bodies,
+                              const RasterOptions& options, double max_width_px,
+                              SubsampleBuffers* buffers);
+
 // The surface seen at a pixel, recomputed exactly from the triangle in the buffers.
 struct SurfaceSample {
   Eigen::Vector3d p_in_camera = Eigen::Vector3d::Zero();       // pixel ray x triangle plane

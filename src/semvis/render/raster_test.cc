@@ -7,6 +7,9 @@
 #include <cmath>
 #include <limits>
 #include <random>
+#include <set>
+#include <utility>
+#include <variant>
 
 #include "semvis/render/ray_caster.h"
 #include "semvis/render/test_scenes.h"
@@ -550,6 +553,186 @@ TEST(RasterTest, OutlineDistanceIsExactEuclidean) {
       }
     }
   }
+}
+
+// The camera whose pixel (u, v) is the point (u, v) + offset of `camera`.
+Camera ShiftedCamera(const Camera& camera, const Eigen::Vector2d& offset) {
+  return std::visit(
+      [&](auto c) -> Camera {
+        c.u0 -= offset.x();
+        c.v0 -= offset.y();
+        return c;
+      },
+      camera);
+}
+
+TEST_P(RasterCameraTest, SubsamplesAreRasterizeAtTheSamplePositions) {
+  const Camera cam = camera();
+  const TriangleMesh sphere = MakeLatLongSphere(35e-6, 24, 48);
+  const TriangleMesh box = MakeBox(Eigen::Vector3d(20e-6, 14e-6, 9e-6));
+  const std::vector<RenderBody> bodies = {
+      {&sphere, Pose(Eigen::Vector3d(0.3, 0.1, 0), Eigen::Vector3d(0, 0, distance())), 1},
+      {&box, Pose(Eigen::Vector3d(0.2, -0.4, 0.3), Eigen::Vector3d(8e-6, -6e-6, 0.97 * distance())), 2}};
+  RenderBuffers centre;
+  Rasterize(cam, bodies, {}, &centre);
+  SubsampleBuffers sub;
+  sub.Reset(centre.width(), centre.height());
+  std::mt19937 rng(5);
+  std::uniform_int_distribution<int> pick_u(100, 220), pick_v(60, 180);
+  for (int i = 0; i < 60; ++i) sub.Select(pick_u(rng), pick_v(rng));
+  sub.Select(1, 1);  // background
+  EXPECT_EQ(sub.Select(1, 1), sub.size() - 1);  // idempotent
+  RasterizeSubsamples(cam, bodies, {}, &sub);
+  int hits = 0, mixed = 0;
+  for (int slot = 0; slot < sub.size(); ++slot) {
+    const Eigen::Vector2i p = sub.pixels[slot];
+    std::set<int> seen;
+    for (int k = 0; k < kSubsamplesPerPixel; ++k) {
+      RenderBuffers at;
+      RasterOptions one;
+      one.row_begin = p.y();
+      one.row_end = p.y() + 1;
+      one.col_begin = p.x();
+      one.col_end = p.x() + 1;
+      Rasterize(ShiftedCamera(cam, SubsampleOffset(p.x(), p.y(), k)), bodies, one, &at);
+      const std::size_t i = static_cast<std::size_t>(slot) * kSubsamplesPerPixel + k;
+      ASSERT_EQ(sub.body_id[i], at.body_id(p.x(), p.y())) << p.transpose() << " sample " << k;
+      ASSERT_EQ(sub.triangle_id[i], at.triangle_id(p.x(), p.y())) << p.transpose() << " sample " << k;
+      if (sub.body_id[i] >= 0) {
+        ASSERT_NEAR(sub.depth[i], at.depth(p.x(), p.y()), 1e-12 * distance());
+        ++hits;
+      } else {
+        ASSERT_TRUE(std::isinf(sub.depth[i]));
+      }
+      seen.insert(sub.body_id[i] * 100000 + sub.triangle_id[i]);
+    }
+    mixed += seen.size() > 1;
+  }
+  EXPECT_GT(hits, 300);
+  EXPECT_GT(mixed, 5);  // some pixels straddle triangle edges or outlines
+  // Reset deselects (in O(selected)); a second pass over the same pixels is identical.
+  sub.Reset(centre.width(), centre.height());
+  EXPECT_EQ(sub.size(), 0);
+  EXPECT_EQ(sub.slot(1, 1), -1);
+}
+
+TEST(RasterTest, SubsamplePatternIsStratifiedInEveryPixel) {
+  for (const auto& [u, v] : {std::pair{0, 0}, std::pair{7, 3}, std::pair{511, 200}, std::pair{33, 34}}) {
+    std::set<int> columns, rows, cells;
+    for (int k = 0; k < kSubsamplesPerPixel; ++k) {
+      const Eigen::Vector2d o = SubsampleOffset(u, v, k);
+      ASSERT_GE(o.minCoeff(), -0.5);
+      ASSERT_LT(o.maxCoeff(), 0.5);
+      EXPECT_EQ(std::fmod(o.x() * 256, 1.0), 0.0);
+      columns.insert(static_cast<int>(std::floor((o.x() + 0.5) * 16)));
+      rows.insert(static_cast<int>(std::floor((o.y() + 0.5) * 16)));
+      cells.insert(static_cast<int>(std::floor((o.x() + 0.5) * 4)) +
+                   4 * static_cast<int>(std::floor((o.y() + 0.5) * 4)));
+    }
+    EXPECT_EQ(columns.size(), 16u) << u << "," << v;
+    EXPECT_EQ(rows.size(), 16u) << u << "," << v;
+    EXPECT_EQ(cells.size(), 16u) << u << "," << v;
+  }
+  EXPECT_NE(SubsampleOffset(0, 0, 0), SubsampleOffset(1, 0, 0));  // shifts differ per pixel
+}
+
+// Fraction of the square of pixel (u, v) left of the line through a and b (v down).
+double SquareFractionLeftOf(int u, int v, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+  constexpr int kFine = 200;
+  int n = 0;
+  for (int i = 0; i < kFine; ++i) {
+    for (int j = 0; j < kFine; ++j) {
+      const Eigen::Vector2d q(u - 0.5 + (i + 0.5) / kFine, v - 0.5 + (j + 0.5) / kFine);
+      n += (b - a).x() * (q - a).y() - (b - a).y() * (q - a).x() > 0;
+    }
+  }
+  return static_cast<double>(n) / (kFine * kFine);
+}
+
+TEST(RasterTest, SubsampleCoverageOfAnOutlineIsItsAreaAndAlongAnEdgeTheErrorAveragesOut) {
+  // A large parallel-projected quad whose left side is the edge, once slanted, once exactly
+  // along a column (the case a regular grid quantises most).
+  const ParallelCamera cam{1.0e6, 0.0, 0.0, 0.0, 96, 64};
+  for (const double slope : {0.0, 0.23}) {
+    for (const double x0 : {40.13, 40.5, 40.87}) {
+      // Image coordinates (px) are model metres times 1e6.
+      const Eigen::Vector2d a(x0, -10), b(x0 + slope * 90, 80);
+      const TriangleMesh quad = MakeQuad(Eigen::Vector3d(a.x(), a.y(), 0) * 1e-6,
+                                         Eigen::Vector3d(b.x(), b.y(), 0) * 1e-6,
+                                         Eigen::Vector3d(200, 80, 0) * 1e-6,
+                                         Eigen::Vector3d(200, -10, 0) * 1e-6);
+      const std::vector<RenderBody> bodies = {{&quad, SE3(SO3(), Eigen::Vector3d(0, 0, 1e-3)), 0}};
+      SubsampleBuffers sub;
+      sub.Reset(cam.width, cam.height);
+      for (int v = 0; v < cam.height; ++v) {
+        const int u = static_cast<int>(std::lround(x0 + slope * (v + 10)));
+        for (int du = -1; du <= 1; ++du) sub.Select(u + du, v);
+      }
+      RasterizeSubsamples(cam, bodies, {}, &sub);
+      double sum_error = 0, max_error = 0;
+      for (int slot = 0; slot < sub.size(); ++slot) {
+        const Eigen::Vector2i p = sub.pixels[slot];
+        int covered = 0;
+        for (int k = 0; k < kSubsamplesPerPixel; ++k) {
+          covered += sub.body_id[static_cast<std::size_t>(slot) * kSubsamplesPerPixel + k] == 0;
+        }
+        // Inside is to the right of a -> b here (v down, quad to the right of its left side).
+        const double exact = 1.0 - SquareFractionLeftOf(p.x(), p.y(), a, b);
+        const double error = covered / 16.0 - exact;
+        sum_error += error;
+        max_error = std::max(max_error, std::abs(error));
+      }
+      // One pixel: within two samples (a half-plane's discrepancy for 16 points); the mean
+      // over 64 rows: unbiased to a tenth of a sample.
+      EXPECT_LT(max_error, 0.125) << "slope " << slope << " x0 " << x0;
+      EXPECT_LT(std::abs(sum_error / cam.height), 0.006) << "slope " << slope << " x0 " << x0;
+    }
+  }
+}
+
+TEST(RasterTest, ThinTrianglesSelectThePixelsTheyOverlap) {
+  const ParallelCamera cam{1.0e6, 0.0, 0.0, 0.0, 64, 48};
+  // A sliver 0.3 px wide and 30 px long, slanted, and a wide triangle.
+  const Eigen::Vector2d a(10.2, 5.1), b(30.7, 27.4);
+  const Eigen::Vector2d n = Eigen::Vector2d(-(b - a).y(), (b - a).x()).normalized();
+  const Eigen::Vector2d c = 0.5 * (a + b) + 0.3 * n;  // width 2 area / |ab| = 0.3 px
+  TriangleMesh sliver;
+  sliver.vertices = {Eigen::Vector3d(a.x(), a.y(), 0) * 1e-6, Eigen::Vector3d(b.x(), b.y(), 0) * 1e-6,
+                     Eigen::Vector3d(c.x(), c.y(), 0) * 1e-6};
+  sliver.triangles = {Eigen::Vector3i(0, 1, 2)};
+  TriangleMesh wide = MakeQuad(Eigen::Vector3d(40, 5, 0) * 1e-6, Eigen::Vector3d(60, 5, 0) * 1e-6,
+                               Eigen::Vector3d(60, 40, 0) * 1e-6, Eigen::Vector3d(40, 40, 0) * 1e-6);
+  const SE3 pose(SO3(), Eigen::Vector3d(0, 0, 1e-3));
+  SubsampleBuffers sub;
+  sub.Reset(cam.width, cam.height);
+  SelectThinTrianglePixels(cam, {{&sliver, pose, 0}, {&wide, pose, 1}}, {}, 1.0, &sub);
+  // Every pixel whose square the sliver overlaps (fine grid) is selected; the wide quad
+  // selects nothing; the conservative test adds at most a one-pixel fringe.
+  int overlapped = 0;
+  for (int v = 0; v < cam.height; ++v) {
+    for (int u = 0; u < cam.width; ++u) {
+      bool overlaps = false;
+      for (int i = 0; i < 40 && !overlaps; ++i) {
+        for (int j = 0; j < 40 && !overlaps; ++j) {
+          const Eigen::Vector2d q(u - 0.5 + (i + 0.5) / 40, v - 0.5 + (j + 0.5) / 40);
+          auto side = [&](const Eigen::Vector2d& p0, const Eigen::Vector2d& p1) {
+            return (p1 - p0).x() * (q - p0).y() - (p1 - p0).y() * (q - p0).x();
+          };
+          const double s0 = side(a, b), s1 = side(b, c), s2 = side(c, a);
+          overlaps = (s0 >= 0 && s1 >= 0 && s2 >= 0) || (s0 <= 0 && s1 <= 0 && s2 <= 0);
+        }
+      }
+      overlapped += overlaps;
+      if (overlaps) {
+        EXPECT_GE(sub.slot(u, v), 0) << u << "," << v;
+      }
+      if (u >= 38) {
+        EXPECT_EQ(sub.slot(u, v), -1) << u << "," << v;
+      }
+    }
+  }
+  EXPECT_GT(overlapped, 25);
+  EXPECT_LE(sub.size(), 2 * overlapped);
 }
 
 TEST(RasterTest, BadInputThrows) {
