@@ -81,12 +81,15 @@ const char* TrackStatusName(TrackStatus status) {
 bool LossOptions::Check() const {
   return min_samples >= 1 && std::isfinite(found_contrast) && found_contrast > 0 &&
          min_found_fraction >= 0 && min_found_fraction < 1 && collapse_ratio > 0 &&
-         collapse_ratio < 1 && max_rms_px > 0 && rms_jump_ratio > 1 && max_motion_px > 0;
+         collapse_ratio < 1 && std::isfinite(max_rms_px) && max_rms_px >= 0 && rms_jump_ratio > 1 && max_motion_px > 0;
 }
 
 bool TrackerOptions::Check() const {
   return max_iterations >= 1 && min_iterations >= 1 && min_iterations <= max_iterations &&
-         convergence_px > 0 && std::isfinite(weak_direction_sigma_px) && weak_direction_sigma_px >= 0 &&
+         convergence_px > 0 && std::isfinite(convergence_sigma) && convergence_sigma >= 0 &&
+         std::isfinite(weak_direction_sigma_px) && weak_direction_sigma_px >= 0 &&
+         std::isfinite(weak_direction_relative_info) && weak_direction_relative_info > 0 &&
+         weak_direction_relative_info <= 1 &&
          std::isfinite(smoothing_sigma_px) && smoothing_sigma_px >= 0 &&
          smoothing_sigma_px <= 10 &&
          (coarse_half_length_px == 0 || (coarse_half_length_px >= search.half_length_px &&
@@ -326,6 +329,7 @@ double Tracker::Iterate(BodyTrackResult* results, bool last) {
   }
   for (std::size_t b = 0; b < state_.size(); ++b) planar_poses_[b] = state_[b].planar;
   double max_motion_px = 0.0;
+  step_sigma_ = 0.0;
   for (const std::vector<int>& group : groups_) {
     max_motion_px = std::max(max_motion_px, SolveGroup(group, results, last));
   }
@@ -419,10 +423,14 @@ double Tracker::SolveGroup(const std::vector<int>& group, BodyTrackResult* resul
       explained += w.gr(k) * w.gr(k) / e(k);
     }
   }
-  // Weak-direction prior (TrackerOptions::weak_direction_sigma_px): a direction whose standard
-  // deviation from the data, sigma_k = sqrt(s2 / e_k) px, exceeds sigma_p gets a Gaussian prior
-  // of that width toward the image's start pose; the weight s2 / sigma_p^2 is ramped in by
-  // r^4 / (1 + r^4), r = sigma_k / sigma_p, so well-determined directions keep no bias.
+  // Weak-direction prior (TrackerOptions::weak_direction_sigma_px, _relative_info): a direction
+  // whose standard deviation from the data, sigma_k = sqrt(s2 / e_k) px, exceeds sigma_p AND
+  // whose information is a small fraction of the best direction's gets a Gaussian prior of width
+  // sigma_p toward the image's start pose. The weight s2 / sigma_p^2 is ramped in by
+  // r^4 / (1 + r^4), r = sigma_k / sigma_p, and by 1 / (1 + rho^2), rho = e_k / (kappa e_max),
+  // so well-determined directions keep no bias: on a real 3D scene with cluttered edges every
+  // direction may have sigma_k of a few px (noise), yet none is degenerate (e_k / e_max ~ 1e-2),
+  // while a flat plate seen frontally has out-of-plane directions at 1e-5 to 1e-7.
   const double sigma_p = acquiring ? 0.0 : options_.weak_direction_sigma_px;
   const double s2 = m > rank ? std::max(0.0, dtwd - explained) / (m - rank) : 0.0;
   w.lambda.setZero(free);
@@ -433,7 +441,8 @@ double Tracker::SolveGroup(const std::vector<int>& group, BodyTrackResult* resul
       const double ek = std::max(0.0, e(k));
       const double r2 = ek > 0.0 ? full / ek : INFINITY;
       const double ramp = std::isinf(r2) ? 1.0 : r2 * r2 / (1.0 + r2 * r2);
-      w.lambda(k) = full * ramp;
+      const double rho = ek / (options_.weak_direction_relative_info * e_max);
+      w.lambda(k) = full * ramp / (1.0 + rho * rho);
       if (w.lambda(k) > ek) ++prior_directions;
     }
   }
@@ -449,6 +458,10 @@ double Tracker::SolveGroup(const std::vector<int>& group, BodyTrackResult* resul
   // Per body: update, residuals, covariance, coarse-to-fine bookkeeping.
   const double rtwr_total = std::max(0.0, dtwd - 2.0 * w.u.dot(gu) + w.u.dot(hu * w.u));
   const double sigma2 = m > rank ? rtwr_total / (m - rank) : 0.0;
+  // The step in units of its own standard deviation, sqrt(u^T A u / s^2): once far below one
+  // further iterations only move the pose within its noise.
+  const double step = w.u.dot(hu * w.u);
+  step_sigma_ = std::max(step_sigma_, sigma2 > 0 ? std::sqrt(step / sigma2) : INFINITY);
   if (last) {
     w.inverse_e.setZero(free);
     for (int k = 0; k < free; ++k) {
@@ -522,7 +535,7 @@ void Tracker::Finish(std::vector<BodyTrackResult>* results) {
                (history && r.found_fraction < loss.collapse_ratio * s.recent_found_fraction)) {
       std::snprintf(reason, sizeof(reason), "only %.0f%% of samples found an edge (occluded?)",
                     100.0 * r.found_fraction);
-    } else if (r.rms_px > loss.max_rms_px ||
+    } else if ((loss.max_rms_px > 0 && r.rms_px > loss.max_rms_px) ||
                (history && r.rms_px > 1.0 && r.rms_px > loss.rms_jump_ratio * s.recent_rms_px)) {
       std::snprintf(reason, sizeof(reason), "residual RMS jumped to %.2f px", r.rms_px);
     } else if (!poses_[b].matrix().allFinite() || motion_px > loss.max_motion_px) {
@@ -569,7 +582,8 @@ TrackResult Tracker::Track(const ImageView<std::uint16_t>& image, double time_s)
   for (int it = 0; it < options_.max_iterations; ++it) {
     const bool last = it + 1 == options_.max_iterations;
     const double motion = Iterate(result.bodies.data(), last);
-    if (!last && it + 1 >= options_.min_iterations && motion < options_.convergence_px) {
+    const bool small = motion < options_.convergence_px || step_sigma_ < options_.convergence_sigma;
+    if (!last && it + 1 >= options_.min_iterations && small) {
       // Converged: one more pass at the final pose gives the residuals and covariance there.
       Iterate(result.bodies.data(), true);
       break;

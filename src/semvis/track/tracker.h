@@ -47,7 +47,10 @@ struct LossOptions {
   double found_contrast = 6.0;
   double min_found_fraction = 0.3;
   double collapse_ratio = 0.5;
-  double max_rms_px = 4.0;           // residual RMS above this: lost
+  // Weighted residual RMS above this: lost. 0 (default): off. On a real textured scene the RMS
+  // at a correct pose (ViSP's castle: 4-5 px with a 12 px search) is that of chance matches,
+  // so an absolute limit only fits clean edges; the jump test below judges against history.
+  double max_rms_px = 0.0;
   double rms_jump_ratio = 4.0;       // or above this times the recent RMS (and > 1 px)
   double max_motion_px = 40.0;       // projected motion of the body centre between images
   bool Check() const;
@@ -72,6 +75,9 @@ struct TrackerOptions {
   // ill-posed y at 200x), and plain Gauss-Newton would amplify noise along such a direction
   // until the pose lands where other edges show. 0: plain Gauss-Newton everywhere.
   double weak_direction_sigma_px = 1.0;
+  // ... and only where e_k / e_max is below about this (kappa in tracker.cc): the direction is
+  // degenerate, not merely noisy.
+  double weak_direction_relative_info = 1e-4;
   // Coarse to fine: the first image after construction or ResetPose is searched over
   // +-coarse_half_length_px; after every iteration a body's search shrinks to
   // max(search.half_length_px, 3 x the largest sample motion of its last update), never
@@ -91,6 +97,10 @@ struct TrackerOptions {
   int max_iterations = 10;           // per image
   int min_iterations = 1;
   double convergence_px = 0.02;      // stop when the update moves no sample further than this
+  // ... or when every group's update is below this many of its own standard deviations
+  // (sqrt(u^T J^T W J u / s^2)): on cluttered real images the update keeps jittering by more than
+  // convergence_px, but only within the pose's noise. 0: off.
+  double convergence_sigma = 0.25;
   double smoothing_sigma_px = 1.0;   // Gaussian pre-smoothing ("lightly smoothed image")
   EdgeSearchOptions search;
   WeightOptions weights;
@@ -210,6 +220,7 @@ class Tracker {
   std::vector<std::pair<std::size_t, std::size_t>> body_range_;  // samples_ of each body
   std::vector<SE2> planar_poses_;
   std::unique_ptr<GroupWorkspace> work_;
+  double step_sigma_ = 0.0;  // largest step / sigma of the last iteration's groups
   std::vector<double> spacing_;
   std::vector<Eigen::Matrix<double, 1, 6>> rows_;
 };

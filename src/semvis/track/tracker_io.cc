@@ -82,11 +82,13 @@ TrackerOptions TrackerOptionsFromJson(std::string_view text, std::string_view so
   r.Bool("se2", &o.se2);
   r.Bool("optical_axis_constraint", &o.optical_axis_constraint);
   r.Number("weak_direction_sigma_px", &o.weak_direction_sigma_px);
+  r.Number("weak_direction_relative_info", &o.weak_direction_relative_info);
   r.Integer("coarse_half_length_px", &o.coarse_half_length_px);
   r.Bool("motion_prediction", &o.motion_prediction);
   r.Integer("max_iterations", &o.max_iterations);
   r.Integer("min_iterations", &o.min_iterations);
   r.Number("convergence_px", &o.convergence_px);
+  r.Number("convergence_sigma", &o.convergence_sigma);
   r.Number("smoothing_sigma_px", &o.smoothing_sigma_px);
   if (const json* v = r.Object("search")) {
     Reader s(*v, r.Child("search"), source);

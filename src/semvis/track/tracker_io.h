@@ -3,8 +3,9 @@
 //
 // Options JSON mirrors TrackerOptions; every key is optional, unknown keys are errors:
 // {"se2": false, "optical_axis_constraint": false, "weak_direction_sigma_px": 1.0,
+//  "weak_direction_relative_info": 1e-4,
 //  "coarse_half_length_px": 0, "motion_prediction": false,
-//  "max_iterations": 10, "min_iterations": 1, "convergence_px": 0.02,
+//  "max_iterations": 10, "min_iterations": 1, "convergence_px": 0.02, "convergence_sigma": 0.25,
 //  "smoothing_sigma_px": 1.0,
 //  "search": {"half_length_px": 12, "selection": "max_gradient"|"nearest_above_threshold",
 //             "threshold": 0.0, "multiple_edge_ratio": 0.5},
@@ -15,7 +16,7 @@
 //               "min_spacing_px": 1},
 //  "edges": {"sharp_angle_deg": 30, "coplanar_angle_deg": 1},
 //  "loss": {"min_samples": 12, "found_contrast": 6, "min_found_fraction": 0.3,
-//           "collapse_ratio": 0.5, "max_rms_px": 4, "rms_jump_ratio": 4, "max_motion_px": 40}}
+//           "collapse_ratio": 0.5, "max_rms_px": 0, "rms_jump_ratio": 4, "max_motion_px": 40}}
 #pragma once
 
 #include <filesystem>
