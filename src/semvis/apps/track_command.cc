@@ -23,6 +23,7 @@
 #include "semvis/mesh/cao.h"
 #include "semvis/mesh/stl.h"
 #include "semvis/microscope/sem_tiff.h"
+#include "semvis/track/force_sensing.h"
 #include "semvis/track/overlay.h"
 #include "semvis/track/tracker_io.h"
 
@@ -121,19 +122,15 @@ struct BodyStats {
   long protected_samples = 0;
   double sigma_x_m = 0, sigma_y_m = 0, pixel_m = 0;
   long samples = 0, used = 0, iterations = 0;
-  void Add(const BodyTrackResult& r, const Camera& camera) {
+  void Add(const BodyTrackResult& r, const Camera& camera, const Eigen::Vector3d& centre_in_model) {
     iterations += r.iterations;
     prior_frames += r.prior_directions > 0;
     protected_samples += r.protected_samples;
     if (r.status != TrackStatus::kOk) return;
     ++ok_frames;
-    // The covariance is of the body-frame twist (H <- H Exp(xi)): to first order the camera-frame
-    // translation moves by R v, so its covariance is R S_vv R^T (S_vv: 3x3, or 2x2 in SE(2)).
-    const Eigen::Matrix3d rotation = r.camera_from_model.so3().matrix();
-    const int n = r.covariance.rows() == 6 ? 3 : 2;
-    const Eigen::MatrixXd lateral = rotation.topLeftCorner(n, n) *
-                                    r.covariance.topLeftCorner(n, n) *
-                                    rotation.topLeftCorner(n, n).transpose();
+    // Camera x-y covariance of the body's centre from the body-frame twist covariance (first
+    // order, SE(3) and SE(2) alike: force_sensing.h).
+    const Eigen::Matrix2d lateral = PointInCamera(ToTrackedPose(0, 0, r), centre_in_model).covariance;
     sigma_x_m += std::sqrt(std::max(0.0, lateral(0, 0)));
     sigma_y_m += std::sqrt(std::max(0.0, lateral(1, 1)));
     pixel_m += PixelSizeM(camera, r.camera_from_model);
@@ -199,7 +196,7 @@ std::string SummaryParagraph(std::size_t frames, const std::vector<BodyStats>& s
     if (s.ok_frames > 0) {
       const double n = s.ok_frames, pixel_m = s.pixel_m / n;
       p << ", " << s.samples / s.ok_frames << " samples (" << s.used / s.ok_frames
-        << " used) per frame, precision sigma x " << Fixed(s.sigma_x_m / n * 1e9, 1) << " nm ("
+        << " used) per frame, precision of its centre sigma x " << Fixed(s.sigma_x_m / n * 1e9, 1) << " nm ("
         << Fixed(s.sigma_x_m / n / pixel_m, 3) << " px), sigma y " << Fixed(s.sigma_y_m / n * 1e9, 1)
         << " nm (" << Fixed(s.sigma_y_m / n / pixel_m, 3) << " px) from the pose covariance";
     }
@@ -342,7 +339,7 @@ int RunTrack(int argc, char** argv) {
         errors[b].Add(result.bodies[b].camera_from_model, gt->second);
         errors[b].AddImage(camera, tracker, static_cast<int>(b), result.bodies[b].camera_from_model, gt->second);
       }
-      stats[b].Add(result.bodies[b], camera);
+      stats[b].Add(result.bodies[b], camera, tracker.models()[b].centre_in_model);
       if (result.bodies[b].status == TrackStatus::kLost) {
         LogWarning("frame " + std::to_string(f) + " body " + std::to_string(b) + ": lost: " +
                    result.bodies[b].reason);
