@@ -8,7 +8,7 @@
 //
 // The documented per-frame budget, all from building the result:
 //   1                 TrackResult::bodies
-//   2 per body        its covariance: PseudoInverse into a MatrixXd, then sigma^2 * inv
+//   2 per body        its covariance (one MatrixXd; the budget keeps a spare)
 // None of these depends on the number of iterations: the same budget holds for 1 and for 8
 // iterations per image, which is what shows that an iteration allocates nothing. A frame with
 // more samples than any before may also grow the tracker's per-sample buffers
@@ -145,7 +145,7 @@ long Budget(const TrackResult& r) { return 1 + 2 * static_cast<long>(r.bodies.si
 // growth, most of them within the budget itself, for one and for eight iterations per image.
 void ExpectSteadyStateBudget(const Camera& camera, const std::vector<TriangleMesh>& meshes,
                              const std::vector<SE3>& truth, const std::vector<SE3>& start,
-                             bool se2) {
+                             bool se2, const ConstraintSet& constraints = {}) {
   std::vector<RenderBody> bodies;
   for (std::size_t i = 0; i < meshes.size(); ++i) bodies.push_back({&meshes[i], truth[i], static_cast<int>(i)});
   const ImageU16 image = RenderSupersampled(camera, bodies, 4);
@@ -156,7 +156,7 @@ void ExpectSteadyStateBudget(const Camera& camera, const std::vector<TriangleMes
     options.sampling.target_samples_per_body = 250;
     std::vector<EdgeModel> models;
     for (const TriangleMesh& m : meshes) models.push_back(BuildEdgeModel(m));
-    Tracker tracker(camera, std::move(models), start, options);
+    Tracker tracker(camera, std::move(models), start, options, constraints);
     for (int frame = 0; frame < 3; ++frame) tracker.Track(image.view());
     int within_budget = 0;
     for (int frame = 0; frame < kCountedFrames; ++frame) {
@@ -226,6 +226,35 @@ TEST(TrackerAllocations, SE3PerspectiveTwoBodiesSteadyState) {
   delta << 0.5 * kUm, -0.4 * kUm, 0.0, 0.0, 0.0, 0.01;
   ExpectSteadyStateBudget(camera, meshes, truth, {truth[0] * SE3::Exp(delta), truth[1] * SE3::Exp(-delta)},
                           false);
+}
+
+// Two bodies linked except along x of the first, both held on the optical axis, and a bound on
+// the first body's rotation about its z axis: the coupled solve with the active-set solver.
+TEST(TrackerAllocations, SE3LinkedBodiesWithAnInequalitySteadyState) {
+  PerspectiveCamera camera;
+  camera.fu = camera.fv = 0.03 / 0.45e-6;
+  camera.u0 = camera.v0 = 255.5;
+  camera.width = camera.height = 512;
+  const std::vector<TriangleMesh> meshes = {MakeBox(40 * kUm, 60 * kUm, 20 * kUm),
+                                            MakeBox(40 * kUm, 60 * kUm, 20 * kUm)};
+  const SE3 left(SO3::Exp(Eigen::Vector3d(0.2, -0.15, 0.1)), Eigen::Vector3d(-60 * kUm, -30 * kUm, 0.03));
+  const SE3 right = left * SE3(SO3(), Eigen::Vector3d(70 * kUm, 0, 0));
+  SE3::Tangent delta;
+  delta << 0.5 * kUm, -0.4 * kUm, 0.0, 0.0, 0.0, 0.01;
+  ConstraintSet constraints;
+  TrackConstraint link;
+  link.type = ConstraintType::kLinked;
+  link.other_body = 1;
+  link.free = {Eigen::VectorXd::Unit(6, 0)};
+  TrackConstraint axis0, axis1;
+  axis1.body = 1;
+  TrackConstraint bound;
+  bound.type = ConstraintType::kInequality;
+  bound.twist = Eigen::VectorXd::Unit(6, 5);
+  bound.max = 0.05;
+  constraints.constraints = {link, axis0, axis1, bound};
+  ExpectSteadyStateBudget(camera, meshes, {left, right}, {left * SE3::Exp(delta), right * SE3::Exp(delta)},
+                          false, constraints);
 }
 
 TEST(TrackerAllocations, SE2ParallelSteadyState) {

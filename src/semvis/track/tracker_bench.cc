@@ -7,6 +7,7 @@
 //   samples in all (half per arm).
 // - SE2/<samples>/<iterations>: the cantilever of scenarios/cantilever_static_se2.json,
 //   parallel camera.
+// - SE3LinkedIteration/500: the same arms linked (sec. 4.4.3) and held on the optical axis.
 // Each Track() call runs exactly `iterations` iterations (min = max) from the ground-truth
 // pose, so the time per call is smoothing + iterations x iteration + result. Counters:
 // us_per_iteration (the call divided by its iterations), samples (per iteration, all bodies),
@@ -96,7 +97,8 @@ void Run(benchmark::State& state, const std::string& scenario, bool se2) {
 // benchmark iteration times a 1-iteration and an 11-iteration Track() of the same image back
 // to back and reports (t11 - t1) / 10 as its manual time (pairing cancels slow drifts of a
 // shared machine).
-void RunMarginal(benchmark::State& state, const std::string& scenario, bool se2) {
+void RunMarginal(benchmark::State& state, const std::string& scenario, bool se2,
+                 const ConstraintSet& constraints = {}) {
   const Fixture& f = LoadFixture(scenario);
   const int total_samples = static_cast<int>(state.range(0));
   constexpr int kLong = 11;
@@ -104,9 +106,9 @@ void RunMarginal(benchmark::State& state, const std::string& scenario, bool se2)
   options.se2 = se2;
   options.sampling.target_samples_per_body = total_samples / static_cast<int>(f.models.size());
   options.max_iterations = options.min_iterations = 1;
-  Tracker one(f.camera, f.models, f.truth, options);
+  Tracker one(f.camera, f.models, f.truth, options, constraints);
   options.max_iterations = options.min_iterations = kLong;
-  Tracker many(f.camera, f.models, f.truth, options);
+  Tracker many(f.camera, f.models, f.truth, options, constraints);
   const ImageView<std::uint16_t> image = f.image.view();
   for (int i = 0; i < 3; ++i) {
     one.Track(image);
@@ -142,6 +144,19 @@ void BM_SE3(benchmark::State& s) { Run(s, "gripper_static_500x.json", false); }
 void BM_SE2(benchmark::State& s) { Run(s, "cantilever_static_se2.json", true); }
 void BM_SE3Iteration(benchmark::State& s) { RunMarginal(s, "gripper_static_500x.json", false); }
 void BM_SE2Iteration(benchmark::State& s) { RunMarginal(s, "cantilever_static_se2.json", true); }
+// The two arms linked except along the opening direction and held on the optical axis
+// (examples/constraints/gripper_linked.json): one coupled 12-unknown solve per iteration.
+void BM_SE3LinkedIteration(benchmark::State& s) {
+  ConstraintSet linked;
+  TrackConstraint link;
+  link.type = ConstraintType::kLinked;
+  link.other_body = 1;
+  link.free = {Eigen::VectorXd::Unit(6, 0)};
+  TrackConstraint axis0, axis1;
+  axis1.body = 1;
+  linked.constraints = {link, axis0, axis1};
+  RunMarginal(s, "gripper_static_500x.json", false, linked);
+}
 
 // The per-image pre-smoothing (sigma 1 px) of a 512x512 frame: the fast separable pass the
 // tracker uses, and the textbook clamp-every-tap loop it replaced (same output).
@@ -170,6 +185,7 @@ BENCHMARK(BM_SE3)->Apply(Args);
 BENCHMARK(BM_SE2)->Apply(Args);
 BENCHMARK(BM_SE3Iteration)->ArgName("samples")->Arg(170)->Arg(500)->Arg(1000)->UseManualTime()->MinTime(0.05)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Smooth)->ArgName("reference")->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_SE3LinkedIteration)->ArgName("samples")->Arg(500)->UseManualTime()->MinTime(0.05)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_SE2Iteration)->ArgName("samples")->Arg(170)->Arg(500)->Arg(1000)->UseManualTime()->MinTime(0.05)->Unit(benchmark::kMicrosecond);
 
 }  // namespace
