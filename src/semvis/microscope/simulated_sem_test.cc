@@ -5,6 +5,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <memory>
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
@@ -76,6 +77,127 @@ Stats FlatStats(const ImageU16& a, const ImageU16& b, int u0, int v0, int u1, in
   }
   const double md = d / n;
   return {s / n, std::sqrt((d2 / n - md * md) / 2.0)};
+}
+
+// Anti-aliasing (issue 12 item 6). Parallel projection, so a shift of the whole scene in the
+// camera's x-y plane is the same image shift for bodies and substrate.
+Scene ParallelScene(int width, int height) {
+  Scene s = MakeEmptyScene(SemOptics{}, 500, 10e-3, width, height, Projection::kParallel);
+  s.drift.velocity_m_per_s.setZero();
+  return s;
+}
+
+// Sub-pixel edge position along a row (or column) by area: for an edge rising from level lo
+// to hi between i0 and i1, the sum of (hi - f) / (hi - lo) over [i0, i1] is the edge's
+// distance from i0 - 1/2. Exact for an area-sampled step whatever the (normalised) blur, and
+// for a brightening profile that moves with the edge, once the window reaches both plateaus.
+double AreaEdge(const ScanResult& frame, bool along_row, int line, int i0, int i1, double lo, double hi) {
+  double sum = 0;
+  for (int i = i0; i <= i1; ++i) {
+    const double f = along_row ? frame.image(i, line) : frame.image(line, i);
+    sum += (hi - f) / (hi - lo);
+  }
+  return i0 - 0.5 + sum;
+}
+
+TEST(SimulatedSem, StaticSceneDriftingBySubpixelStepsMovesItsEdgesByTheDriftNotByJumps) {
+  for (const double step_px : {0.13, 0.37}) {
+    const Eigen::Vector2d direction(1.0, 0.6);  // both the left (column) and top (row) edges move
+    std::vector<Eigen::Vector2d> edges;  // per frame: mean left-edge u, mean top-edge v
+    double worst_row = 0, worst_mean = 0;
+    std::vector<std::vector<double>> rows_u, cols_v;
+    for (int k = 0; k <= 8; ++k) {
+      Scene scene = ParallelScene(128, 96);
+      scene.substrate.texture_amplitude = 0;  // flat plateaus for the area locator
+      const double px = scene.pixel_size_m;
+      // A 40 x 30 px box, edges along columns and rows: the case a pixel-centre sample
+      // quantises to whole pixels.
+      AddBox(&scene, Eigen::Vector3d(40 * px, 30 * px, 8 * px) * 1e6, Trajectory(At(0, 0, -12)));
+      const double k_px_per_m = std::get<ParallelCamera>(scene.camera).k;
+      scene.camera_from_world =
+          SE3(SO3(), Eigen::Vector3d(direction.x(), direction.y(), 0) * k * step_px / k_px_per_m) *
+          scene.camera_from_world;
+      SimulatedSemOptions options;
+      options.noise.shot_noise = false;
+      SimulatedSem sem(scene, options);
+      const ScanResult frame = sem.Scan(sem.FullFrameRequest(500e-9));
+      // Box: u in [44, 84), v in [33, 63) at k = 0 (the image centre is (63.5, 47.5)).
+      const double lo = frame.image(20, 48), hi = frame.image(64, 48);
+      ASSERT_GT(hi - lo, 5000);
+      std::vector<double> us, vs;
+      for (int v = 40; v < 58; ++v) us.push_back(AreaEdge(frame, true, v, 34, 55, lo, hi));
+      for (int u = 52; u < 76; ++u) vs.push_back(AreaEdge(frame, false, u, 23, 44, lo, hi));
+      rows_u.push_back(us);
+      cols_v.push_back(vs);
+      double mu = 0, mv = 0;
+      for (double x : us) mu += x / us.size();
+      for (double x : vs) mv += x / vs.size();
+      edges.emplace_back(mu, mv);
+    }
+    for (int k = 1; k <= 8; ++k) {
+      const Eigen::Vector2d expected = k * step_px * direction;
+      const Eigen::Vector2d moved = edges[k] - edges[0];
+      worst_mean = std::max({worst_mean, std::abs(moved.x() - expected.x()), std::abs(moved.y() - expected.y())});
+      // Averaged along 18-24 px of edge: the sample pattern's 1/16 px steps, shifted per
+      // pixel, average out to about 0.01 px.
+      EXPECT_NEAR(moved.x(), expected.x(), 0.02) << "step " << step_px << " frame " << k;
+      EXPECT_NEAR(moved.y(), expected.y(), 0.02) << "step " << step_px << " frame " << k;
+      for (std::size_t i = 0; i < rows_u[k].size(); ++i) {
+        worst_row = std::max(worst_row, std::abs(rows_u[k][i] - rows_u[0][i] - expected.x()));
+      }
+      for (std::size_t i = 0; i < cols_v[k].size(); ++i) {
+        worst_row = std::max(worst_row, std::abs(cols_v[k][i] - cols_v[0][i] - expected.y()));
+      }
+    }
+    // One row alone: within a few sixteenths of a pixel (the sample pattern's resolution);
+    // a pixel-centre sample moves it in whole-pixel jumps.
+    EXPECT_LT(worst_row, 0.1) << "step " << step_px;
+    std::printf("drift %.2f px/frame: edge error worst %.4f px averaged along an edge, %.4f px in one row\n",
+                step_px, worst_mean, worst_row);
+  }
+}
+
+TEST(SimulatedSem, GrazingFaceContributesInProportionToItsProjectedArea) {
+  for (const double angle_deg : {1.0, 2.0, 3.0}) {
+    std::vector<double> ratios;
+    for (const double shift_px : {0.0, 0.3, 0.55, 0.8}) {
+      Scene scene = ParallelScene(64, 64);
+      scene.substrate.enabled = false;
+      const double px = scene.pixel_size_m;
+      const double k_px_per_m = std::get<ParallelCamera>(scene.camera).k;
+      // One face through the y axis, turned by angle_deg from the beam (z): 20 px deep, 40 px
+      // long, so it projects to a strip 20 tan(angle) px wide (0.35, 0.70, 1.05 px).
+      const double depth = 20 * px, half_length = 20 * px, t = std::tan(angle_deg * kPi / 180);
+      TriangleMesh face;
+      face.vertices = {Eigen::Vector3d(0, -half_length, 0), Eigen::Vector3d(0, half_length, 0),
+                       Eigen::Vector3d(depth * t, half_length, depth),
+                       Eigen::Vector3d(depth * t, -half_length, depth)};
+      face.triangles = {Eigen::Vector3i(0, 1, 2), Eigen::Vector3i(0, 2, 3)};
+      SceneBody body;
+      body.name = "face";
+      body.yield = 0.1;  // 0.58 at the 80 deg tilt clamp: inside the 16-bit range
+      body.mesh = std::make_shared<const TriangleMesh>(face);
+      body.trajectory = Trajectory(SE3(SO3(), Eigen::Vector3d(shift_px / k_px_per_m, 0, -40e-6)));
+      scene.bodies.push_back(body);
+      SimulatedSemOptions options;
+      options.noise.shot_noise = false;
+      options.contrast.edge_gain = 0;  // the face's own yield only
+      SimulatedSem sem(scene, options);
+      const ScanResult frame = sem.Scan(sem.FullFrameRequest(500e-9));
+      const NoiseOptions& noise = options.noise;
+      double excess = 0;
+      for (int v = 0; v < 64; ++v) {
+        for (int u = 0; u < 64; ++u) {
+          const double yield = (frame.image(u, v) - noise.offset_counts) / noise.gain_counts_per_yield;
+          excess += yield - options.contrast.background_yield;
+        }
+      }
+      const double width_px = depth * t * k_px_per_m;
+      const double face_yield = TiltYield(body.yield, std::sin(angle_deg * kPi / 180), options.contrast);
+      ratios.push_back(excess / (width_px * 40.0 * (face_yield - options.contrast.background_yield)));
+    }
+    for (double r : ratios) EXPECT_NEAR(r, 1.0, 0.03) << angle_deg << " deg";
+  }
 }
 
 TEST(SimulatedSem, SnrOfAFlatAreaGrowsAsSqrtDwell) {
