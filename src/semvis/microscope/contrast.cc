@@ -233,7 +233,7 @@ double EdgePointDistance(const EdgePoint& e, double u, double v) {
   return std::sqrt(dn * dn + dt * dt);
 }
 
-void PropagateEdgePoints(int u0, int v0, int u1, int v1, Image<EdgePoint>* points) {
+void PropagateEdgePoints(int u0, int v0, int u1, int v1, double max_px, Image<EdgePoint>* points) {
   SEMVIS_CHECK(points != nullptr && u0 >= 0 && v0 >= 0 && u1 <= points->width() &&
                    v1 <= points->height(),
                "edge point rectangle outside the image");
@@ -243,7 +243,7 @@ void PropagateEdgePoints(int u0, int v0, int u1, int v1, Image<EdgePoint>* point
     const EdgePoint& c = p(un, vn);
     if (!c.valid) return;
     const double d = EdgePointDistance(c, u, v);
-    if (d < *best) {
+    if (d < *best && d < max_px) {
       *best = d;
       p(u, v) = c;
     }

@@ -128,11 +128,13 @@ struct EdgePoint {
 double EdgePointDistance(const EdgePoint& e, double u, double v);
 
 // Two raster passes over the rectangle [u0, u1) x [v0, v1) of `points` (8-neighbour
-// propagation, as in Danielsson's vector distance transform): every pixel ends with the
-// valid point of a nearby seed that is nearest by EdgePointDistance among those its
-// neighbours offer (exact for straight edges, within a small fraction of a pixel elsewhere).
-// Reads and writes only inside the rectangle.
-void PropagateEdgePoints(int u0, int v0, int u1, int v1, Image<EdgePoint>* points);
+// propagation, as in Danielsson's vector distance transform): every pixel within max_px of a
+// seed's edge ends with the valid point of a nearby seed that is nearest by
+// EdgePointDistance among those its neighbours offer (exact for straight edges, within a
+// small fraction of a pixel elsewhere); pixels farther away keep theirs (invalid unless a
+// seed), so the cost beyond max_px is a validity test. Reads and writes only inside the
+// rectangle.
+void PropagateEdgePoints(int u0, int v0, int u1, int v1, double max_px, Image<EdgePoint>* points);
 
 inline double TiltYield(double delta0, double cos_theta, double min_cos, double exponent) {
   const double c = std::max(cos_theta < 0 ? -cos_theta : cos_theta, min_cos);

@@ -243,10 +243,10 @@ ScanResult SimulatedSem::Scan(const ScanRequest& request) {
   const int blur_radius = blur_sigma_px > 0.05 ? static_cast<int>(std::ceil(3.0 * blur_sigma_px)) : 0;
   const double jitter_px = scene_.drift.line_jitter_px;
   const int jitter_margin = jitter_px > 0 ? static_cast<int>(std::ceil(4.0 * jitter_px)) + 1 : 0;
-  // The edge points of the surface rectangle's border rows are estimated from one side only;
-  // two more pixels keep them beyond edge_max_distance_px of the shaded rectangle.
+  // A seed on the surface rectangle's border (whose partner beyond it is not seen) lies more
+  // than edge_max_distance_px from the shaded rectangle, where its brightening is exactly 1.
   const int edge_margin =
-      contrast.edge_gain > 0 ? static_cast<int>(std::ceil(contrast.edge_max_distance_px)) + 3 : 1;
+      contrast.edge_gain > 0 ? static_cast<int>(std::ceil(contrast.edge_max_distance_px)) + 1 : 1;
   // Creases brighten only when sharp_edges; otherwise no normal difference makes a seed.
   const float seed_cos =
       contrast.sharp_edges ? static_cast<float>(std::cos(contrast.sharp_edge_angle_rad)) : -2.0f;
@@ -540,7 +540,7 @@ ScanResult SimulatedSem::Scan(const ScanRequest& request) {
             e.ny = n.y();
           }
         }
-        PropagateEdgePoints(c0, r0, c1, r1, &ws.edge_points);
+        PropagateEdgePoints(c0, r0, c1, r1, contrast.edge_max_distance_px, &ws.edge_points);
       }
     }
 
