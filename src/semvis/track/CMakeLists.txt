@@ -12,6 +12,7 @@ semvis_add_test(MODULE track NAME leverage SRCS leverage_test.cc DEPS semvis::tr
 semvis_add_test(MODULE track NAME smoothing SRCS smoothing_test.cc DEPS semvis::track)
 semvis_add_test(MODULE track NAME tracker SRCS tracker_test.cc DEPS semvis::track)
 semvis_add_test(MODULE track NAME tracker_modes SRCS tracker_modes_test.cc DEPS semvis::track)
+semvis_add_test(MODULE track NAME linked_tracking SRCS linked_tracking_test.cc DEPS semvis::track semvis::microscope)
 semvis_add_test(MODULE track NAME constrained_lsq SRCS constrained_lsq_test.cc DEPS semvis::track)
 semvis_add_test(MODULE track NAME constrained_lsq_alloc SRCS constrained_lsq_alloc_test.cc DEPS semvis::track)
 if(TARGET test_track_constrained_lsq_alloc)

@@ -15,6 +15,7 @@
 // SEMVIS_EVAL_DUMP="FIRST LAST" (with --trace) prints every sample of those frames and
 // SEMVIS_EVAL_PROFILE="ROW U0 U1" the smoothed image along a row.
 #include <Eigen/Core>
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -558,9 +559,8 @@ void LossSection(const Config& cfg, Doc* doc) {
 
 // ---- Issue 12: constraints and linked arms (thesis secs. 4.4.2-4.4.3, 4.7.1, Tables 4.2,
 // 4.4, 4.5) and the opening gripper. Every case tracks the gripper's two arms as two bodies;
-// the constraints are those of the shipped example (arms linked except along the left arm's x,
-// the opening direction; optical axis per arm), so the figures are what
-// `semvis track --constraints examples/constraints/gripper_linked.json` does.
+// the constraints come from the shipped example (arms linked except along the left arm's x,
+// the opening direction; optical axis per arm).
 
 constexpr const char* kLinkedExample = "examples/constraints/gripper_linked.json";
 
@@ -568,6 +568,12 @@ struct ConstraintMode {
   const char* name;
   bool linked;
   bool optical_axis;
+  // With linked arms, the right arm's optical-axis row is the left arm's plus s (R_left e_x)_z,
+  // s the opening: as soon as the left arm's x leaves the image plane by any rounding-level
+  // tilt that row locks the opening (see the Table 4.2 notes). So the thesis modes keep the
+  // left arm's row only, which holds both arms to within s (R_left e_x)_z; `both_rows` is the
+  // example as shipped.
+  bool both_rows = false;
 };
 // Table 4.2's rows, in its order.
 constexpr ConstraintMode kTable42Modes[] = {{"unconstrained", false, false},
@@ -575,6 +581,8 @@ constexpr ConstraintMode kTable42Modes[] = {{"unconstrained", false, false},
                                             {"optical axis", false, true},
                                             {"multiple object + optical axis", true, true}};
 constexpr ConstraintMode kBothConstraints = kTable42Modes[3];
+constexpr ConstraintMode kAsShipped = {"multiple object + optical axis on both arms (example as shipped)", true,
+                                       true, true};
 
 // The thesis's figures, um and rad, in the order of the rows above.
 struct ThesisRow {
@@ -585,7 +593,7 @@ constexpr ThesisRow kThesisTable42[] = {{0.102, 0.279, 40.686, 0.002, 0.009, 0.0
                                         {0.076, 0.047, 0.002, 0.004, 0.001, 0.001},
                                         {0.035, 0.037, 0.000, 0.004, 0.001, 0.001}};
 
-// The example's constraints, keeping the linked one and/or the optical-axis ones.
+// The example's constraints that `mode` uses.
 ConstraintSet GripperConstraints(const Session& s, const ConstraintMode& mode) {
   std::vector<std::string> names;
   for (const SceneBody& b : s.scenario.scene.bodies) names.push_back(b.name);
@@ -593,10 +601,16 @@ ConstraintSet GripperConstraints(const Session& s, const ConstraintMode& mode) {
   ConstraintSet out;
   int linked = 0, optical = 0;
   for (const TrackConstraint& c : all.constraints) {
-    if (c.type == ConstraintType::kLinked && mode.linked) ++linked, out.constraints.push_back(c);
-    if (c.type == ConstraintType::kOpticalAxis && mode.optical_axis) ++optical, out.constraints.push_back(c);
+    if (c.type == ConstraintType::kLinked) {
+      ++linked;
+      if (mode.linked) out.constraints.push_back(c);
+    } else if (c.type == ConstraintType::kOpticalAxis) {
+      ++optical;
+      const bool follower = mode.linked && c.body == 1;
+      if (mode.optical_axis && (!follower || mode.both_rows)) out.constraints.push_back(c);
+    }
   }
-  SEMVIS_CHECK(linked == (mode.linked ? 1 : 0) && optical == (mode.optical_axis ? 2 : 0),
+  SEMVIS_CHECK(linked == 1 && optical == 2 && all.constraints.size() == 3,
                kLinkedExample << ": expected one linked and two optical_axis constraints");
   return out;
 }
@@ -617,7 +631,7 @@ TrackerOptions ConstraintModeOptions(const ConstraintMode& mode, double prior, i
 std::vector<double> Priors() { return {0.0, TrackerOptions{}.weak_direction_sigma_px}; }
 std::string PriorName(double prior) { return prior == 0.0 ? "0 (plain GN)" : Fmt("%g", prior); }
 
-// One arm's row: sigmas (um, px), angles, error against the truth, ok frames.
+// One arm's row: sigmas (um, px), angles, error against the truth.
 std::string SpreadCells(const Spread& s, double pixel_m) {
   return Fmt("%.4f", s.sx / kUm) + " (" + Fmt("%.3f", s.sx / pixel_m) + ") | " + Fmt("%.4f", s.sy / kUm) +
          " (" + Fmt("%.3f", s.sy / pixel_m) + ") | " + Fmt("%.4f", s.sz / kUm) + " | " + Fmt("%.4f", s.rx) +
@@ -631,6 +645,37 @@ std::string OkFrames(const std::vector<Spread>& sp, const Config& cfg) {
   return out + " of " + std::to_string(cfg.precision_frames);
 }
 
+void PrintNotes(Doc* doc) {
+  for (const std::string& n : doc->notes) doc->md << "- " << n << "\n";
+  doc->notes.clear();
+  doc->md << "\n";
+}
+
+// A sigma from n frames has a relative standard error of about 1 / sqrt(2 (n - 1)), 7% at 100:
+// "best" means no other mode lower by more than that.
+bool NotBeaten(double candidate, double other, int frames) {
+  return !(other < candidate * (1.0 - 1.0 / std::sqrt(2.0 * std::max(1, frames - 1))));
+}
+
+// The thesis's ordering over four left-arm spreads in Table 4.2's order: the optical-axis
+// modes hold z (0.002 and 0.000 um there), and both constraints together are best in x and y.
+void Table42Verdict(const std::string& label, const std::vector<Spread>& left, const Config& cfg, Doc* doc) {
+  const double z_limit = 0.005 * kUm;
+  const bool z_held = left[2].sz <= z_limit && left[3].sz <= z_limit;
+  bool best = left[3].measured_frames > 0;
+  for (int m = 0; m < 3; ++m) {
+    best = best && NotBeaten(left[3].sx, left[m].sx, cfg.precision_frames) &&
+           NotBeaten(left[3].sy, left[m].sy, cfg.precision_frames);
+  }
+  if (!z_held) doc->misses.push_back(label + ": an optical-axis mode leaves sigma z above 0.005 um");
+  if (!best) doc->misses.push_back(label + ": multiple object + optical axis not best in x and y");
+  doc->notes.push_back(label + ": sigma z <= 0.005 um in the optical-axis modes " +
+                       (z_held ? "held" : "**missed**") +
+                       "; multiple object + optical axis best in x and y (no mode lower by more than the "
+                       "7% standard error of a sigma from 100 frames) " +
+                       (best ? "held" : "**missed**") + ".");
+}
+
 void Table42Section(const Config& cfg, Doc* doc) {
   std::ostringstream& md = doc->md;
   const std::string path = "scenarios/gripper_static_1000x.json";
@@ -642,45 +687,46 @@ void Table42Section(const Config& cfg, Doc* doc) {
      << " frames to converge, then sigma over the " << cfg.precision_frames
      << " measured frames in which the arm is `ok`. Both arms are tracked, the left arm is "
         "reported (camera-frame translation; angles: the rotation vector of R_first^T R). "
-        "Constraints from `" << kLinkedExample << "` (linked: eq. 4.23-4.26, free along the left "
-        "arm's x; optical axis: eq. 4.22 per arm). Samples: ~480 per arm unlinked, ~240 per arm "
+        "Constraints from `" << kLinkedExample << "`: linked (eq. 4.23-4.26, free along the left "
+        "arm's x), optical axis (eq. 4.22) on each unlinked arm, on the left arm only when linked "
+        "(the right arm's row then follows from the link; with both rows, the last line, the "
+        "opening is locked: see the notes). Samples: ~480 per arm unlinked, ~240 per arm "
         "linked (the thesis's ~480 in all). Error vs truth: mean over frames of the largest "
         "image displacement of the arm's visible vertices, and the mean x, y offsets (px).\n\n"
      << "| mode | prior px | samples left, right | ok frames left, right | sigma x um (px) | sigma y um (px) | "
         "sigma z um | sigma phi, beta, gamma rad | error vs truth px: vertices, x, y | "
         "thesis sigma x, y, z um | thesis phi, beta, gamma rad |\n"
      << "|---|---|---|---|---|---|---|---|---|---|---|\n";
+  auto row = [&](const ConstraintMode& mode, double prior, const ThesisRow* t) {
+    const std::vector<Spread> sp =
+        StaticPrecision(path, ConstraintModeOptions(mode, prior, 480), cfg, {}, GripperConstraints(s, mode));
+    md << "| " << mode.name << " | " << PriorName(prior) << " | " << sp[0].samples << ", " << sp[1].samples
+       << " | " << OkFrames(sp, cfg) << " | " << SpreadCells(sp[0], s.pixel_m) << " | ";
+    if (t) {
+      md << Fmt("%.3f", t->x) << ", " << Fmt("%.3f", t->y) << ", " << Fmt("%.3f", t->z) << " | "
+         << Fmt("%.3f", t->phi) << ", " << Fmt("%.3f", t->beta) << ", " << Fmt("%.3f", t->gamma) << " |\n";
+    } else {
+      md << "- | - |\n";
+    }
+    std::cerr << "table 4.2 " << mode.name << " prior " << prior << " done\n";
+    return sp[0];
+  };
+  std::vector<std::pair<std::string, std::vector<Spread>>> verdicts;
   for (double prior : Priors()) {
     std::vector<Spread> left;
     for (std::size_t m = 0; m < std::size(kTable42Modes); ++m) {
-      const ConstraintMode& mode = kTable42Modes[m];
-      const std::vector<Spread> sp = StaticPrecision(
-          path, ConstraintModeOptions(mode, prior, 480), cfg, {}, GripperConstraints(s, mode));
-      left.push_back(sp[0]);
-      const ThesisRow& t = kThesisTable42[m];
-      md << "| " << mode.name << " | " << PriorName(prior) << " | " << sp[0].samples << ", " << sp[1].samples
-         << " | " << OkFrames(sp, cfg) << " | " << SpreadCells(sp[0], s.pixel_m) << " | " << Fmt("%.3f", t.x)
-         << ", " << Fmt("%.3f", t.y) << ", " << Fmt("%.3f", t.z) << " | " << Fmt("%.3f", t.phi) << ", "
-         << Fmt("%.3f", t.beta) << ", " << Fmt("%.3f", t.gamma) << " |\n";
-      std::cerr << "table 4.2 " << mode.name << " prior " << prior << " done\n";
+      left.push_back(row(kTable42Modes[m], prior, &kThesisTable42[m]));
     }
-    // The thesis's ordering: the optical-axis modes hold z (0.002 and 0.000 um there), and
-    // both constraints together are best in x and y.
-    const double z_limit = 0.005 * kUm;
-    const bool z_held = left[2].sz <= z_limit && left[3].sz <= z_limit;
-    bool best = true;
-    for (int m = 0; m < 3; ++m) best = best && !(left[m].sx < left[3].sx) && !(left[m].sy < left[3].sy);
-    const std::string label = "Table 4.2, prior " + PriorName(prior);
-    if (!z_held) doc->misses.push_back(label + ": an optical-axis mode leaves sigma z above 0.005 um");
-    if (!best) doc->misses.push_back(label + ": multiple object + optical axis not best in x and y");
-    doc->notes.push_back(label + ": sigma z <= 0.005 um in the optical-axis modes " +
-                         (z_held ? "held" : "**missed**") + "; multiple object + optical axis best in x and y " +
-                         (best ? "held" : "**missed**") + ".");
+    verdicts.emplace_back("Table 4.2, prior " + PriorName(prior), left);
   }
+  const double def = TrackerOptions{}.weak_direction_sigma_px;
+  std::vector<Spread> shipped = verdicts.back().second;
+  shipped[3] = row(kAsShipped, def, nullptr);
+  verdicts.emplace_back("Table 4.2 with the example as shipped (both optical-axis rows), prior " + PriorName(def),
+                        shipped);
   md << "\n";
-  for (const std::string& n : doc->notes) md << "- " << n << "\n";
-  doc->notes.clear();
-  md << "\n";
+  for (const auto& [label, left] : verdicts) Table42Verdict(label, left, cfg, doc);
+  PrintNotes(doc);
 }
 
 void Table44Section(const Config& cfg, Doc* doc) {
@@ -720,9 +766,7 @@ void Table44Section(const Config& cfg, Doc* doc) {
                          (trend ? "held" : "**missed**") + ".");
   }
   md << "\n";
-  for (const std::string& n : doc->notes) md << "- " << n << "\n";
-  doc->notes.clear();
-  md << "\n";
+  PrintNotes(doc);
 }
 
 void Table45Section(const Config& cfg, Doc* doc) {
@@ -779,34 +823,54 @@ void Table45Section(const Config& cfg, Doc* doc) {
     }
   }
   md << "\n";
-  for (const std::string& n : doc->notes) md << "- " << n << "\n";
-  doc->notes.clear();
-  md << "\n";
+  PrintNotes(doc);
 }
 
 // The opening width's error: the left-to-right arm translation along the left arm's x (the
 // opening direction; both arm models share the gripper's frame, so at zero opening it is 0),
 // estimated against the truth.
 struct OpeningStats {
-  double rms_px = 0, mean_px = 0, max_px = 0;
-  double width_min_um = 0, width_max_um = 0;  // truth, relative to the closed gap
-  double vertex_error_px[2] = {0, 0};         // mean per arm
+  double rms_px = 0, mean_px = 0, max_px = 0;  // against the truth at the frame's mid time
+  double rms_data_px = 0;                      // against the truth at the x samples' mean time
+  double width_min_um = 0, width_max_um = 0;   // truth, relative to the closed gap
+  double estimate_min_um = 0, estimate_max_um = 0;
+  double vertex_error_px[2] = {0, 0};          // mean per arm
   int lost_frames = 0, measured = 0;
-  int samples = 0;                            // mean, both arms
+  int samples = 0;                             // mean, both arms
 };
 
 double OpeningOffset(const SE3& camera_from_left, const SE3& camera_from_right) {
   return (camera_from_left.Inverse() * camera_from_right).translation().x();
 }
 
-OpeningStats TrackOpening(const std::string& path, const TrackerOptions& options, const ConstraintMode& mode,
+// The scan time the opening estimate refers to: the samples' line times, weighted by their
+// weight and the information they carry on image x (n_x^2), the direction of the opening.
+double OpeningDataTime(const Tracker& tracker, const ScanResult& scan) {
+  double sum = 0, weight = 0;
+  const std::vector<EdgeSample>& samples = tracker.last_samples();
+  for (std::size_t i = 0; i < samples.size(); ++i) {
+    const double w = tracker.last_weights()[i] * samples[i].normal.x() * samples[i].normal.x();
+    const double t = scan.PixelTime(static_cast<int>(std::lround(samples[i].pixel.x())),
+                                    static_cast<int>(std::lround(samples[i].pixel.y())));
+    if (w > 0 && std::isfinite(t)) sum += w * t, weight += w;
+  }
+  return weight > 0 ? sum / weight : scan.MidTime();
+}
+
+OpeningStats TrackOpening(const Scenario& scenario, const TrackerOptions& options, const ConstraintMode& mode,
                           int converge, int frames) {
-  Session s = Open(path, {});
+  Session s;
+  s.scenario = scenario;
+  s.sem = std::make_unique<SimulatedSem>(s.scenario.scene, s.scenario.sem);
+  s.request = s.scenario.FrameRequest();
+  s.camera = s.sem->RequestCamera(s.request);
+  for (const SceneBody& b : s.scenario.scene.bodies) s.models.push_back(BuildEdgeModel(*b.mesh));
+  s.pixel_m = s.scenario.scene.pixel_size_m;
   const double t0 = s.sem->now_s() + 0.5 * s.sem->EstimateDuration(s.request);
   Tracker tracker(s.camera, s.models, Truth(s, t0), options, GripperConstraints(s, mode));
   OpeningStats out;
-  std::vector<double> err;
-  double wmin = INFINITY, wmax = -INFINITY;
+  std::vector<double> err, err_data;
+  double wmin = INFINITY, wmax = -INFINITY, emin = INFINITY, emax = -INFINITY;
   for (int f = 0; f < converge + frames; ++f) {
     const ScanResult scan = s.sem->Scan(s.request);
     const TrackResult r = tracker.Track(scan.image.view(), scan.MidTime());
@@ -815,9 +879,12 @@ OpeningStats TrackOpening(const std::string& path, const TrackerOptions& options
     if (!ok) ++out.lost_frames;
     if (f < converge || !ok) continue;
     const double w_true = OpeningOffset(truth[0], truth[1]);
-    err.push_back((OpeningOffset(r.bodies[0].camera_from_model, r.bodies[1].camera_from_model) - w_true) /
-                  s.pixel_m);
+    const double w_est = OpeningOffset(r.bodies[0].camera_from_model, r.bodies[1].camera_from_model);
+    const std::vector<SE3> at_data = Truth(s, OpeningDataTime(tracker, scan));
+    err.push_back((w_est - w_true) / s.pixel_m);
+    err_data.push_back((w_est - OpeningOffset(at_data[0], at_data[1])) / s.pixel_m);
     wmin = std::min(wmin, w_true), wmax = std::max(wmax, w_true);
+    emin = std::min(emin, w_est), emax = std::max(emax, w_est);
     for (int b = 0; b < 2; ++b) {
       out.vertex_error_px[b] += MaxVertexDisplacementPx(s, b, r.bodies[b].camera_from_model, truth[b]);
       out.samples += r.bodies[b].samples;
@@ -825,14 +892,32 @@ OpeningStats TrackOpening(const std::string& path, const TrackerOptions& options
   }
   out.measured = static_cast<int>(err.size());
   if (err.empty()) return out;
-  double sq = 0;
-  for (double e : err) sq += e * e, out.max_px = std::max(out.max_px, std::abs(e));
-  out.rms_px = std::sqrt(sq / err.size());
+  auto rms = [](const std::vector<double>& v) {
+    double sq = 0;
+    for (double e : v) sq += e * e;
+    return std::sqrt(sq / v.size());
+  };
+  for (double e : err) out.max_px = std::max(out.max_px, std::abs(e));
+  out.rms_px = rms(err);
+  out.rms_data_px = rms(err_data);
   out.mean_px = Mean(err);
   out.width_min_um = wmin / kUm, out.width_max_um = wmax / kUm;
+  out.estimate_min_um = emin / kUm, out.estimate_max_um = emax / kUm;
   for (double& v : out.vertex_error_px) v /= out.measured;
   out.samples /= out.measured;
   return out;
+}
+
+// The scenario with the opening's amplitude set to `amplitude_um`: the same images without the
+// motion, for the static part of the error.
+Scenario OpeningScenario(const std::string& path, double amplitude_um) {
+  std::string text = ReadFile(path);
+  const std::string key = "\"amplitude_um\": 10";
+  const std::size_t at = text.find(key);
+  SEMVIS_CHECK(at != std::string::npos && text.find(key, at + 1) == std::string::npos,
+               path << ": expected one opening with \"amplitude_um\": 10");
+  text.replace(at, key.size(), "\"amplitude_um\": " + Fmt("%g", amplitude_um));
+  return ParseScenario(text, path, std::filesystem::path(path).parent_path());
 }
 
 void OpeningSection(const Config& cfg, Doc* doc) {
@@ -842,41 +927,49 @@ void OpeningSection(const Config& cfg, Doc* doc) {
   md << "## Gripper opening and closing, arms linked\n\n"
      << "`" << path << "`: 500x (pixel " << Fmt("%.3f", s.pixel_m / kUm) << " um), 512x512 px at 500 ns ("
      << Fmt("%.3f", s.sem->EstimateDuration(s.request)) << " s per frame); each arm moves 10 um along "
-        "its opening direction, 4 s period, in opposite senses. Search +-16 px, 5% rejected, ~480 "
-        "samples in all; tracked from the truth, "
+        "its opening direction (the width 0 .. 20 um), 4 s period, in opposite senses. Search +-16 px, "
+        "5% rejected, ~480 samples in all, constraints as Table 4.2; tracked from the truth, "
      << cfg.converge_frames << " frames to converge, then " << cfg.precision_frames
      << " frames measured (frames with both arms `ok`). Opening width error: the left-to-right arm "
-        "translation along the left arm's x, estimate minus truth (px). Goal (issue 12): rms <= 0.1 px "
-        "with the arms linked.\n\n"
-     << "| constraints | prior px | samples | opening width error px: rms, mean, max abs | truth opening range um | "
-        "vertex error px: left, right | lost frames |\n"
-     << "|---|---|---|---|---|---|---|\n";
+        "translation along the left arm's x, estimate minus truth (px), with the truth at the "
+        "frame's mid time, and (data time) at the mean line time of the samples that measure x "
+        "(weights x n_x^2). Static: the same scenario with the amplitude 0. Goal (issue 12): rms <= "
+        "0.1 px with the arms linked.\n\n"
+     << "| constraints | prior px | motion | samples | width error px: rms, mean, max abs | rms at the data time px | "
+        "width um: truth, estimate (min .. max) | vertex error px: left, right | lost frames |\n"
+     << "|---|---|---|---|---|---|---|---|---|\n";
   struct Case {
     ConstraintMode mode;
     double prior;
+    bool moving;
   };
   const double def = TrackerOptions{}.weak_direction_sigma_px;
-  for (const Case& c : {Case{kBothConstraints, 0.0}, Case{kBothConstraints, def}, Case{kTable42Modes[1], def},
-                        Case{kTable42Modes[2], def}, Case{kTable42Modes[0], def}}) {
-    const OpeningStats o = TrackOpening(path, ConstraintModeOptions(c.mode, c.prior, 480), c.mode,
-                                        cfg.converge_frames, cfg.precision_frames);
-    md << "| " << c.mode.name << " | " << PriorName(c.prior) << " | " << o.samples << " | "
-       << Fmt("%.3f", o.rms_px) << ", " << Fmt("%.3f", o.mean_px) << ", " << Fmt("%.3f", o.max_px) << " | "
-       << Fmt("%.1f", o.width_min_um) << " .. " << Fmt("%.1f", o.width_max_um) << " | "
-       << Fmt("%.3f", o.vertex_error_px[0]) << ", " << Fmt("%.3f", o.vertex_error_px[1]) << " | "
-       << o.lost_frames << " |\n";
-    if (c.mode.linked && c.mode.optical_axis && c.prior == def) {
+  const Scenario moving = OpeningScenario(path, 10), still = OpeningScenario(path, 0);
+  for (const Case& c : {Case{kBothConstraints, def, true}, Case{kBothConstraints, def, false},
+                        Case{kBothConstraints, 0.0, true}, Case{kAsShipped, def, true},
+                        Case{kTable42Modes[1], def, true}, Case{kTable42Modes[2], def, true},
+                        Case{kTable42Modes[0], def, true}}) {
+    const OpeningStats o = TrackOpening(c.moving ? moving : still, ConstraintModeOptions(c.mode, c.prior, 480),
+                                        c.mode, cfg.converge_frames, cfg.precision_frames);
+    md << "| " << c.mode.name << " | " << PriorName(c.prior) << " | " << (c.moving ? "opening" : "static")
+       << " | " << o.samples << " | " << Fmt("%.3f", o.rms_px) << ", " << Fmt("%.3f", o.mean_px) << ", "
+       << Fmt("%.3f", o.max_px) << " | " << Fmt("%.3f", o.rms_data_px) << " | " << Fmt("%.1f", o.width_min_um)
+       << " .. " << Fmt("%.1f", o.width_max_um) << ", " << Fmt("%.1f", o.estimate_min_um) << " .. "
+       << Fmt("%.1f", o.estimate_max_um) << " | " << Fmt("%.3f", o.vertex_error_px[0]) << ", "
+       << Fmt("%.3f", o.vertex_error_px[1]) << " | " << o.lost_frames << " |\n";
+    const bool goal_case = c.mode.linked && c.mode.optical_axis && c.prior == def && c.moving;
+    if (goal_case) {
       const bool met = o.measured > 0 && o.rms_px <= 0.1;
-      if (!met) doc->misses.push_back("Opening: rms opening width error above 0.1 px with the arms linked");
-      doc->notes.push_back("Opening, arms linked + optical axis, default prior: rms " + Fmt("%.3f", o.rms_px) +
-                           " px against the goal of 0.1 px: " + (met ? "met" : "**missed**") + ".");
+      const std::string label = std::string("Opening, ") + c.mode.name + ", default prior";
+      if (!met) doc->misses.push_back(label + ": rms opening width error " + Fmt("%.3f", o.rms_px) + " px > 0.1 px");
+      doc->notes.push_back(label + ": rms " + Fmt("%.3f", o.rms_px) + " px (" + Fmt("%.3f", o.rms_data_px) +
+                           " px at the data time) against the goal of 0.1 px: " + (met ? "met" : "**missed**") +
+                           ".");
     }
-    std::cerr << "opening " << c.mode.name << " prior " << c.prior << " done\n";
+    std::cerr << "opening " << c.mode.name << " prior " << c.prior << (c.moving ? "" : " static") << " done\n";
   }
   md << "\n";
-  for (const std::string& n : doc->notes) md << "- " << n << "\n";
-  doc->notes.clear();
-  md << "\n";
+  PrintNotes(doc);
 }
 
 // SEMVIS_EVAL_DUMP="FIRST LAST": with --trace, every sample of the last iteration of those
@@ -1010,6 +1103,48 @@ int FrameDiff(const std::string& path, int frames) {
   return 0;
 }
 
+// --information SCENARIO: per body, the information matrix J^T J of ~480 edge samples at the
+// true pose (unit weights) in the tracker's pixel metric (translations in pixels at the working
+// plane, rotations in pixels on the model's radius), as the standard deviation of each eigen-
+// direction for 1 px of edge noise, with the direction in um and rad. A direction with a
+// standard deviation of thousands of pixels is one the edges in view do not determine.
+int Information(const std::string& path) {
+  const Session s = Open(path, {});
+  const double t0 = s.sem->now_s() + 0.5 * s.sem->EstimateDuration(s.request);
+  const std::vector<SE3> truth = Truth(s, t0);
+  SamplingOptions sampling = ThesisSE3Options().sampling;
+  sampling.target_samples_per_body = 480;
+  std::vector<double> spacing;
+  std::vector<EdgeSample> samples;
+  for (int pass = 0; pass < 3; ++pass) SampleVisibleEdges(s.camera, s.models, truth, sampling, &spacing, &samples);
+  for (std::size_t b = 0; b < s.models.size(); ++b) {
+    Eigen::Matrix<double, 6, 6> h = Eigen::Matrix<double, 6, 6>::Zero();
+    int n = 0;
+    for (const EdgeSample& e : samples) {
+      if (e.body != static_cast<int>(b)) continue;
+      Eigen::Matrix<double, 2, 6> j = Eigen::Matrix<double, 2, 6>::Zero();
+      ProjectModelPoint(s.camera, truth[b], e.p_in_model, &j);
+      const Eigen::Matrix<double, 1, 6> row = e.normal.transpose() * j;
+      h += row.transpose() * row;
+      ++n;
+    }
+    Eigen::Matrix<double, 6, 1> scale;
+    const double radius_px = s.models[b].radius_m / s.pixel_m;
+    for (int i = 0; i < 6; ++i) scale(i) = i < 3 ? s.pixel_m : 1.0 / radius_px;
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> eig(scale.asDiagonal() * h * scale.asDiagonal());
+    std::printf("%s body %zu (%s): %d samples, radius %.0f px\n", path.c_str(), b,
+                s.scenario.scene.bodies[b].name.c_str(), n, radius_px);
+    for (int k = 0; k < 6; ++k) {
+      const double e = eig.eigenvalues()(k);
+      const Eigen::Matrix<double, 6, 1> d = scale.asDiagonal() * eig.eigenvectors().col(k);
+      std::printf("  sigma %10.3e px (relative information %.1e); per px: v um %9.5f %9.5f %9.5f  w rad %9.2e %9.2e %9.2e\n",
+                  e > 0 ? 1.0 / std::sqrt(e) : INFINITY, e / eig.eigenvalues()(5), d(0) / kUm, d(1) / kUm,
+                  d(2) / kUm, d(3), d(4), d(5));
+    }
+  }
+  return 0;
+}
+
 // The sections `--section` can regenerate alone, by name, and the prefix of their misses.
 struct NamedSection {
   const char* name;
@@ -1078,6 +1213,7 @@ std::string Splice(const std::string& old_text, const std::string& new_sections,
 int Main(int argc, char** argv) {
   if (argc >= 4 && std::string(argv[1]) == "--frame-diff") return FrameDiff(argv[2], std::stoi(argv[3]));
   if (argc >= 3 && std::string(argv[1]) == "--bias") return Bias(argv[2]);
+  if (argc >= 3 && std::string(argv[1]) == "--information") return Information(argv[2]);
   if (argc >= 4 && std::string(argv[1]) == "--trace") {
     return Trace(argv[2], std::stoi(argv[3]), argc >= 5 ? std::stod(argv[4]) : 1e-2);
   }
