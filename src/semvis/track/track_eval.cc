@@ -1,15 +1,19 @@
-// semvis_track_eval: the acceptance figures of issue 4 on the simulated SEM (thesis secs.
-// 4.7.1-4.7.2, Tables 4.2-4.7), in process (SimulatedSem + Tracker, no files), seeded.
-// Prints markdown on stdout; with --doc PATH also writes it there (atomically).
+// semvis_track_eval: the acceptance figures of issues 4 and 12 on the simulated SEM (thesis
+// secs. 4.4, 4.7.1-4.7.2, Tables 4.2-4.7), in process (SimulatedSem + Tracker, no files),
+// seeded. Prints markdown on stdout; with --doc PATH also writes it there (atomically).
 //
 //   semvis_track_eval [--quick] [--doc docs/tracking_results.md]
+//   semvis_track_eval [--quick] [--doc PATH] --section NAME [--section NAME ...]
+//       only the named issue 12 sections (table4.2, table4.4, table4.5, opening), spliced into
+//       PATH in place of the sections of the same heading; the rest of PATH is kept
 //   semvis_track_eval --trace SCENARIO FRAMES [PRIOR]   (per-frame error against the truth)
 //   semvis_track_eval --bias SCENARIO                   (apparent edge offsets, noise-free)
 //   semvis_track_eval --frame-diff SCENARIO FRAMES      (noise-free frames against the first)
+//   semvis_track_eval --information SCENARIO            (what the edges in view determine)
 //
 // Run from the repository root (scenarios/*.json are read relative to it). --quick uses
 // fewer frames and seeds, for a smoke test. For diagnosis: SEMVIS_EVAL_ONLY=precision|
-// cantilever|moving|loss runs one section, SEMVIS_EVAL_PRIOR overrides weak_direction_sigma_px,
+// cantilever|moving|loss|table4.2|table4.4|table4.5|opening runs one section, SEMVIS_EVAL_PRIOR overrides weak_direction_sigma_px,
 // SEMVIS_EVAL_TRACE=1 prints the loss sections frame by frame on stderr, SEMVIS_EVAL_COARSE,
 // _PREDICT and _REJECT override coarse_half_length_px, motion_prediction and reject_fraction,
 // SEMVIS_EVAL_DUMP="FIRST LAST" (with --trace) prints every sample of those frames and
@@ -557,6 +561,69 @@ void LossSection(const Config& cfg, Doc* doc) {
         "pose leaves fewer than `min_samples` edge samples in view.\n\n";
 }
 
+// The information matrix J^T J of ~`samples_per_body` edge samples per body at the true pose
+// (unit weights), in the tracker's pixel metric (translations in pixels at the working plane,
+// rotations in pixels on the model's radius): per body its eigen-directions, weakest first,
+// as the standard deviation for 1 px of edge noise and the direction per pixel of it (um, rad).
+// A direction with a standard deviation of thousands of pixels is one the edges in view do not
+// determine; plain Gauss-Newton then follows the noise along it.
+struct InfoDirection {
+  double sigma_px = 0, relative = 0;  // relative: eigenvalue / largest
+  Eigen::Matrix<double, 6, 1> per_px;  // [v um, w rad]
+};
+std::vector<std::vector<InfoDirection>> InformationAtTruth(const Session& s, int samples_per_body) {
+  const double t0 = s.sem->now_s() + 0.5 * s.sem->EstimateDuration(s.request);
+  const std::vector<SE3> truth = Truth(s, t0);
+  SamplingOptions sampling = ThesisSE3Options().sampling;
+  sampling.target_samples_per_body = samples_per_body;
+  std::vector<double> spacing;
+  std::vector<EdgeSample> samples;
+  for (int pass = 0; pass < 3; ++pass) SampleVisibleEdges(s.camera, s.models, truth, sampling, &spacing, &samples);
+  std::vector<std::vector<InfoDirection>> out(s.models.size());
+  for (std::size_t b = 0; b < s.models.size(); ++b) {
+    Eigen::Matrix<double, 6, 6> h = Eigen::Matrix<double, 6, 6>::Zero();
+    for (const EdgeSample& e : samples) {
+      if (e.body != static_cast<int>(b)) continue;
+      Eigen::Matrix<double, 2, 6> j = Eigen::Matrix<double, 2, 6>::Zero();
+      ProjectModelPoint(s.camera, truth[b], e.p_in_model, &j);
+      const Eigen::Matrix<double, 1, 6> row = e.normal.transpose() * j;
+      h += row.transpose() * row;
+    }
+    Eigen::Matrix<double, 6, 1> scale;
+    const double radius_px = s.models[b].radius_m / s.pixel_m;
+    for (int i = 0; i < 6; ++i) scale(i) = i < 3 ? s.pixel_m : 1.0 / radius_px;
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> eig(scale.asDiagonal() * h * scale.asDiagonal());
+    for (int k = 0; k < 6; ++k) {
+      InfoDirection d;
+      const double e = eig.eigenvalues()(k);
+      d.sigma_px = e > 0 ? 1.0 / std::sqrt(e) : INFINITY;
+      d.relative = e / eig.eigenvalues()(5);
+      d.per_px = scale.asDiagonal() * eig.eigenvectors().col(k);
+      d.per_px.head<3>() /= kUm;
+      out[b].push_back(d);
+    }
+  }
+  return out;
+}
+
+std::string DirectionCells(const InfoDirection& d) {
+  return (std::isinf(d.sigma_px) ? std::string("inf") : Fmt("%.3g", d.sigma_px)) + " | " + Fmt("%.1e", d.relative) +
+         " | " + Fmt("%.4f", d.per_px(0)) + ", " + Fmt("%.4f", d.per_px(1)) + ", " + Fmt("%.4f", d.per_px(2)) +
+         " | " + Fmt("%.2e", d.per_px(3)) + ", " + Fmt("%.2e", d.per_px(4)) + ", " + Fmt("%.2e", d.per_px(5));
+}
+
+// --information SCENARIO: the above for every body, ~480 samples each.
+int Information(const std::string& path) {
+  const Session s = Open(path, {});
+  const std::vector<std::vector<InfoDirection>> info = InformationAtTruth(s, 480);
+  for (std::size_t b = 0; b < info.size(); ++b) {
+    std::printf("%s, body %zu (%s): sigma px per px of noise | relative information | v um per px | w rad per px\n",
+                path.c_str(), b, s.scenario.scene.bodies[b].name.c_str());
+    for (const InfoDirection& d : info[b]) std::printf("  %s\n", DirectionCells(d).c_str());
+  }
+  return 0;
+}
+
 // ---- Issue 12: constraints and linked arms (thesis secs. 4.4.2-4.4.3, 4.7.1, Tables 4.2,
 // 4.4, 4.5) and the opening gripper. Every case tracks the gripper's two arms as two bodies;
 // the constraints come from the shipped example (arms linked except along the left arm's x,
@@ -727,6 +794,20 @@ void Table42Section(const Config& cfg, Doc* doc) {
   md << "\n";
   for (const auto& [label, left] : verdicts) Table42Verdict(label, left, cfg, doc);
   PrintNotes(doc);
+  md << "### What the edges in view determine\n\n"
+     << "`semvis_track_eval --information SCENARIO`: the eigen-directions of the left arm's J^T J "
+        "(~480 samples at the true pose, unit weights) in the tracker's pixel metric, weakest "
+        "first: the standard deviation per pixel of edge noise, and the direction per pixel of it. "
+        "Plain Gauss-Newton amplifies the edge noise by that factor along such a direction.\n\n"
+     << "| scenario | sigma px per px of noise | information / largest | v x, y, z um | w x, y, z rad |\n"
+     << "|---|---|---|---|---|\n";
+  for (const char* mag : {"1000x", "500x", "250x"}) {
+    const std::string p = std::string("scenarios/gripper_static_") + mag + ".json";
+    const std::vector<InfoDirection> left = InformationAtTruth(Open(p, {}), 480)[0];
+    const int shown = mag == std::string("1000x") ? 6 : 2;
+    for (int k = 0; k < shown; ++k) md << "| " << mag << " | " << DirectionCells(left[k]) << " |\n";
+  }
+  md << "\n";
 }
 
 void Table44Section(const Config& cfg, Doc* doc) {
@@ -945,26 +1026,43 @@ void OpeningSection(const Config& cfg, Doc* doc) {
   };
   const double def = TrackerOptions{}.weak_direction_sigma_px;
   const Scenario moving = OpeningScenario(path, 10), still = OpeningScenario(path, 0);
+  Scenario clean = still;  // the static images' own bias, without shot noise
+  clean.sem.noise.shot_noise = false;
+  {
+    const OpeningStats o = TrackOpening(clean, ConstraintModeOptions(kBothConstraints, def, 480), kBothConstraints,
+                                        cfg.converge_frames, cfg.precision_frames);
+    md << "| " << kBothConstraints.name << " | " << PriorName(def) << " | static, no shot noise | " << o.samples
+       << " | " << Fmt("%.3f", o.rms_px) << ", " << Fmt("%.3f", o.mean_px) << ", " << Fmt("%.3f", o.max_px)
+       << " | - | 0.0 .. 0.0, " << Fmt("%.1f", o.estimate_min_um) << " .. " << Fmt("%.1f", o.estimate_max_um)
+       << " | " << Fmt("%.3f", o.vertex_error_px[0]) << ", " << Fmt("%.3f", o.vertex_error_px[1]) << " | "
+       << o.lost_frames << " |\n";
+  }
   for (const Case& c : {Case{kBothConstraints, def, true}, Case{kBothConstraints, def, false},
                         Case{kBothConstraints, 0.0, true}, Case{kAsShipped, def, true},
                         Case{kTable42Modes[1], def, true}, Case{kTable42Modes[2], def, true},
                         Case{kTable42Modes[0], def, true}}) {
     const OpeningStats o = TrackOpening(c.moving ? moving : still, ConstraintModeOptions(c.mode, c.prior, 480),
                                         c.mode, cfg.converge_frames, cfg.precision_frames);
-    md << "| " << c.mode.name << " | " << PriorName(c.prior) << " | " << (c.moving ? "opening" : "static")
-       << " | " << o.samples << " | " << Fmt("%.3f", o.rms_px) << ", " << Fmt("%.3f", o.mean_px) << ", "
-       << Fmt("%.3f", o.max_px) << " | " << Fmt("%.3f", o.rms_data_px) << " | " << Fmt("%.1f", o.width_min_um)
-       << " .. " << Fmt("%.1f", o.width_max_um) << ", " << Fmt("%.1f", o.estimate_min_um) << " .. "
-       << Fmt("%.1f", o.estimate_max_um) << " | " << Fmt("%.3f", o.vertex_error_px[0]) << ", "
-       << Fmt("%.3f", o.vertex_error_px[1]) << " | " << o.lost_frames << " |\n";
+    md << "| " << c.mode.name << " | " << PriorName(c.prior) << " | " << (c.moving ? "opening" : "static");
+    if (o.measured == 0) {
+      md << " | - | every measured frame lost | - | - | - | " << o.lost_frames << " |\n";
+    } else {
+      md << " | " << o.samples << " | " << Fmt("%.3f", o.rms_px) << ", " << Fmt("%.3f", o.mean_px) << ", "
+         << Fmt("%.3f", o.max_px) << " | " << Fmt("%.3f", o.rms_data_px) << " | " << Fmt("%.1f", o.width_min_um)
+         << " .. " << Fmt("%.1f", o.width_max_um) << ", " << Fmt("%.1f", o.estimate_min_um) << " .. "
+         << Fmt("%.1f", o.estimate_max_um) << " | " << Fmt("%.3f", o.vertex_error_px[0]) << ", "
+         << Fmt("%.3f", o.vertex_error_px[1]) << " | " << o.lost_frames << " |\n";
+    }
     const bool goal_case = c.mode.linked && c.mode.optical_axis && c.prior == def && c.moving;
     if (goal_case) {
       const bool met = o.measured > 0 && o.rms_px <= 0.1;
       const std::string label = std::string("Opening, ") + c.mode.name + ", default prior";
-      if (!met) doc->misses.push_back(label + ": rms opening width error " + Fmt("%.3f", o.rms_px) + " px > 0.1 px");
-      doc->notes.push_back(label + ": rms " + Fmt("%.3f", o.rms_px) + " px (" + Fmt("%.3f", o.rms_data_px) +
-                           " px at the data time) against the goal of 0.1 px: " + (met ? "met" : "**missed**") +
-                           ".");
+      if (!met) doc->misses.push_back(label + ": rms opening width error above 0.1 px");
+      doc->notes.push_back(label + ": " +
+                           (o.measured == 0 ? std::string("every measured frame lost")
+                                            : "rms " + Fmt("%.3f", o.rms_px) + " px (" + Fmt("%.3f", o.rms_data_px) +
+                                                  " px at the data time)") +
+                           " against the goal of 0.1 px: " + (met ? "met" : "**missed**") + ".");
     }
     std::cerr << "opening " << c.mode.name << " prior " << c.prior << (c.moving ? "" : " static") << " done\n";
   }
@@ -1099,48 +1197,6 @@ int FrameDiff(const std::string& path, int frames) {
       }
     }
     std::printf("frame %d t %.3f: %d pixels differ, max %d at %d,%d\n", f, scan.MidTime(), count, diff, du, dv);
-  }
-  return 0;
-}
-
-// --information SCENARIO: per body, the information matrix J^T J of ~480 edge samples at the
-// true pose (unit weights) in the tracker's pixel metric (translations in pixels at the working
-// plane, rotations in pixels on the model's radius), as the standard deviation of each eigen-
-// direction for 1 px of edge noise, with the direction in um and rad. A direction with a
-// standard deviation of thousands of pixels is one the edges in view do not determine.
-int Information(const std::string& path) {
-  const Session s = Open(path, {});
-  const double t0 = s.sem->now_s() + 0.5 * s.sem->EstimateDuration(s.request);
-  const std::vector<SE3> truth = Truth(s, t0);
-  SamplingOptions sampling = ThesisSE3Options().sampling;
-  sampling.target_samples_per_body = 480;
-  std::vector<double> spacing;
-  std::vector<EdgeSample> samples;
-  for (int pass = 0; pass < 3; ++pass) SampleVisibleEdges(s.camera, s.models, truth, sampling, &spacing, &samples);
-  for (std::size_t b = 0; b < s.models.size(); ++b) {
-    Eigen::Matrix<double, 6, 6> h = Eigen::Matrix<double, 6, 6>::Zero();
-    int n = 0;
-    for (const EdgeSample& e : samples) {
-      if (e.body != static_cast<int>(b)) continue;
-      Eigen::Matrix<double, 2, 6> j = Eigen::Matrix<double, 2, 6>::Zero();
-      ProjectModelPoint(s.camera, truth[b], e.p_in_model, &j);
-      const Eigen::Matrix<double, 1, 6> row = e.normal.transpose() * j;
-      h += row.transpose() * row;
-      ++n;
-    }
-    Eigen::Matrix<double, 6, 1> scale;
-    const double radius_px = s.models[b].radius_m / s.pixel_m;
-    for (int i = 0; i < 6; ++i) scale(i) = i < 3 ? s.pixel_m : 1.0 / radius_px;
-    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> eig(scale.asDiagonal() * h * scale.asDiagonal());
-    std::printf("%s body %zu (%s): %d samples, radius %.0f px\n", path.c_str(), b,
-                s.scenario.scene.bodies[b].name.c_str(), n, radius_px);
-    for (int k = 0; k < 6; ++k) {
-      const double e = eig.eigenvalues()(k);
-      const Eigen::Matrix<double, 6, 1> d = scale.asDiagonal() * eig.eigenvectors().col(k);
-      std::printf("  sigma %10.3e px (relative information %.1e); per px: v um %9.5f %9.5f %9.5f  w rad %9.2e %9.2e %9.2e\n",
-                  e > 0 ? 1.0 / std::sqrt(e) : INFINITY, e / eig.eigenvalues()(5), d(0) / kUm, d(1) / kUm,
-                  d(2) / kUm, d(3), d(4), d(5));
-    }
   }
   return 0;
 }
