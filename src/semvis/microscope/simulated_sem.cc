@@ -464,11 +464,12 @@ ScanResult SimulatedSem::Scan(const ScanRequest& request) {
 
     // Edge distance: to outlines (the seen surface changes) and, optionally, creases, from
     // sub-pixel edge points (contrast.h). Across an edge between the centres of A and B, the
-    // samples of A and B (32, two pixels side by side) that see A's surface fill, for a
-    // straight edge, a length n_A / 16 of the two-pixel strip from A's far side: the edge
-    // lies n_A / 16 - 1/2 px from A's centre (exact when it crosses both long sides of the
-    // strip; resolved to 1/16 px, SubsampleOffset). With crossings f_u and f_v along both
-    // axes, the edge is the line through them, at f_u f_v / hypot(f_u, f_v).
+    // samples toward B (A's half toward B and B) that see A's surface fill, for a straight
+    // edge, the length from A's centre to the edge, 16 samples per pixel (exact when the edge
+    // crosses both long sides of the 1.5 px strip; resolved to 1/16 px, SubsampleOffset); a
+    // surface narrower than a pixel between two others is measured from its own extent, so
+    // the point moves continuously as a centre enters or leaves it. With crossings f_u and
+    // f_v along both axes, the edge is the line through them, at f_u f_v / hypot(f_u, f_v).
     bool any_seed = false;
     if (contrast.edge_gain > 0) {
       const float nan = std::numeric_limits<float>::quiet_NaN();
@@ -480,15 +481,22 @@ ScanResult SimulatedSem::Scan(const ScanRequest& request) {
         return !differ(ws.surface_id(ua, va), ws.normal(ua, va), ws.depth(ua, va), ws.sub_id[i_s],
                        ws.sub_normal[i_s], static_cast<float>(ws.sub_depth[i_s]), seed_cos);
       };
-      // Signed distance from A's centre toward B (+1 along the axis) to the edge.
+      // Distance from A's centre toward its 4-neighbour B to the end of what A's centre sees:
+      // A's surface covers an interval of the axis around A's centre; its samples that lie
+      // toward B (in A's half toward B and in B, 1.5 px) fill 16 per pixel of it.
+      Eigen::Vector2d offsets_b[kSubsamplesPerPixel];
       auto crossing = [&](int ua, int va, int ub, int vb) {
+        const int axis = vb != va ? 1 : 0;
+        const double sign = axis == 0 ? ub - ua : vb - va;
         const int sa = ws.sub.slot(ua, va), sb = ws.sub.slot(ub, vb);
+        SubsampleOffsets(ua, va, offsets);
+        SubsampleOffsets(ub, vb, offsets_b);
         int n = 0;
         for (int k = 0; k < kSubsamplesPerPixel; ++k) {
-          n += same_side(ua, va, sa, k);
+          n += sign * offsets[k][axis] >= 0 && same_side(ua, va, sa, k);
           n += same_side(ua, va, sb, k);
         }
-        return std::clamp(n / 16.0f - 0.5f, 0.0f, 1.0f);
+        return std::min(n / 16.0f, 1.0f);
       };
       auto keep_nearest = [](float* current, float f) {
         if (std::isnan(*current) || std::abs(f) < std::abs(*current)) *current = f;
