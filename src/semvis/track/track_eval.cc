@@ -918,6 +918,7 @@ struct OpeningStats {
   double vertex_error_px[2] = {0, 0};          // mean per arm
   int lost_frames = 0, measured = 0;
   int samples = 0;                             // mean, both arms
+  double left_x_m = 0;                         // mean camera-frame x of the left arm
 };
 
 double OpeningOffset(const SE3& camera_from_left, const SE3& camera_from_right) {
@@ -966,6 +967,7 @@ OpeningStats TrackOpening(const Scenario& scenario, const TrackerOptions& option
     err_data.push_back((w_est - OpeningOffset(at_data[0], at_data[1])) / s.pixel_m);
     wmin = std::min(wmin, w_true), wmax = std::max(wmax, w_true);
     emin = std::min(emin, w_est), emax = std::max(emax, w_est);
+    out.left_x_m += r.bodies[0].camera_from_model.translation().x();
     for (int b = 0; b < 2; ++b) {
       out.vertex_error_px[b] += MaxVertexDisplacementPx(s, b, r.bodies[b].camera_from_model, truth[b]);
       out.samples += r.bodies[b].samples;
@@ -986,6 +988,7 @@ OpeningStats TrackOpening(const Scenario& scenario, const TrackerOptions& option
   out.estimate_min_um = emin / kUm, out.estimate_max_um = emax / kUm;
   for (double& v : out.vertex_error_px) v /= out.measured;
   out.samples /= out.measured;
+  out.left_x_m /= out.measured;
   return out;
 }
 
@@ -1068,6 +1071,32 @@ void OpeningSection(const Config& cfg, Doc* doc) {
   }
   md << "\n";
   PrintNotes(doc);
+  // The static width error by the simulated contrast's features, noise-free: which of them
+  // the edge search turns into an apparent shift of the jaws (the --bias diagnosis, tracked).
+  md << "Static, noise-free, by the features of the simulated contrast (" << 5 << " + " << 10
+     << " frames; vertex error: left arm):\n\n"
+     << "| contrast | width error px (mean) | left arm x error px | vertex error px |\n|---|---|---|---|\n";
+  struct Variant {
+    const char* name;
+    bool edge_gain, substrate;
+  };
+  for (const Variant& v : {Variant{"as given", true, true}, Variant{"no edge brightening", false, true},
+                           Variant{"no substrate", true, false}, Variant{"neither", false, false}}) {
+    Scenario sc = clean;
+    if (!v.edge_gain) sc.sem.contrast.edge_gain = 0;
+    sc.scene.substrate.enabled = v.substrate;
+    Session at;
+    at.scenario = sc;
+    at.sem = std::make_unique<SimulatedSem>(sc.scene, sc.sem);
+    at.request = sc.FrameRequest();
+    const double mid = at.sem->now_s() + 0.5 * at.sem->EstimateDuration(at.request);
+    const double truth_x = Truth(at, mid)[0].translation().x();
+    const OpeningStats o =
+        TrackOpening(sc, ConstraintModeOptions(kBothConstraints, def, 480), kBothConstraints, 5, 10);
+    md << "| " << v.name << " | " << Fmt("%.3f", o.mean_px) << " | " << Fmt("%.3f", (o.left_x_m - truth_x) / s.pixel_m)
+       << " | " << Fmt("%.3f", o.vertex_error_px[0]) << " |\n";
+  }
+  md << "\n";
 }
 
 // SEMVIS_EVAL_DUMP="FIRST LAST": with --trace, every sample of the last iteration of those
