@@ -22,6 +22,7 @@
 #include "semvis/core/log.h"
 #include "semvis/mesh/cao.h"
 #include "semvis/mesh/stl.h"
+#include "semvis/microscope/replay.h"
 #include "semvis/microscope/sem_tiff.h"
 #include "semvis/track/force_sensing.h"
 #include "semvis/track/overlay.h"
@@ -322,6 +323,7 @@ int RunTrack(int argc, char** argv) {
   std::ofstream out(output, std::ios::trunc);
   SEMVIS_CHECK_IO(out.good(), output << ": cannot open for writing");
   int lost_frames = 0;
+  int timed_frames = 0;
   std::vector<ErrorStats> errors(models.size());
   std::vector<BodyStats> stats(models.size());
   double track_seconds = 0;
@@ -329,8 +331,13 @@ int RunTrack(int argc, char** argv) {
     const SemImage image = f == 0 ? std::move(first) : ReadSemImage(images[f]);
     SEMVIS_CHECK(image.pixels.width() == Width(camera) && image.pixels.height() == Height(camera),
                  images[f] << ": image size differs from the camera's");
+    // Scan times from the frame's sidecar (`semvis simulate` writes FRAME_lines.json): the pose
+    // then refers to the frame's middle time and the scan's shear is compensated.
+    const std::optional<FrameTimes> times = ReadFrameTimes(images[f], image.pixels.height());
+    if (times) ++timed_frames;
     const auto start = std::chrono::steady_clock::now();
-    const TrackResult result = tracker.Track(image.pixels.view());
+    const TrackResult result = times ? tracker.Track(image.pixels.view(), times->mid_s, times->row_times_s)
+                                     : tracker.Track(image.pixels.view());
     track_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     for (std::size_t b = 0; b < result.bodies.size(); ++b) {
       out << TrackLineJson(static_cast<int>(f), static_cast<int>(b), result.bodies[b]) << '\n';
@@ -375,7 +382,13 @@ int RunTrack(int argc, char** argv) {
   if (!summary_file.empty()) {
     WriteFileAtomic(summary_file,
                     SummaryParagraph(images.size(), stats, errors, track_seconds, options.se2) +
-                        PriorsSentence(options, camera, constraints, stats, images.size()) + "\n");
+                        PriorsSentence(options, camera, constraints, stats, images.size()) +
+                        " Scan-time compensation: " +
+                        (timed_frames == 0 ? std::string("off (no FRAME_lines.json line times)")
+                                           : std::to_string(timed_frames) + "/" + std::to_string(images.size()) +
+                                                 " frames with line times" +
+                                                 (options.scan_compensation ? "" : ", compensation disabled")) +
+                        ".\n");
   }
   std::printf("%s\n", summary.dump().c_str());
   return kExitOk;

@@ -3,10 +3,13 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <limits>
+#include <nlohmann/json.hpp>
 #include <system_error>
 #include <utility>
 
 #include "semvis/core/check.h"
+#include "semvis/core/file.h"
 #include "semvis/microscope/sem_tiff.h"
 #include "semvis/microscope/timing.h"
 
@@ -97,6 +100,41 @@ ScanResult ReplayController::Scan(const ScanRequest& request) {
   result.metadata.pixel_size_m *= request.step;
   result.metadata.dwell_s = QuantizeDwell(request.regions.front().dwell_s);
   return result;
+}
+
+std::optional<FrameTimes> ReadFrameTimes(const std::filesystem::path& image_file, int height) {
+  std::filesystem::path sidecar = image_file;
+  sidecar.replace_filename(image_file.stem().string() + "_lines.json");
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(sidecar, ec)) return std::nullopt;
+  const std::string name = sidecar.string();
+  nlohmann::json doc;
+  try {
+    doc = nlohmann::json::parse(ReadFile(sidecar, 64u << 20));
+  } catch (const nlohmann::json::exception& e) {
+    SEMVIS_CHECK_IO(false, name << ": not valid JSON: " << e.what());
+  }
+  auto number = [&](const nlohmann::json& v, const char* what) {
+    SEMVIS_CHECK_IO(v.is_number() && std::isfinite(v.get<double>()), name << ": " << what << ": expected a finite number");
+    return v.get<double>();
+  };
+  SEMVIS_CHECK_IO(doc.is_object() && doc.contains("start_s") && doc.contains("duration_s") &&
+                      doc.contains("lines") && doc["lines"].is_array(),
+                  name << ": expected \"start_s\", \"duration_s\" and \"lines\"");
+  FrameTimes times;
+  times.mid_s = number(doc["start_s"], "start_s") + 0.5 * number(doc["duration_s"], "duration_s");
+  times.row_times_s.assign(height, std::numeric_limits<double>::quiet_NaN());
+  for (const nlohmann::json& line : doc["lines"]) {
+    // [region, v, u_begin, u_end, start_s, dwell_s]
+    SEMVIS_CHECK_IO(line.is_array() && line.size() == 6, name << ": a line must be [region, v, u_begin, u_end, start_s, dwell_s]");
+    const double v = number(line[1], "lines[].v");
+    SEMVIS_CHECK_IO(v >= 0 && v < height && v == std::floor(v), name << ": line row " << v << " outside the image's " << height << " rows");
+    double& t = times.row_times_s[static_cast<int>(v)];
+    if (std::isfinite(t)) continue;
+    const double width = number(line[3], "lines[].u_end") - number(line[2], "lines[].u_begin");
+    t = number(line[4], "lines[].start_s") + 0.5 * width * number(line[5], "lines[].dwell_s");
+  }
+  return times;
 }
 
 }  // namespace semvis

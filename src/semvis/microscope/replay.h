@@ -13,6 +13,7 @@
 #pragma once
 
 #include <filesystem>
+#include <optional>
 #include <vector>
 
 #include "semvis/microscope/scan.h"
@@ -22,6 +23,17 @@ namespace semvis {
 // The image files of a folder (.tif .tiff .png .jpg .jpeg .pgm .bmp, any case), sorted by
 // name. Throws IoError when the folder is missing or holds none.
 std::vector<std::filesystem::path> ListImageFiles(const std::filesystem::path& folder);
+
+// Scan times of a recorded frame, from its sidecar `FRAME_lines.json` (FRAME the image file's
+// name without extension; written by `semvis simulate`): the frame's middle time and each
+// row's dwell-centre time, NaN for rows no line scanned (the middle of a row's first line when
+// regions scan it twice). std::nullopt when there is no sidecar; throws IoError naming the file
+// for one that is unreadable, malformed, not finite, or of another height.
+struct FrameTimes {
+  double mid_s = 0.0;
+  std::vector<double> row_times_s;
+};
+std::optional<FrameTimes> ReadFrameTimes(const std::filesystem::path& image_file, int height);
 
 class ReplayController : public ScanController {
  public:

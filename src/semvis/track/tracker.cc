@@ -282,19 +282,29 @@ double Tracker::Iterate(BodyTrackResult* results, bool last) {
     search.selection = search.half_length_px > options_.search.half_length_px
                            ? EdgeSelection::kNearestAboveThreshold
                            : options_.search.selection;
-    observations_[i] = SearchAlongNormal(image, s.pixel, s.normal, search);
+    // Scan-time compensation: the sample's row was scanned at row_times_[v], not at the pose's
+    // time; to first order the model point was then j (dt xi) away, xi the body's velocity.
+    const BodyState& st = state_[s.body];
+    double dt = 0.0;
+    if (st.velocity_known) {
+      const int v = std::clamp(static_cast<int>(std::lround(s.pixel.y())), 0, static_cast<int>(row_times_.size()) - 1);
+      if (std::isfinite(row_times_[v])) dt = row_times_[v] - pose_time_s_;
+    }
     Eigen::Matrix<double, 1, 6> row = Eigen::Matrix<double, 1, 6>::Zero();
+    Eigen::Vector2d shift = Eigen::Vector2d::Zero();
     if (options_.se2) {
-      const BodyState& st = state_[s.body];
       const Eigen::Vector3d y = st.tilt * s.p_in_model;
       Eigen::Matrix<double, 2, 3> j = Eigen::Matrix<double, 2, 3>::Zero();
       ProjectPlanar(std::get<ParallelCamera>(camera_), st.planar, y.head<2>(), &j);
       row.head<3>() = s.normal.transpose() * j;
+      if (dt != 0.0) shift = j * (dt * st.velocity.head<3>());
     } else {
       Eigen::Matrix<double, 2, 6> j = Eigen::Matrix<double, 2, 6>::Zero();
       ProjectModelPoint(camera_, poses_[s.body], s.p_in_model, &j);
       row = s.normal.transpose() * j;  // eq. 4.9
+      if (dt != 0.0) shift = j * (dt * st.velocity);
     }
+    observations_[i] = SearchAlongNormal(image, s.pixel + shift, s.normal, search);
     rows_[i] = row;
   }
 
@@ -564,13 +574,38 @@ void Tracker::Finish(std::vector<BodyTrackResult>* results) {
   }
 }
 
-TrackResult Tracker::Track(const ImageView<std::uint16_t>& image, double time_s) {
+// Constant velocity of each body (body frame, per second) from its last two good poses, for the
+// scan-time compensation; only with row times and consecutive good images of known times.
+void Tracker::EstimateVelocities(double time_s, std::span<const double> row_times_s) {
+  const bool timed = options_.scan_compensation && !row_times_s.empty() && time_s != kNoTime &&
+                     last_time_s_ != kNoTime && time_before_s_ != kNoTime && last_time_s_ > time_before_s_;
+  for (BodyState& s : state_) {
+    s.velocity_known = timed && s.consecutive_good && s.last_image_good;
+    if (!s.velocity_known) continue;
+    const double dt = last_time_s_ - time_before_s_;
+    s.velocity.setZero();
+    if (options_.se2) {
+      s.velocity.head<3>() = (s.planar_before.Inverse() * s.planar_good).Log() / dt;
+    } else {
+      s.velocity = (s.good_before.Inverse() * s.last_good).Log() / dt;
+    }
+  }
+  row_times_ = row_times_s;
+  pose_time_s_ = time_s;
+}
+
+TrackResult Tracker::Track(const ImageView<std::uint16_t>& image, double time_s,
+                           std::span<const double> row_times_s) {
   SEMVIS_CHECK(!image.empty(), "empty image");
   SEMVIS_CHECK(image.width() == Width(camera_) && image.height() == Height(camera_),
                "image is " << image.width() << "x" << image.height() << " but the camera is "
                            << Width(camera_) << "x" << Height(camera_));
   SEMVIS_CHECK(time_s == kNoTime || std::isfinite(time_s), "image time is not finite");
+  SEMVIS_CHECK(row_times_s.empty() || static_cast<int>(row_times_s.size()) == image.height(),
+               row_times_s.size() << " row times for an image of " << image.height() << " rows");
+  SEMVIS_CHECK(row_times_s.empty() || time_s != kNoTime, "row times need the image's time");
   Smooth(image);
+  EstimateVelocities(time_s, row_times_s);
   if (options_.motion_prediction) Predict(time_s);
   time_before_s_ = last_time_s_;
   last_time_s_ = time_s;

@@ -18,6 +18,7 @@
 
 #include <Eigen/Core>
 #include <memory>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -94,6 +95,9 @@ struct TrackerOptions {
   // from the last two good poses, H_k = H_{k-1} Exp(r Log(H_{k-2}^-1 H_{k-1})), r the ratio of
   // the image intervals (1 when Track gets no times).
   bool motion_prediction = false;
+  // Given row times (Track), compensate the motion during the scan with the constant velocity
+  // of the last two good images (first order in the velocity).
+  bool scan_compensation = true;
   int max_iterations = 10;           // per image
   int min_iterations = 1;
   double convergence_px = 0.02;      // stop when the update moves no sample further than this
@@ -148,7 +152,12 @@ class Tracker {
   // image or one whose size differs from the camera's.
   // `time_s` (optional): the image's scan time, e.g. its mid-frame line time, for the motion
   // prediction; without it images are taken as evenly spaced.
-  TrackResult Track(const ImageView<std::uint16_t>& image, double time_s = kNoTime);
+  // `row_times_s` (optional, one per image row, NaN where not scanned): the scan time of each
+  // row, e.g. its line's dwell centre; with TrackerOptions::scan_compensation and a velocity
+  // from the two previous good images, each sample is searched where the body was when its
+  // row was scanned, so the pose refers to `time_s` without the scan's shear (sec. 4.7.3).
+  TrackResult Track(const ImageView<std::uint16_t>& image, double time_s = kNoTime,
+                    std::span<const double> row_times_s = {});
   static constexpr double kNoTime = -1e300;
 
   const std::vector<SE3>& poses() const { return poses_; }
@@ -178,10 +187,13 @@ class Tracker {
     bool last_image_good = false;
     double recent_rms_px = 0.0;
     int good_frames = 0;
+    bool velocity_known = false;            // scan-time compensation
+    Eigen::Matrix<double, 6, 1> velocity = Eigen::Matrix<double, 6, 1>::Zero();  // body, per s
   };
 
   void Smooth(const ImageView<std::uint16_t>& image);
   void Predict(double time_s);
+  void EstimateVelocities(double time_s, std::span<const double> row_times_s);
   int InitialHalfLength() const;
   void Restore(int body, const SE3& camera_from_model);
   double Iterate(BodyTrackResult* results, bool last);
@@ -220,7 +232,9 @@ class Tracker {
   std::vector<std::pair<std::size_t, std::size_t>> body_range_;  // samples_ of each body
   std::vector<SE2> planar_poses_;
   std::unique_ptr<GroupWorkspace> work_;
-  double step_sigma_ = 0.0;  // largest step / sigma of the last iteration's groups
+  double step_sigma_ = 0.0;
+  std::span<const double> row_times_;  // of the image being tracked
+  double pose_time_s_ = 0.0;  // largest step / sigma of the last iteration's groups
   std::vector<double> spacing_;
   std::vector<Eigen::Matrix<double, 1, 6>> rows_;
 };

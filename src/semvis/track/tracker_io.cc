@@ -85,6 +85,7 @@ TrackerOptions TrackerOptionsFromJson(std::string_view text, std::string_view so
   r.Number("weak_direction_relative_info", &o.weak_direction_relative_info);
   r.Integer("coarse_half_length_px", &o.coarse_half_length_px);
   r.Bool("motion_prediction", &o.motion_prediction);
+  r.Bool("scan_compensation", &o.scan_compensation);
   r.Integer("max_iterations", &o.max_iterations);
   r.Integer("min_iterations", &o.min_iterations);
   r.Number("convergence_px", &o.convergence_px);

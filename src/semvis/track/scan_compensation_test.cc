@@ -1,0 +1,99 @@
+// Scan-time compensation (Tracker::Track with row times): a body moving during a 0.15 s frame
+// is sheared in the image; searching each sample where the body was when its row was scanned
+// removes that shear from the pose at the frame's middle time.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <limits>
+
+#include "semvis/microscope/scenario.h"
+#include "semvis/microscope/simulated_sem.h"
+#include "semvis/track/tracker.h"
+
+namespace semvis {
+namespace {
+
+// Row times of a full frame: each line's dwell centre.
+std::vector<double> RowTimes(const ScanResult& scan, int height) {
+  std::vector<double> t(height, std::numeric_limits<double>::quiet_NaN());
+  for (const ScanLine& l : scan.lines) {
+    if (!std::isfinite(t[l.v])) t[l.v] = l.start_s + 0.5 * (l.u_end - l.u_begin) * l.dwell_s;
+  }
+  return t;
+}
+
+// Mean image distance of the tracked edge points between estimate and truth, per frame.
+double ImageError(const Camera& camera, const Tracker& tracker, int body, const SE3& estimate, const SE3& truth) {
+  double sum = 0.0;
+  int n = 0;
+  for (const EdgeSample& s : tracker.last_samples()) {
+    if (s.body != body) continue;
+    sum += (Project(camera, estimate * s.p_in_model) - Project(camera, truth * s.p_in_model)).norm();
+    ++n;
+  }
+  return n > 0 ? sum / n : 0.0;
+}
+
+// The demo's gripper on the rectangle path at 200x (28 um/s, 3.7 px per frame), first 12 frames.
+double MeanErrorPx(bool compensate) {
+  const Scenario scenario = ReadScenario(std::filesystem::path(SEMVIS_SOURCE_DIR) / "scenarios" / "gripper_rectangle.json");
+  SimulatedSem sem(scenario.scene, scenario.sem);
+  const ScanRequest request = scenario.FrameRequest();
+  const Camera camera = sem.RequestCamera(request);
+  std::vector<EdgeModel> models;
+  for (const SceneBody& b : scenario.scene.bodies) models.push_back(BuildEdgeModel(*b.mesh));
+  std::vector<SE3> initial;
+  for (const BodyPose& p : sem.GroundTruth(sem.now_s() + 0.5 * sem.EstimateDuration(request))) {
+    initial.push_back(p.camera_from_model);
+  }
+  TrackerOptions options;
+  options.scan_compensation = compensate;
+  Tracker tracker(camera, models, initial, options);
+  double sum = 0.0;
+  int count = 0;
+  for (int f = 0; f < 12; ++f) {
+    const ScanResult scan = sem.Scan(request);
+    const std::vector<double> rows = RowTimes(scan, Height(camera));
+    const TrackResult r = tracker.Track(scan.image.view(), scan.MidTime(), rows);
+    const std::vector<BodyPose> truth = sem.GroundTruth(scan.MidTime());
+    for (std::size_t b = 0; b < r.bodies.size(); ++b) {
+      EXPECT_EQ(r.bodies[b].status, TrackStatus::kOk) << f << ": " << r.bodies[b].reason;
+      if (f < 3) continue;  // the velocity needs two good frames
+      sum += ImageError(camera, tracker, static_cast<int>(b), r.bodies[b].camera_from_model, truth[b].camera_from_model);
+      ++count;
+    }
+  }
+  return sum / count;
+}
+
+TEST(ScanCompensation, RemovesMostOfTheShearOfAMovingGripper) {
+  const double without = MeanErrorPx(false);
+  const double with = MeanErrorPx(true);
+  std::printf("mean image error: %.3f px without, %.3f px with the compensation\n", without, with);
+  // Measured 1.20 and 0.82 px; what remains is about the static 200x gripper's own error
+  // (0.75 px, not yet traced).
+  EXPECT_GT(without, 1.0);
+  EXPECT_LT(with, 0.9);
+  EXPECT_LT(with, without - 0.3);
+}
+
+TEST(ScanCompensation, RowTimesMustMatchTheImage) {
+  const Scenario scenario = ReadScenario(std::filesystem::path(SEMVIS_SOURCE_DIR) / "scenarios" / "gripper_static_500x.json");
+  SimulatedSem sem(scenario.scene, scenario.sem);
+  const ScanRequest request = scenario.FrameRequest();
+  const Camera camera = sem.RequestCamera(request);
+  std::vector<EdgeModel> models;
+  std::vector<SE3> initial;
+  for (const SceneBody& b : scenario.scene.bodies) models.push_back(BuildEdgeModel(*b.mesh));
+  for (const BodyPose& p : sem.GroundTruth(0.0)) initial.push_back(p.camera_from_model);
+  Tracker tracker(camera, models, initial, TrackerOptions{});
+  const ScanResult scan = sem.Scan(request);
+  const std::vector<double> short_rows(10, 0.0);
+  EXPECT_THROW(tracker.Track(scan.image.view(), scan.MidTime(), short_rows), InvalidArgument);
+  const std::vector<double> rows = RowTimes(scan, Height(camera));
+  EXPECT_THROW(tracker.Track(scan.image.view(), Tracker::kNoTime, rows), InvalidArgument);
+}
+
+}  // namespace
+}  // namespace semvis
