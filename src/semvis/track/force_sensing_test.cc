@@ -1,4 +1,5 @@
 #include "semvis/track/force_sensing.h"
+#include "semvis/track/sim_test_util.h"
 
 #include <gtest/gtest.h>
 
@@ -356,14 +357,11 @@ TEST(ForceSensingAcceptance, NanospringScenarioRecoversTheSpringStiffness) {
     EXPECT_NEAR(k_c * delta / (pull.norm() - delta), k_s_stated, 1e-6 * k_s_stated);
   }
 
-  const ScanRequest request = scenario.FrameRequest();
-  const Camera camera = sem.RequestCamera(request);
-  std::vector<EdgeModel> models;
-  for (const SceneBody& b : scenario.scene.bodies) models.push_back(BuildEdgeModel(*b.mesh));
-  std::vector<SE3> initial;
-  for (const BodyPose& p : sem.GroundTruth(sem.now_s() + 0.5 * sem.EstimateDuration(request))) {
-    initial.push_back(p.camera_from_model);
-  }
+  const testing::TrackingStart start = testing::StartTracking(scenario, sem);
+  const ScanRequest& request = start.request;
+  const Camera& camera = start.camera;
+  const std::vector<EdgeModel>& models = start.models;
+  const std::vector<SE3>& initial = start.initial;
   // Both bodies move in the image plane: SE(2) (sec. 4.5); the tracker's defaults otherwise.
   TrackerOptions tracker_options;
   tracker_options.se2 = true;

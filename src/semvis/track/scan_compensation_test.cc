@@ -9,6 +9,7 @@
 
 #include "semvis/microscope/scenario.h"
 #include "semvis/microscope/simulated_sem.h"
+#include "semvis/track/sim_test_util.h"
 #include "semvis/track/tracker.h"
 
 namespace semvis {
@@ -39,17 +40,12 @@ double ImageError(const Camera& camera, const Tracker& tracker, int body, const 
 double MeanErrorPx(bool compensate) {
   const Scenario scenario = ReadScenario(std::filesystem::path(SEMVIS_SOURCE_DIR) / "scenarios" / "gripper_rectangle.json");
   SimulatedSem sem(scenario.scene, scenario.sem);
-  const ScanRequest request = scenario.FrameRequest();
-  const Camera camera = sem.RequestCamera(request);
-  std::vector<EdgeModel> models;
-  for (const SceneBody& b : scenario.scene.bodies) models.push_back(BuildEdgeModel(*b.mesh));
-  std::vector<SE3> initial;
-  for (const BodyPose& p : sem.GroundTruth(sem.now_s() + 0.5 * sem.EstimateDuration(request))) {
-    initial.push_back(p.camera_from_model);
-  }
+  const testing::TrackingStart start = testing::StartTracking(scenario, sem);
+  const ScanRequest& request = start.request;
+  const Camera& camera = start.camera;
   TrackerOptions options;
   options.scan_compensation = compensate;
-  Tracker tracker(camera, models, initial, options);
+  Tracker tracker(camera, start.models, start.initial, options);
   double sum = 0.0;
   int count = 0;
   for (int f = 0; f < 12; ++f) {
@@ -81,14 +77,10 @@ TEST(ScanCompensation, RemovesMostOfTheShearOfAMovingGripper) {
 TEST(ScanCompensation, RowTimesMustMatchTheImage) {
   const Scenario scenario = ReadScenario(std::filesystem::path(SEMVIS_SOURCE_DIR) / "scenarios" / "gripper_static_500x.json");
   SimulatedSem sem(scenario.scene, scenario.sem);
-  const ScanRequest request = scenario.FrameRequest();
-  const Camera camera = sem.RequestCamera(request);
-  std::vector<EdgeModel> models;
-  std::vector<SE3> initial;
-  for (const SceneBody& b : scenario.scene.bodies) models.push_back(BuildEdgeModel(*b.mesh));
-  for (const BodyPose& p : sem.GroundTruth(0.0)) initial.push_back(p.camera_from_model);
-  Tracker tracker(camera, models, initial, TrackerOptions{});
-  const ScanResult scan = sem.Scan(request);
+  const testing::TrackingStart start = testing::StartTracking(scenario, sem);
+  const Camera& camera = start.camera;
+  Tracker tracker(camera, start.models, start.initial, TrackerOptions{});
+  const ScanResult scan = sem.Scan(start.request);
   const std::vector<double> short_rows(10, 0.0);
   EXPECT_THROW(tracker.Track(scan.image.view(), scan.MidTime(), short_rows), InvalidArgument);
   const std::vector<double> rows = RowTimes(scan, Height(camera));
