@@ -92,14 +92,15 @@ OpeningRun Track(bool linked, int frames) {
   return run;
 }
 
-// One period (26 frames of 0.158 s). Measured at 1e0d: rms 0.57 px linked, 1.1 px with the arms
-// tracked apart; the linked figure is, within 0.1 px, the sum of a static width bias of
-// -0.38 px (the jaw edges of the simulated image, the same run with the amplitude 0) and the
-// scan's time skew (the x samples lie below the frame's middle, so they are seen later than
-// the mid-time truth). The goal of 0.1 px is not reached; the bound is the measured
-// figure with a margin.
+// One period (26 frames of 0.158 s), from the first frame on. Measured at f3bec10: rms 0.77 px
+// linked, 1.51 px with the arms tracked apart. The goal of 0.1 px is not reached: the
+// simulated image alone puts the jaws about 0.6 px each toward the gap (semvis_track_eval
+// --section opening, noise-free static rows: edge brightening and the substrate make most of
+// it), and that shift is symmetric, exactly the direction the link leaves free. The bound is
+// the measured figure with a margin.
 TEST(LinkedTracking, OpeningWidthFollowsTheTruthWithTheArmsLinked) {
   const OpeningRun linked = Track(true, 26);
+  RecordProperty("linked_rms_px", std::to_string(linked.rms_px));
   EXPECT_EQ(linked.lost_frames, 0);
   // The opening moves: the width spans 0 .. 20 um (45 px); a locked opening would not.
   ASSERT_GT(linked.truth_range_px, 40.0);
@@ -109,6 +110,7 @@ TEST(LinkedTracking, OpeningWidthFollowsTheTruthWithTheArmsLinked) {
   // Linking is what makes it that good: each arm alone pins its x with half the jaw samples'
   // help on rotation and y.
   const OpeningRun apart = Track(false, 26);
+  RecordProperty("apart_rms_px", std::to_string(apart.rms_px));
   EXPECT_EQ(apart.lost_frames, 0);
   EXPECT_LT(linked.rms_px, 0.8 * apart.rms_px);
 }
