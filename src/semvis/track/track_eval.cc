@@ -156,6 +156,15 @@ std::vector<Spread> StaticPrecision(const std::string& path, const TrackerOption
     const ScanResult scan = s.sem->Scan(s.request);
     const TrackResult r = tracker.Track(scan.image.view(), scan.MidTime());
     const std::vector<SE3> truth = Truth(s, scan.MidTime());
+    if (std::getenv("SEMVIS_EVAL_TRACE")) {  // body 0, frame by frame
+      const SE3& e = r.bodies[0].camera_from_model;
+      const Eigen::Vector3d w = (truth[0].so3().Inverse() * e.so3()).Log();
+      std::fprintf(stderr, "static %d %s: dt um %.4f %.4f %.4f dw %.5f %.5f %.5f prior dirs %d rms %.3f it %d\n", f,
+                   TrackStatusName(r.bodies[0].status), (e.translation().x() - truth[0].translation().x()) / kUm,
+                   (e.translation().y() - truth[0].translation().y()) / kUm,
+                   (e.translation().z() - truth[0].translation().z()) / kUm, w.x(), w.y(), w.z(),
+                   r.bodies[0].prior_directions, r.bodies[0].rms_px, r.bodies[0].iterations);
+    }
     for (std::size_t b = 0; b < nb; ++b) {
       if (r.bodies[b].status != TrackStatus::kOk) ++lost[b];
       if (f < cfg.converge_frames || r.bodies[b].status != TrackStatus::kOk) continue;
