@@ -948,8 +948,18 @@ double OpeningDataTime(const Tracker& tracker, const ScanResult& scan) {
   return weight > 0 ? sum / weight : scan.MidTime();
 }
 
+// Each row's scan time, its line's dwell centre (what `semvis track` reads from a frame's
+// FRAME_lines.json sidecar), for the tracker's scan-time compensation.
+std::vector<double> RowTimes(const ScanResult& scan) {
+  std::vector<double> t(scan.image.height(), NAN);
+  for (const ScanLine& l : scan.lines) {
+    if (!std::isfinite(t[l.v])) t[l.v] = l.start_s + 0.5 * (l.u_end - l.u_begin) * l.dwell_s;
+  }
+  return t;
+}
+
 OpeningStats TrackOpening(const Scenario& scenario, const TrackerOptions& options, const ConstraintMode& mode,
-                          int converge, int frames) {
+                          int converge, int frames, bool row_times = true) {
   Session s;
   s.scenario = scenario;
   s.sem = std::make_unique<SimulatedSem>(s.scenario.scene, s.scenario.sem);
@@ -964,7 +974,8 @@ OpeningStats TrackOpening(const Scenario& scenario, const TrackerOptions& option
   double wmin = INFINITY, wmax = -INFINITY, emin = INFINITY, emax = -INFINITY;
   for (int f = 0; f < converge + frames; ++f) {
     const ScanResult scan = s.sem->Scan(s.request);
-    const TrackResult r = tracker.Track(scan.image.view(), scan.MidTime());
+    const std::vector<double> rows = row_times ? RowTimes(scan) : std::vector<double>();
+    const TrackResult r = tracker.Track(scan.image.view(), scan.MidTime(), rows);
     const std::vector<SE3> truth = Truth(s, scan.MidTime());
     const bool ok = r.AllOk();
     if (!ok) ++out.lost_frames;
@@ -1023,7 +1034,9 @@ void OpeningSection(const Config& cfg, Doc* doc) {
         "its opening direction (the width 0 .. 20 um), 4 s period, in opposite senses. Search +-16 px, "
         "5% rejected, ~480 samples in all, constraints as Table 4.2; tracked from the truth, "
      << cfg.converge_frames << " frames to converge, then " << cfg.precision_frames
-     << " frames measured (frames with both arms `ok`). Opening width error: the left-to-right arm "
+     << " frames measured (frames with both arms `ok`); each frame's row times go to the tracker "
+        "(scan-time compensation, as `semvis track` with the simulator's line sidecars) unless "
+        "the row says otherwise. Opening width error: the left-to-right arm "
         "translation along the left arm's x, estimate minus truth (px), with the truth at the "
         "frame's mid time, and (data time) at the mean line time of the samples that measure x "
         "(weights x n_x^2). Static: the same scenario with the amplitude 0. Goal (issue 12): rms <= "
@@ -1035,6 +1048,7 @@ void OpeningSection(const Config& cfg, Doc* doc) {
     ConstraintMode mode;
     double prior;
     bool moving;
+    bool row_times = true;
   };
   const double def = TrackerOptions{}.weak_direction_sigma_px;
   const Scenario moving = OpeningScenario(path, 10), still = OpeningScenario(path, 0);
@@ -1049,13 +1063,15 @@ void OpeningSection(const Config& cfg, Doc* doc) {
        << " | " << Fmt("%.3f", o.vertex_error_px[0]) << ", " << Fmt("%.3f", o.vertex_error_px[1]) << " | "
        << o.lost_frames << " |\n";
   }
-  for (const Case& c : {Case{kBothConstraints, def, true}, Case{kBothConstraints, def, false},
+  for (const Case& c : {Case{kBothConstraints, def, true}, Case{kBothConstraints, def, true, false},
+                        Case{kBothConstraints, def, false},
                         Case{kBothConstraints, 0.0, true}, Case{kAsShipped, def, true},
                         Case{kTable42Modes[1], def, true}, Case{kTable42Modes[2], def, true},
                         Case{kTable42Modes[0], def, true}}) {
     const OpeningStats o = TrackOpening(c.moving ? moving : still, ConstraintModeOptions(c.mode, c.prior, 480),
-                                        c.mode, cfg.converge_frames, cfg.precision_frames);
-    md << "| " << c.mode.name << " | " << PriorName(c.prior) << " | " << (c.moving ? "opening" : "static");
+                                        c.mode, cfg.converge_frames, cfg.precision_frames, c.row_times);
+    md << "| " << c.mode.name << " | " << PriorName(c.prior) << " | " << (c.moving ? "opening" : "static")
+       << (c.row_times ? "" : ", no row times");
     if (o.measured == 0) {
       md << " | - | every measured frame lost | - | - | - | " << o.lost_frames << " |\n";
     } else {
@@ -1065,7 +1081,7 @@ void OpeningSection(const Config& cfg, Doc* doc) {
          << Fmt("%.1f", o.estimate_max_um) << " | " << Fmt("%.3f", o.vertex_error_px[0]) << ", "
          << Fmt("%.3f", o.vertex_error_px[1]) << " | " << o.lost_frames << " |\n";
     }
-    const bool goal_case = c.mode.linked && c.mode.optical_axis && c.prior == def && c.moving;
+    const bool goal_case = c.mode.linked && c.mode.optical_axis && c.prior == def && c.moving && c.row_times;
     if (goal_case) {
       const bool met = o.measured > 0 && o.rms_px <= 0.1;
       const std::string label = std::string("Opening, ") + c.mode.name + ", default prior";
