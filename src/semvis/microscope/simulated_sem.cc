@@ -14,8 +14,8 @@ namespace semvis {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
-// Neighbouring pixel centres on the same body whose normals differ by more than this (0.5 deg)
-// see different faces: their pixels are sub-sampled.
+// Neighbouring pixel centres on the same flat-shaded body whose normals differ by more than
+// this (0.5 deg) see different faces: their pixels are sub-sampled.
 constexpr float kCosAntialias = 0.99996192f;
 
 bool Finite(double x) { return std::isfinite(x); }
@@ -419,8 +419,15 @@ ScanResult SimulatedSem::Scan(const ScanRequest& request) {
         for (const auto& [du, dv] : {std::pair{1, 0}, std::pair{0, 1}}) {
           const int un = u + du, vn = v + dv;
           if (un >= c1 || vn >= r1) continue;
-          if (differ(ws.surface_id(u, v), ws.normal(u, v), ws.depth(u, v), ws.surface_id(un, vn),
-                     ws.normal(un, vn), ws.depth(un, vn), kCosAntialias)) {
+          // On a smooth-shaded body the normal varies continuously: only outlines, depth jumps
+          // and the creases that brighten (the seeds below, which must be sub-sampled) are
+          // sub-sampled there, or the box filter of its (sub-pixel) texture would differ from
+          // the centre samples beside it wherever the surface curves fast.
+          const int id = ws.surface_id(u, v);
+          const float cos_min =
+              id >= 0 && !vertex_normals_[id].empty() ? seed_cos : std::max(kCosAntialias, seed_cos);
+          if (differ(id, ws.normal(u, v), ws.depth(u, v), ws.surface_id(un, vn),
+                     ws.normal(un, vn), ws.depth(un, vn), cos_min)) {
             ws.sub.Select(u, v);
             ws.sub.Select(un, vn);
           }
@@ -476,7 +483,10 @@ ScanResult SimulatedSem::Scan(const ScanRequest& request) {
       for (int v = r0; v < r1; ++v) {
         std::fill(ws.crossing.row(v) + c0, ws.crossing.row(v) + c1, Eigen::Vector2f(nan, nan));
       }
+      // Whether sample k of the pixel with this slot sees what A's centre sees. Every seed
+      // pixel is sub-sampled (the selection's test includes the seeds').
       auto same_side = [&](int ua, int va, int slot, int k) {
+        SEMVIS_CHECK(slot >= 0, "internal: a seed pixel is not sub-sampled");
         const std::size_t i_s = static_cast<std::size_t>(slot) * kSubsamplesPerPixel + k;
         return !differ(ws.surface_id(ua, va), ws.normal(ua, va), ws.depth(ua, va), ws.sub_id[i_s],
                        ws.sub_normal[i_s], static_cast<float>(ws.sub_depth[i_s]), seed_cos);
