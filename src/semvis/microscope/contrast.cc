@@ -177,54 +177,6 @@ void GaussianBlur(double sigma_px, int u0, int v0, int u1, int v1, ImageF32* ima
   }
 }
 
-void ChamferDistance(const ImageU8& seeds, int u0, int v0, int u1, int v1, float max_px,
-                     ImageF32* distance) {
-  SEMVIS_CHECK(u0 >= 0 && v0 >= 0 && u1 <= seeds.width() && v1 <= seeds.height() &&
-                   distance->width() == seeds.width() && distance->height() == seeds.height(),
-               "chamfer rectangle outside the image");
-  if (u1 <= u0 || v1 <= v0) return;
-  // Costs 3 (axial) and 4 (diagonal) on a copy with a one-pixel border at the cap, so the
-  // two raster passes need no bounds checks.
-  const float cap = 3.0f * max_px;
-  const int w = u1 - u0 + 2, h = v1 - v0 + 2;
-  static thread_local std::vector<float> buffer;
-  buffer.assign(static_cast<std::size_t>(w) * h, cap);
-  for (int v = v0; v < v1; ++v) {
-    const std::uint8_t* in = seeds.row(v) + u0;
-    float* row = buffer.data() + static_cast<std::size_t>(v - v0 + 1) * w + 1;
-    for (int u = 0; u < u1 - u0; ++u) row[u] = in[u] ? 0.0f : cap;
-  }
-  for (int y = 1; y < h - 1; ++y) {
-    float* row = buffer.data() + static_cast<std::size_t>(y) * w;
-    const float* up = row - w;
-    for (int x = 1; x < w - 1; ++x) {
-      float d = row[x];
-      d = std::min(d, row[x - 1] + 3.0f);
-      d = std::min(d, up[x - 1] + 4.0f);
-      d = std::min(d, up[x] + 3.0f);
-      d = std::min(d, up[x + 1] + 4.0f);
-      row[x] = d;
-    }
-  }
-  for (int y = h - 2; y >= 1; --y) {
-    float* row = buffer.data() + static_cast<std::size_t>(y) * w;
-    const float* down = row + w;
-    for (int x = w - 2; x >= 1; --x) {
-      float d = row[x];
-      d = std::min(d, row[x + 1] + 3.0f);
-      d = std::min(d, down[x + 1] + 4.0f);
-      d = std::min(d, down[x] + 3.0f);
-      d = std::min(d, down[x - 1] + 4.0f);
-      row[x] = d;
-    }
-  }
-  for (int v = v0; v < v1; ++v) {
-    const float* row = buffer.data() + static_cast<std::size_t>(v - v0 + 1) * w + 1;
-    float* out = distance->row(v) + u0;
-    for (int u = 0; u < u1 - u0; ++u) out[u] = std::min(row[u], cap) / 3.0f;
-  }
-}
-
 double EdgePointDistance(const EdgePoint& e, double u, double v) {
   if (!e.valid) return std::numeric_limits<double>::infinity();
   const double du = u - e.x, dv = v - e.y;

@@ -103,15 +103,10 @@ std::uint16_t SampleGrey(double yield, double n_primaries, double charging_gain,
 // only inside it (edges clamped). sigma <= 0.05 px: no-op.
 void GaussianBlur(double sigma_px, int u0, int v0, int u1, int v1, ImageF32* image);
 
-// 3-4 chamfer distance (pixels, /3) from the nonzero pixels of `seeds` over the rectangle
-// [u0, u1) x [v0, v1), clamped at max_px; pixels outside the rectangle are not touched.
-void ChamferDistance(const ImageU8& seeds, int u0, int v0, int u1, int v1, float max_px,
-                     ImageF32* distance);
-
-// Sub-pixel edge distance for the edge brightening (issue 12 item 6). A ChamferDistance from
-// seed pixels is quantised to whole pixels: both pixels beside an outline read 0 wherever the
-// outline lies between their centres, so the brightening jumps as a scene drifts by a
-// fraction of a pixel. Instead each seed pixel holds the point of the edge nearest its centre
+// Sub-pixel edge distance for the edge brightening (issue 12 item 6). A distance transform
+// from seed pixels is quantised to whole pixels: both pixels beside an outline read 0
+// wherever the outline lies between their centres, so the brightening jumps as a scene
+// drifts by a fraction of a pixel. Instead each seed pixel holds the point of the edge nearest its centre
 // (pixel coordinates) and the edge's unit normal there; PropagateEdgePoints hands every pixel
 // the point of the seed nearest to it, and EdgePointDistance measures from that point's edge.
 struct EdgePoint {
@@ -130,10 +125,10 @@ double EdgePointDistance(const EdgePoint& e, double u, double v);
 // Two raster passes over the rectangle [u0, u1) x [v0, v1) of `points` (8-neighbour
 // propagation, as in Danielsson's vector distance transform): every pixel within max_px of a
 // seed's edge ends with the valid point of a nearby seed that is nearest by
-// EdgePointDistance among those its neighbours offer (exact for straight edges, within a
-// small fraction of a pixel elsewhere); pixels farther away keep theirs (invalid unless a
-// seed), so the cost beyond max_px is a validity test. Reads and writes only inside the
-// rectangle.
+// EdgePointDistance among those its neighbours offer (for a straight edge, within 0.02 px of
+// the exact distance more than 7 px inside the rectangle). Pixels farther away keep theirs
+// (invalid unless a seed), so the cost beyond max_px is a validity test. Reads and writes
+// only inside the rectangle.
 void PropagateEdgePoints(int u0, int v0, int u1, int v1, double max_px, Image<EdgePoint>* points);
 
 inline double TiltYield(double delta0, double cos_theta, double min_cos, double exponent) {

@@ -2,7 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <vector>
 
 namespace semvis {
@@ -108,21 +110,59 @@ TEST(Contrast, ShotNoiseGivesTheDocumentedStandardDeviation) {
   EXPECT_NEAR(sd / expected_sd, 1.0, 0.01);
 }
 
-TEST(Contrast, ChamferDistanceIsExactOnAxesAndClamped) {
-  ImageU8 seeds(20, 10, 0);
-  seeds(5, 5) = 1;
-  ImageF32 d(20, 10, -1.0f);
-  ChamferDistance(seeds, 0, 0, 20, 10, 6.0f, &d);
-  EXPECT_FLOAT_EQ(d(5, 5), 0);
-  EXPECT_FLOAT_EQ(d(8, 5), 3);
-  EXPECT_FLOAT_EQ(d(5, 2), 3);
-  EXPECT_NEAR(d(7, 7), 8.0 / 3.0, 1e-6);
-  EXPECT_FLOAT_EQ(d(19, 5), 6);  // clamped
-  // A sub-rectangle leaves the rest untouched and agrees with the full transform inside.
-  ImageF32 e(20, 10, -1.0f);
-  ChamferDistance(seeds, 2, 2, 12, 9, 6.0f, &e);
-  EXPECT_FLOAT_EQ(e(0, 0), -1.0f);
-  EXPECT_FLOAT_EQ(e(8, 5), 3);
+TEST(Contrast, EdgePointDistanceIsToTheEdgeThroughThePoint) {
+  EdgePoint e;
+  EXPECT_TRUE(std::isinf(EdgePointDistance(e, 0, 0)));  // invalid: no edge
+  e.valid = true;
+  e.x = 10.25f, e.y = 4.0f, e.nx = 1.0f, e.ny = 0.0f;  // an edge along v through u = 10.25
+  EXPECT_NEAR(EdgePointDistance(e, 12.0, 4.0), 1.75, 1e-6);
+  EXPECT_NEAR(EdgePointDistance(e, 12.0, 4.5), 1.75, 1e-6);  // within half a pixel along it
+  EXPECT_NEAR(EdgePointDistance(e, 8.0, 3.6), 2.25, 1e-6);   // either side
+  EXPECT_NEAR(EdgePointDistance(e, 12.0, 7.0), std::hypot(1.75, 2.5), 1e-6);  // past its end
+}
+
+TEST(Contrast, PropagatedEdgePointsGiveTheDistanceToAStraightEdge) {
+  // Seeds on both sides of the line n . (p - c) = 0 (30 deg), as the simulator sets them:
+  // each pixel beside the line holds the foot of its centre on the line.
+  const double angle = 30.0 * 3.14159265358979323846 / 180.0;
+  const Eigen::Vector2d n(std::cos(angle), std::sin(angle)), c(20.3, 15.1);
+  Image<EdgePoint> points(48, 32);
+  for (int v = 0; v < 32; ++v) {
+    for (int u = 0; u < 48; ++u) {
+      const double d = n.dot(Eigen::Vector2d(u, v) - c);
+      if (std::abs(d) > 0.75) continue;
+      const Eigen::Vector2d foot = Eigen::Vector2d(u, v) - d * n;
+      EdgePoint& e = points(u, v);
+      e = {static_cast<float>(foot.x()), static_cast<float>(foot.y()), static_cast<float>(n.x()),
+           static_cast<float>(n.y()), true};
+    }
+  }
+  const EdgePoint untouched = points(1, 1);
+  PropagateEdgePoints(2, 2, 46, 30, 6.0, &points);
+  int checked = 0;
+  double worst = 0;
+  for (int v = 2; v < 30; ++v) {
+    for (int u = 2; u < 46; ++u) {
+      const double d = std::abs(n.dot(Eigen::Vector2d(u, v) - c));
+      // Away from the rectangle's border (the simulator keeps its shaded pixels 7 px from it).
+      const bool inner = u >= 9 && u < 39 && v >= 9 && v < 23;
+      if (d < 5.5) {
+        ASSERT_TRUE(points(u, v).valid) << u << "," << v;
+        if (inner) {
+          worst = std::max(worst, std::abs(EdgePointDistance(points(u, v), u, v) - d));
+          ++checked;
+        }
+      } else if (d > 7.0) {
+        EXPECT_FALSE(points(u, v).valid) << u << "," << v;  // beyond max_px: not propagated
+      }
+    }
+  }
+  EXPECT_GT(checked, 150);
+  std::printf("propagated edge distance: worst error %.4f px over %d pixels\n", worst, checked);
+  // Two-pass propagation is not exact: a pixel may inherit a seed whose foot lies a little
+  // more than half a pixel along the line from its own (measured: 0.013 px).
+  EXPECT_LT(worst, 0.02);
+  EXPECT_EQ(points(1, 1).valid, untouched.valid);  // outside the rectangle: not touched
 }
 
 TEST(Contrast, GaussianBlurKeepsTheSumAndHasTheRightSpread) {
