@@ -18,6 +18,15 @@
 // is proportional to the scanned pixels. Noise is drawn per pixel from (seed, scan index,
 // u, v) (contrast.h). Ground truth (GroundTruth) is the drifted camera_from_model of each
 // body, so it is the pose that the image shows.
+//
+// Area sampling (issue 12 item 6). A pixel whose footprint may hold more than one surface (a
+// 4-neighbour's centre sees another body, the substrate, a depth jump or, on flat-shaded
+// bodies, a face turned by more than 0.5 deg; or a triangle narrower than a pixel may overlap
+// it) gets kSubsamplesPerPixel samples (raster.h), and its yield is their mean; the edge
+// brightening uses sub-pixel edge points (contrast.h). So a static scene that drifts by a
+// fraction of a pixel moves its edges by the drift, and a face narrower than a pixel adds in
+// proportion to its projected area, not all or nothing. Every other pixel is its centre
+// sample.
 #pragma once
 
 #include <cstdint>
