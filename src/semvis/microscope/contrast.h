@@ -3,8 +3,9 @@
 // Contrast. The secondary-electron (SE) yield of a surface rises with its tilt,
 //   delta = delta0 / cos^n(theta),  theta between the surface normal and the beam, clamped
 //   at max_tilt_rad (so grazing faces stay finite), n = tilt_exponent ~ 1;
-// near an edge more SEs escape: delta *= 1 + A exp(-d / lambda_e), d the distance (pixels) to
-// the body's outline or to a sharp crease of its surface (edge_gain A, edge_decay_px lambda_e);
+// near an edge more SEs escape: delta *= 1 + A exp(-d / lambda_e), d the distance (pixels, to
+// a sub-pixel edge point, EdgePoint below) to the body's outline or to a sharp crease of its
+// surface (edge_gain A, edge_decay_px lambda_e);
 // optional detector-side shading delta *= max(0.2, 1 + s n.d) with d the direction to the
 // Everhart-Thornley detector (facet orientation only, no cast shadows); a Gaussian beam blur
 // of blur_sigma_px (and blur_sigma_m at the working plane, in quadrature) smooths the yield.
