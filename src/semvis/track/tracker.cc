@@ -75,7 +75,12 @@ void SolveInequalities(const GroupMatrix& z, const GroupVector& scale, int free,
 
 
 const char* TrackStatusName(TrackStatus status) {
-  return status == TrackStatus::kOk ? "ok" : "lost";
+  switch (status) {
+    case TrackStatus::kOk: return "ok";
+    case TrackStatus::kLost: return "lost";
+    case TrackStatus::kUnscanned: return "unscanned";
+  }
+  return "?";
 }
 
 bool LossOptions::Check() const {
@@ -272,6 +277,7 @@ double Tracker::Iterate(BodyTrackResult* results, bool last) {
   observations_.resize(n);
   weights_.assign(n, 0.0);
   rows_.resize(n);
+  scanned_.resize(n);
   const ImageView<float> image = smoothed_.view();
   EdgeSearchOptions search = options_.search;
   for (std::size_t i = 0; i < n; ++i) {
@@ -304,7 +310,13 @@ double Tracker::Iterate(BodyTrackResult* results, bool last) {
       row = s.normal.transpose() * j;  // eq. 4.9
       if (dt != 0.0) shift = j * (dt * st.velocity);
     }
-    observations_[i] = SearchAlongNormal(image, s.pixel + shift, s.normal, search);
+    if (mask_.empty() || LineScanned(s.pixel + shift, s.normal, search.half_length_px)) {
+      observations_[i] = SearchAlongNormal(image, s.pixel + shift, s.normal, search);
+      scanned_[i] = 1;
+    } else {
+      observations_[i] = EdgeObservation{};  // not found, weight 0, not counted as searched
+      scanned_[i] = 0;
+    }
     rows_[i] = row;
   }
 
@@ -316,7 +328,9 @@ double Tracker::Iterate(BodyTrackResult* results, bool last) {
     std::size_t end = begin;
     while (end < n && samples_[end].body == b) ++end;
     BodyTrackResult& r = results[b];
-    r.samples = static_cast<int>(end - begin);
+    r.samples = 0;
+    for (std::size_t i = begin; i < end; ++i) r.samples += scanned_[i];
+    r.unscanned = static_cast<int>(end - begin) - r.samples;
     body_range_[b] = {begin, end};
     const std::span<const EdgeObservation> obs(observations_.data() + begin, end - begin);
     const std::span<double> w(weights_.data() + begin, end - begin);
@@ -344,6 +358,25 @@ double Tracker::Iterate(BodyTrackResult* results, bool last) {
     max_motion_px = std::max(max_motion_px, SolveGroup(group, results, last));
   }
   return max_motion_px;
+}
+
+// On a partial scan (regions of interest) a search line counts only when it lies in scanned
+// pixels with room for the smoothing kernel: the unscanned pixels are 0, and the step to them
+// at a region's border would be taken for an edge. Checked every 2 px along the line extended
+// by the margin at both ends, and at the margin to either side of it.
+bool Tracker::LineScanned(const Eigen::Vector2d& pixel, const Eigen::Vector2d& normal, int half_length) const {
+  const double margin = std::ceil(3.0 * options_.smoothing_sigma_px) + 2.0;
+  const double reach = half_length + 1 + margin;
+  const Eigen::Vector2d across(-normal.y(), normal.x());
+  auto scanned = [&](const Eigen::Vector2d& p) {
+    const int u = static_cast<int>(std::floor(p.x())), v = static_cast<int>(std::floor(p.y()));
+    return u >= 0 && v >= 0 && u < mask_.width() && v < mask_.height() && mask_(u, v) != 0;
+  };
+  for (double k = -reach; k <= reach + 1e-9; k += 2.0) {
+    const Eigen::Vector2d p = pixel + k * normal;
+    if (!scanned(p) || !scanned(p + margin * across) || !scanned(p - margin * across)) return false;
+  }
+  return scanned(pixel + reach * normal) && scanned(pixel - reach * normal);
 }
 
 double Tracker::PixelSizeAt(int body) const {
@@ -539,7 +572,11 @@ void Tracker::Finish(std::vector<BodyTrackResult>* results) {
     const LossOptions& loss = options_.loss;
     const bool history = s.good_frames >= 3;
     char reason[160] = "";
-    if (r.samples < loss.min_samples) {
+    const bool unscanned = r.samples < loss.min_samples && r.unscanned >= loss.min_samples;
+    if (unscanned) {
+      std::snprintf(reason, sizeof(reason), "%d of its %d visible edge samples lie outside the scanned regions",
+                    r.unscanned, r.unscanned + r.samples);
+    } else if (r.samples < loss.min_samples) {
       std::snprintf(reason, sizeof(reason), "only %d visible edge samples (left the field of view?)", r.samples);
     } else if (r.found_fraction < loss.min_found_fraction ||
                (history && r.found_fraction < loss.collapse_ratio * s.recent_found_fraction)) {
@@ -552,7 +589,7 @@ void Tracker::Finish(std::vector<BodyTrackResult>* results) {
       std::snprintf(reason, sizeof(reason), "implausible motion of %.1f px between images", motion_px);
     }
     if (reason[0] != '\0') {
-      r.status = TrackStatus::kLost;
+      r.status = unscanned ? TrackStatus::kUnscanned : TrackStatus::kLost;
       r.reason = reason;
       Restore(b, s.last_good);
       s.last_image_good = s.consecutive_good = false;
@@ -595,7 +632,7 @@ void Tracker::EstimateVelocities(double time_s, std::span<const double> row_time
 }
 
 TrackResult Tracker::Track(const ImageView<std::uint16_t>& image, double time_s,
-                           std::span<const double> row_times_s) {
+                           std::span<const double> row_times_s, const ImageView<std::uint8_t>& mask) {
   SEMVIS_CHECK(!image.empty(), "empty image");
   SEMVIS_CHECK(image.width() == Width(camera_) && image.height() == Height(camera_),
                "image is " << image.width() << "x" << image.height() << " but the camera is "
@@ -604,6 +641,10 @@ TrackResult Tracker::Track(const ImageView<std::uint16_t>& image, double time_s,
   SEMVIS_CHECK(row_times_s.empty() || static_cast<int>(row_times_s.size()) == image.height(),
                row_times_s.size() << " row times for an image of " << image.height() << " rows");
   SEMVIS_CHECK(row_times_s.empty() || time_s != kNoTime, "row times need the image's time");
+  SEMVIS_CHECK(mask.empty() || (mask.width() == image.width() && mask.height() == image.height()),
+               "the scan mask is " << mask.width() << "x" << mask.height() << " but the image "
+                                   << image.width() << "x" << image.height());
+  mask_ = mask;
   Smooth(image);
   EstimateVelocities(time_s, row_times_s);
   if (options_.motion_prediction) Predict(time_s);

@@ -35,7 +35,9 @@
 
 namespace semvis {
 
-enum class TrackStatus { kOk, kLost };
+// kUnscanned: the body is in view but a partial scan left out (nearly) all of its edges; its
+// pose is the last good one, not measured in this image.
+enum class TrackStatus { kOk, kLost, kUnscanned };
 const char* TrackStatusName(TrackStatus status);
 
 struct LossOptions {
@@ -117,7 +119,8 @@ struct TrackerOptions {
 struct BodyTrackResult {
   SE3 camera_from_model;
   Eigen::MatrixXd covariance;  // 6x6 [v w] (SE3) or 3x3 [v1 v2 w] (SE2), body frame
-  int samples = 0;             // searched
+  int samples = 0;             // searched (their line in scanned pixels)
+  int unscanned = 0;           // visible, but their search line leaves the scanned pixels
   int used = 0;                // weight > 0 in the last iteration
   int protected_samples = 0;
   int prior_directions = 0;    // directions the weak-direction prior held (last iteration)   // kept against reject_fraction for their leverage (weights.h)
@@ -156,14 +159,18 @@ class Tracker {
   // row, e.g. its line's dwell centre; with TrackerOptions::scan_compensation and a velocity
   // from the two previous good images, each sample is searched where the body was when its
   // row was scanned, so the pose refers to `time_s` without the scan's shear (sec. 4.7.3).
+  // `mask` (optional, the image's size, non-zero where scanned: ScanResult::mask): on a partial
+  // scan, samples whose search line leaves the scanned pixels are skipped, neither searched nor
+  // counted against the loss tests (BodyTrackResult::unscanned).
   TrackResult Track(const ImageView<std::uint16_t>& image, double time_s = kNoTime,
-                    std::span<const double> row_times_s = {});
+                    std::span<const double> row_times_s = {}, const ImageView<std::uint8_t>& mask = {});
   static constexpr double kNoTime = -1e300;
 
   const std::vector<SE3>& poses() const { return poses_; }
   const std::vector<EdgeSample>& last_samples() const { return samples_; }
   const std::vector<double>& last_weights() const { return weights_; }
   const std::vector<EdgeObservation>& last_observations() const { return observations_; }
+  const std::vector<JacobianRow>& last_rows() const { return rows_; }  // eq. 4.9, per sample
   const std::vector<EdgeModel>& models() const { return models_; }
   const Camera& camera() const { return camera_; }
   const ConstraintSet& constraints() const { return constraints_; }
@@ -199,6 +206,7 @@ class Tracker {
   double Iterate(BodyTrackResult* results, bool last);
   double SolveGroup(const std::vector<int>& group, BodyTrackResult* results, bool last);
   double PixelSizeAt(int body) const;  // metres per pixel at the body's centre
+  bool LineScanned(const Eigen::Vector2d& pixel, const Eigen::Vector2d& normal, int half_length) const;
   void CheckConstraints();
   void Finish(std::vector<BodyTrackResult>* results);
   SE3 PoseFromPlanar(int body) const;
@@ -234,6 +242,8 @@ class Tracker {
   std::unique_ptr<GroupWorkspace> work_;
   double step_sigma_ = 0.0;
   std::span<const double> row_times_;  // of the image being tracked
+  ImageView<std::uint8_t> mask_;       // of the image being tracked; empty: all scanned
+  std::vector<std::uint8_t> scanned_;  // per sample of the last iteration
   double pose_time_s_ = 0.0;  // largest step / sigma of the last iteration's groups
   std::vector<double> spacing_;
   std::vector<Eigen::Matrix<double, 1, 6>> rows_;

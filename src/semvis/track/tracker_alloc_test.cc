@@ -124,10 +124,11 @@ struct Counted {
   long allocations = 0;
 };
 
-// The tracker's per-sample buffers (samples, observations, weights, rows, weight scratch)
-// grow, once each, when a frame has more samples than any before (the adaptive spacing makes
-// the count wobble by a few): at most this many extra allocations on such a frame.
-constexpr long kScratchGrowth = 5;
+// The tracker's per-sample buffers (samples, observations, weights, rows, weight scratch,
+// leverage, scanned flags; the leverage QR's two) grow, once each, when a frame has more
+// samples than any before (the adaptive spacing makes the count wobble by a few): at most this
+// many extra allocations on such a frame.
+constexpr long kScratchGrowth = 9;
 constexpr int kCountedFrames = 5;
 
 Counted CountedTrack(Tracker* tracker, const ImageU16& image) {
