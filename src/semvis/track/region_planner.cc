@@ -529,6 +529,9 @@ const char* RegionPlanStatusName(RegionPlanStatus status) {
 RegionPlannerOptions RegionPlannerOptions::FromTracker(const TrackerOptions& tracker) {
   RegionPlannerOptions options;
   options.search_half_length_px = tracker.search.half_length_px;
+  const double m = std::ceil(3.0 * tracker.smoothing_sigma_px) + 2.0;  // tracker.cc, LineScanned
+  const double l = tracker.search.half_length_px;
+  options.margin_px = std::ceil(std::hypot(l + 1.0 + m, m) - l) + 1.0;
   options.se2 = tracker.se2;
   options.min_samples_per_body = tracker.loss.min_samples;
   return options;

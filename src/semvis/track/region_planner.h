@@ -50,10 +50,12 @@ struct RegionPlannerOptions {
   double lambda = 1.2;      // fixed threshold on score_i = h_ii m / n (sec. 4.6); used when target_hz == 0
   double target_hz = 0.0;   // > 0: choose lambda so that the plan scans at least this fast
   int search_half_length_px = 12;  // the tracker's TrackerOptions::search.half_length_px
-  // Smoothing support and the search kernel's reach beyond the line (the tracker smooths with
-  // sigma 1 px and takes the gradient over +-1 px), plus slack for the next frame's samples
-  // falling between this frame's along the edge.
-  double margin_px = 4.0;
+  // Beyond the search half length: the tracker searches a sample only when its line, extended
+  // by 1 + m px at both ends and widened by m px to either side (m = ceil(3 sigma) + 2, sigma
+  // the smoothing), lies in scanned pixels (Tracker::Track with a mask). A square of half side
+  // L + margin holds that line at any angle when margin >= hypot(L + 1 + m, m) - L, plus 1 px
+  // for the pixel grid: 9 px for L = 12 and sigma = 1 (FromTracker computes it).
+  double margin_px = 9.0;
   int min_region_px = 8;    // smallest side of a region
   int max_regions = 0;      // > 0: at most this many (and never more than the controller's)
   // Each body keeps at least this many of its highest-score samples (the tracker's
@@ -62,7 +64,8 @@ struct RegionPlannerOptions {
   double max_condition = 1e4;  // observability guard; >= 1
   bool se2 = false;            // the tracker's TrackerOptions::se2 (3 twist directions)
 
-  // The tracker's search length, SE(2) flag and minimum sample count; the rest defaults.
+  // The tracker's search length, margin (from its smoothing), SE(2) flag and minimum sample
+  // count; the rest defaults.
   static RegionPlannerOptions FromTracker(const TrackerOptions& tracker);
   // Empty when valid, otherwise the field and its value.
   std::string Problem() const;

@@ -340,18 +340,25 @@ TEST(RegionPlannerSim, SelectsByLeverageAndCoversEverySearchLine) {
     ExpectDisjointInside(plan.request);
     EXPECT_NEAR(plan.duration_s, g.sem->EstimateDuration(plan.request), 1e-15);
     EXPECT_LT(plan.duration_s, g.sem->EstimateDuration(g.start.request));
-    // Every selected sample's search line, now and after the predicted motion, is scanned.
-    const int half = options.search_half_length_px;
+    // Every selected sample's search line, now and after the predicted motion, is scanned as
+    // the tracker asks with a mask: the line extended by 1 + m px and widened by m px, m =
+    // ceil(3 sigma) + 2 (tracker.cc, LineScanned); points outside the image excepted.
+    const double m = std::ceil(3.0 * g.options.smoothing_sigma_px) + 2.0;
+    const double reach = options.search_half_length_px + 1 + m;
     const int width = g.start.request.image_width, height = g.start.request.image_height;
     for (int i : plan.selected) {
       const EdgeSample& s = tracker.last_samples()[i];
       EXPECT_GT(tracker.last_weights()[i], 0.0);
       const Eigen::Vector2d p = Project(g.start.camera, tracker.poses()[s.body] * s.p_in_model);
+      const Eigen::Vector2d across(-s.normal.y(), s.normal.x());
       for (double t : {0.0, 1.0}) {
-        for (int k = -half - 1; k <= half + 1; ++k) {
-          const Eigen::Vector2d q = p + t * motion[0] + k * s.normal;
-          if (q.x() < -0.5 || q.y() < -0.5 || q.x() > width - 0.5 || q.y() > height - 0.5) continue;
-          EXPECT_TRUE(Scanned(plan.request, q)) << "lambda " << lambda << " sample " << i << " at " << q.transpose();
+        for (double k = -reach; k <= reach; k += 0.5) {
+          for (double a : {-m, 0.0, m}) {
+            const Eigen::Vector2d q = p + t * motion[0] + k * s.normal + a * across;
+            if (q.x() < 0 || q.y() < 0 || q.x() >= width || q.y() >= height) continue;
+            // The tracker reads the mask at the floor of a position.
+            EXPECT_TRUE(Scanned(plan.request, q.array().floor().matrix())) << "lambda " << lambda << " sample " << i;
+          }
         }
       }
     }
@@ -436,9 +443,10 @@ struct CroppedRun {
 };
 
 // Tracks the same static frames from the full image and from only the pixels of the regions the
-// ROI tracker planned for itself at `rate_factor` times the full frame's rate (the rest set to
-// the background level, as an unscanned area until the tracker takes a scan mask).
-CroppedRun TrackCropped(double rate_factor) {
+// ROI tracker planned for itself at `rate_factor` times the full frame's rate: the rest set to
+// the background level, and with `with_mask` the scan mask given, so that the tracker skips the
+// samples whose search line leaves the regions.
+CroppedRun TrackCropped(double rate_factor, bool with_mask) {
   ScenarioOverrides overrides;
   overrides.seed = 11;
   const Scenario scenario =
@@ -465,16 +473,18 @@ CroppedRun TrackCropped(double rate_factor) {
       EXPECT_EQ(plan.status, RegionPlanStatus::kOk) << plan.reason;
       EXPECT_NEAR(plan.rate_hz, options.target_hz, 0.05 * options.target_hz);
       ImageU16 crop(scan.image.width(), scan.image.height());
+      ImageU8 mask(scan.image.width(), scan.image.height());
       const std::uint16_t background = Background(scan.image);
       long scanned = 0;
       for (int y = 0; y < crop.height(); ++y) {
         for (int x = 0; x < crop.width(); ++x) {
           const bool in = Scanned(plan.request, Eigen::Vector2d(x, y));
           crop(x, y) = in ? scan.image(x, y) : background;
+          mask(x, y) = in ? 1 : 0;
           scanned += in;
         }
       }
-      r_roi = roi.Track(crop.view(), scan.MidTime());
+      r_roi = with_mask ? roi.Track(crop.view(), scan.MidTime(), {}, mask.view()) : roi.Track(crop.view(), scan.MidTime());
       std::printf("frame %d: %zu regions, %.0f%% of the pixels, %.2f Hz against %.2f Hz\n", f,
                   plan.request.regions.size(), 100.0 * scanned / (crop.width() * crop.height()), plan.rate_hz, full_hz);
     }
@@ -501,23 +511,27 @@ CroppedRun TrackCropped(double rate_factor) {
   return run;
 }
 
-// At 1.5x the full frame's rate (about half the pixels) the ROI pose stays with the full frame's.
+// At 1.5x the full frame's rate (about half the pixels) the ROI pose stays with the full frame's
+// (the image cropped to the regions; every sample searched, as before scan masks).
 TEST(RegionPlannerSim, TrackingFromThePlannedRegionsMatchesTheFullFrame) {
-  const CroppedRun run = TrackCropped(1.5);
+  const CroppedRun run = TrackCropped(1.5, false);
   std::printf("worst %.4f px from the full frame; mean from the truth %.3f (full) %.3f (ROI) px\n",
               run.worst_from_full_px, run.full_error_px, run.roi_error_px);
-  EXPECT_LT(run.worst_from_full_px, 0.1);  // measured 0.045
+  EXPECT_LT(run.worst_from_full_px, 0.1);
 }
 
-// At 3x (about a quarter of the pixels) the ROI keeps the high-leverage edges, whose simulated
-// bias differs from the mean of all edges: the pose moves 0.1-0.2 px from the full frame's but
-// not away from the truth (measured 0.68 px against the full frame's 0.80 px).
-TEST(RegionPlannerSim, TrackingFromAQuarterOfThePixelsStaysAsCloseToTheTruth) {
-  const CroppedRun run = TrackCropped(3.0);
-  std::printf("worst %.4f px from the full frame; mean from the truth %.3f (full) %.3f (ROI) px\n",
-              run.worst_from_full_px, run.full_error_px, run.roi_error_px);
-  EXPECT_LT(run.roi_error_px, run.full_error_px + 0.05);
-  EXPECT_LT(run.worst_from_full_px, 0.3);
+// With the scan mask only the samples whose whole search line was scanned count, a different
+// subset of edges from the full frame's, and the simulated SEM's edges carry biases of their own
+// (the full frame is 0.8 px from the truth): the ROI pose moves off the full frame's by 0.1-0.4 px
+// but not away from the truth, at 1.5x and at 3x the full frame's rate.
+TEST(RegionPlannerSim, TrackingWithTheScanMaskStaysAsCloseToTheTruth) {
+  for (double factor : {1.5, 3.0}) {
+    const CroppedRun run = TrackCropped(factor, true);
+    std::printf("%.1fx: worst %.4f px from the full frame; mean from the truth %.3f (full) %.3f (ROI) px\n", factor,
+                run.worst_from_full_px, run.full_error_px, run.roi_error_px);
+    EXPECT_LT(run.roi_error_px, run.full_error_px + 0.05);
+    EXPECT_LT(run.worst_from_full_px, 0.5);
+  }
 }
 
 }  // namespace
