@@ -1266,6 +1266,8 @@ constexpr NamedSection kSections[] = {{"table4.2", Table42Section, "Table 4.2"},
                                       {"table4.5", Table45Section, "Table 4.5"},
                                       {"opening", OpeningSection, "Opening"}};
 
+constexpr const char* kSplicedNote = "The issue 12 sections";
+
 // Splits markdown into blocks, each starting at a "## " heading (the first block: the text
 // before the first heading).
 std::vector<std::string> SplitSections(const std::string& text) {
@@ -1283,7 +1285,8 @@ std::string Heading(const std::string& block) { return block.substr(0, block.fin
 // before "## Goals missed"), and in "## Goals missed" replaces the misses of those sections,
 // keeping everything else, hand-written notes included.
 std::string Splice(const std::string& old_text, const std::string& new_sections,
-                   const std::vector<const NamedSection*>& regenerated, const std::vector<std::string>& misses) {
+                   const std::vector<const NamedSection*>& regenerated, const std::vector<std::string>& misses,
+                   double seconds) {
   std::vector<std::string> blocks = SplitSections(old_text);
   const std::vector<std::string> fresh = SplitSections(new_sections);
   for (std::size_t i = 1; i < fresh.size(); ++i) {
@@ -1307,13 +1310,19 @@ std::string Splice(const std::string& old_text, const std::string& new_sections,
       bool ours = false;
       for (const NamedSection* n : regenerated) ours = ours || line.rfind(std::string("- ") + n->miss_prefix, 0) == 0;
       if (line.rfind("- ", 0) == 0 && !ours) kept.push_back(line);
-      else if (line.rfind("- ", 0) != 0 && line != "None." && !(rest.empty() && line.empty())) rest.push_back(line);
+      else if (line.rfind("- ", 0) != 0 && line != "None." && !line.empty() &&
+               line.rfind(kSplicedNote, 0) != 0) rest.push_back(line);
     }
     for (const std::string& m : misses) kept.push_back("- " + m);
+    std::string names;
+    for (const NamedSection* n : regenerated) names += (names.empty() ? "" : ", ") + std::string(n->name);
     b = "## Goals missed\n\n";
     if (kept.empty()) b += "None.\n";
     for (const std::string& k : kept) b += k + "\n";
+    b += "\n";
     for (const std::string& r : rest) b += r + "\n";
+    b += std::string(kSplicedNote) + " (last regenerated alone with `--section`: " + names + ") took " +
+         Fmt("%.0f", seconds) + " s.\n\n";
   }
   std::string out;
   for (const std::string& b : blocks) out += b;
@@ -1356,12 +1365,14 @@ int Main(int argc, char** argv) {
   if (!sections.empty()) {
     // Only the named sections, spliced into the existing --doc file (or printed).
     Doc doc;
+    const auto begin = std::chrono::steady_clock::now();
     for (const NamedSection* n : sections) n->run(cfg, &doc);
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
     std::cout << doc.md.str();
     for (const std::string& m : doc.misses) std::cout << "missed: " << m << "\n";
     if (!doc_path.empty()) {
       const std::string old_text = std::filesystem::exists(doc_path) ? ReadFile(doc_path) : std::string();
-      WriteFileAtomic(doc_path, Splice(old_text, doc.md.str(), sections, doc.misses));
+      WriteFileAtomic(doc_path, Splice(old_text, doc.md.str(), sections, doc.misses, seconds));
     }
     return 0;
   }
