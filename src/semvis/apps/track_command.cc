@@ -86,16 +86,10 @@ struct ErrorStats {
   // is out of view and the rotation is slightly off).
   void AddImage(const Camera& camera, const Tracker& tracker, int body, const SE3& estimate,
                 const SE3& truth) {
-    double sum = 0;
-    int n = 0;
-    for (const EdgeSample& s : tracker.last_samples()) {
-      if (s.body != body) continue;
-      sum += (Project(camera, estimate * s.p_in_model) - Project(camera, truth * s.p_in_model)).norm();
-      ++n;
-    }
-    if (n == 0) return;
-    sum_px += sum / n;
-    max_px = std::max(max_px, sum / n);
+    const double d = MeanSampleDisplacementPx(camera, tracker.last_samples(), body, estimate, truth);
+    if (std::isnan(d)) return;
+    sum_px += d;
+    max_px = std::max(max_px, d);
   }
   void Add(const SE3& estimate, const SE3& truth) {
     const double t_um = (estimate.translation() - truth.translation()).head<2>().norm() * 1e6;

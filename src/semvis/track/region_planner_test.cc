@@ -426,14 +426,8 @@ std::uint16_t Background(const ImageU16& image) {
 
 // Mean image distance of a body's edge points (the full-frame tracker's last samples) between two poses.
 double PoseDistancePx(const Camera& camera, const Tracker& tracker, int body, const SE3& a, const SE3& b) {
-  double sum = 0;
-  int n = 0;
-  for (const EdgeSample& s : tracker.last_samples()) {
-    if (s.body != body) continue;
-    sum += (Project(camera, a * s.p_in_model) - Project(camera, b * s.p_in_model)).norm();
-    ++n;
-  }
-  return n > 0 ? sum / n : INFINITY;
+  const double d = MeanSampleDisplacementPx(camera, tracker.last_samples(), body, a, b);
+  return std::isnan(d) ? INFINITY : d;
 }
 
 struct CroppedRun {

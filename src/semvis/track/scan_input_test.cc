@@ -26,16 +26,9 @@ std::vector<double> RowTimes(const ScanResult& scan, int height) {
   return t;
 }
 
-// Mean image distance of the tracked edge points between estimate and truth, per frame.
+// Mean image distance of the tracked edge points between estimate and truth.
 double ImageError(const Camera& camera, const Tracker& tracker, int body, const SE3& estimate, const SE3& truth) {
-  double sum = 0.0;
-  int n = 0;
-  for (const EdgeSample& s : tracker.last_samples()) {
-    if (s.body != body) continue;
-    sum += (Project(camera, estimate * s.p_in_model) - Project(camera, truth * s.p_in_model)).norm();
-    ++n;
-  }
-  return n > 0 ? sum / n : 0.0;
+  return MeanSampleDisplacementPx(camera, tracker.last_samples(), body, estimate, truth);
 }
 
 // The demo's gripper on the rectangle path at 200x (28 um/s, 3.7 px per frame), first 12 frames.

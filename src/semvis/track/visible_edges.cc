@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "semvis/core/check.h"
 
@@ -214,6 +215,19 @@ void SampleVisibleEdges(const Camera& camera, std::span<const EdgeModel> models,
       }
     }
   }
+}
+
+double MeanSampleDisplacementPx(const Camera& camera, std::span<const EdgeSample> samples, int body,
+                                const SE3& camera_from_model_a, const SE3& camera_from_model_b) {
+  double sum = 0.0;
+  int n = 0;
+  for (const EdgeSample& s : samples) {
+    if (s.body != body) continue;
+    sum += (Project(camera, camera_from_model_a * s.p_in_model) -
+            Project(camera, camera_from_model_b * s.p_in_model)).norm();
+    ++n;
+  }
+  return n > 0 ? sum / n : std::numeric_limits<double>::quiet_NaN();
 }
 
 }  // namespace semvis

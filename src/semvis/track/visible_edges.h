@@ -66,6 +66,12 @@ void SampleVisibleEdges(const Camera& camera, std::span<const EdgeModel> models,
                         std::span<const SE3> camera_from_model, const SamplingOptions& options,
                         std::vector<double>* spacing_per_body, std::vector<EdgeSample>* samples);
 
+// Mean image distance (px) of body `body`'s samples' model points between two poses of it:
+// where on the image one pose is off from the other (e.g. an estimate from the truth). NaN when
+// the body has no samples.
+double MeanSampleDisplacementPx(const Camera& camera, std::span<const EdgeSample> samples, int body,
+                                const SE3& camera_from_model_a, const SE3& camera_from_model_b);
+
 // Exact visibility of a point (camera frame) on a model surface: nothing of any body lies
 // between it and the beam source.
 bool IsPointVisible(const Camera& camera, std::span<const EdgeModel> models,
