@@ -161,15 +161,22 @@ void BuildConstraintRows(const ConstraintSet& set, std::span<const int> group, b
     AppendRow(&rows->equality, row, columns);
   };
 
+  // Eq. 4.22 once per group: for linked bodies the link carries it to the others up to their
+  // free directions. A second row would differ from the first only by (free motion) x (the
+  // body's tilt out of the image plane), and the rank test would then lock the free direction
+  // (the gripper's opening) whenever the tilt passes ~1e-6 rad.
+  bool axis_done = false;
   if (optical_axis && !se2) {
-    for (const int b : group) equality(b, camera_from_model[b].Adjoint().row(2));  // eq. 4.22
+    equality(group.front(), camera_from_model[group.front()].Adjoint().row(2));
+    axis_done = true;
   }
   for (const TrackConstraint& c : set.constraints) {
     const int col = column_of(c.body);
     if (col < 0) continue;
     switch (c.type) {
       case ConstraintType::kOpticalAxis:
-        if (!optical_axis) equality(c.body, camera_from_model[c.body].Adjoint().row(2));
+        if (!axis_done) equality(c.body, camera_from_model[c.body].Adjoint().row(2));
+        axis_done = true;
         break;
       case ConstraintType::kPlanar: {  // eq. 4.16-4.17 about the plane normal n
         const Eigen::Vector3d n = c.normal_in_model.normalized();

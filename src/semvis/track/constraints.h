@@ -6,6 +6,8 @@
 // - planar (eq. 4.16-4.17): no translation along the plane normal n (model frame) and no rotation
 //   about axes perpendicular to it;
 // - optical axis (eq. 4.18-4.22): no translation along the camera's z axis, c Ad(H) alpha = 0;
+//   one row per group of linked bodies (the link carries it to the others up to their free
+//   directions; a second, nearly dependent row would lock a free direction);
 // - linked (eq. 4.23-4.26): body b moves with body a except along `free` twist directions given
 //   in a's model frame, c alpha_a - c Ad(H_a^-1 H_b) alpha_b = 0 for every c orthogonal to them
 //   (the gripper's arms move together except along the opening direction);

@@ -56,6 +56,15 @@ TEST(Constraints, LinkedRowsLetBothBodiesMoveAsOneExceptAlongTheFreeDirection) {
   EXPECT_LT((eq * x).norm(), 1e-15);
   x(9) += 1e-3;  // body 1 alone rotates
   EXPECT_GT((eq * x).norm(), 1e-4);
+  // The optical axis (option, or a constraint on each body) gives one row for the linked pair:
+  // a second would lock the opening once body 0 tilts out of the image plane.
+  TrackConstraint axis0, axis1;
+  axis1.body = 1;
+  set.constraints = {c, axis0, axis1};
+  for (const bool option : {false, true}) {
+    BuildConstraintRows(set, group, false, option, poses, {}, &rows);
+    EXPECT_EQ(rows.equality.rows(), 6) << option;
+  }
 }
 
 TEST(Constraints, PlanarOpticalAxisKinematicsAndDirectionRows) {

@@ -47,18 +47,12 @@ OpeningRun TrackLinked(int frames) {
     models.push_back(BuildEdgeModel(*b.mesh));
     names.push_back(b.name);
   }
-  // The shipped example, but the optical axis on the left arm only: with the arms linked the
-  // right arm's optical-axis row is the left's plus s (R_left e_x)_z, s the opening, so once
-  // the tracked left arm tilts by any rounding-level angle about y that row forbids the
-  // opening (measured with the example as shipped: 12 px rms, 42 of 120 frames lost; see
-  // docs/tracking_results.md). The left arm's row holds both arms to within s (R_left e_x)_z.
-  const ConstraintSet example =
+  // The shipped example as it is: the arms linked except along the opening, one optical-axis
+  // row for the pair (constraints.h: a second, nearly dependent row used to lock the opening
+  // as soon as the tracked left arm tilted by a rounding-level angle: 12 px rms, 42 of 120
+  // frames lost).
+  const ConstraintSet constraints =
       ReadConstraints(root / "examples" / "constraints" / "gripper_linked.json", names, false);
-  ConstraintSet constraints;
-  for (const TrackConstraint& c : example.constraints) {
-    if (c.type == ConstraintType::kLinked) constraints.constraints.push_back(c);
-    if (c.type == ConstraintType::kOpticalAxis && c.body == 0) constraints.constraints.push_back(c);
-  }
   // Thesis sec. 4.7.1: search +-16 px, 5% largest displacements rejected; ~480 samples in all.
   TrackerOptions options;
   options.search.half_length_px = 16;
