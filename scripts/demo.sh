@@ -30,7 +30,7 @@ echo "== tracking the gripper arms (SE(3), perspective, from the first frame's t
 "$semvis" track --camera "$seq/camera.json" \
   --model "$out.tmp/models/gripper_left.stl" --model "$out.tmp/models/gripper_right.stl" \
   --ground-truth "$seq/ground_truth.jsonl" --overlay "$out.tmp/track_overlay" \
-  --summary "$out.tmp/track_summary.txt" \
+  --summary "$out.tmp/track_summary.txt" --compensate-scan-motion \
   -o "$out.tmp/track_poses.jsonl" "$seq"/frame_*.tif > "$out.tmp/track_summary.json"
 "$semvis" plot "$out.tmp/track_poses.jsonl" -o "$out.tmp/track_poses.png"
 cat "$out.tmp/track_summary.txt"

@@ -236,6 +236,10 @@ int RunTrack(int argc, char** argv) {
   app.add_option("--constraints", constraints_file,
                  "constraints JSON (sec. 4.4: planar, optical_axis, linked, kinematics, direction, "
                  "inequality; bodies by index or model file stem; see semvis/track/tracker_io.h)");
+  bool compensate_scan = false;
+  app.add_flag("--compensate-scan-motion", compensate_scan,
+               "compensate the motion during each frame's scan (constant velocity of the last two "
+               "frames; needs each image's FRAME_lines.json line times, as `semvis simulate` writes)");
   app.add_option("--overlay", overlay_dir, "write each frame with model edges and samples to this folder");
   app.add_option("--summary", summary_file,
                  "write a one-paragraph text summary (frames tracked, precision, error against "
@@ -258,6 +262,7 @@ int RunTrack(int argc, char** argv) {
   TrackerOptions options;
   if (!options_file.empty()) options = ReadTrackerOptions(options_file);
   if (se2) options.se2 = true;
+  if (compensate_scan) options.scan_compensation = true;
 
   std::vector<EdgeModel> edge_models;
   std::vector<SE3> poses;
@@ -381,7 +386,7 @@ int RunTrack(int argc, char** argv) {
                         (timed_frames == 0 ? std::string("off (no FRAME_lines.json line times)")
                                            : std::to_string(timed_frames) + "/" + std::to_string(images.size()) +
                                                  " frames with line times" +
-                                                 (options.scan_compensation ? "" : ", compensation disabled")) +
+                                                 (options.scan_compensation ? "" : ", not asked for (--compensate-scan-motion)")) +
                         ".\n");
   }
   std::printf("%s\n", summary.dump().c_str());

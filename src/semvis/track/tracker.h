@@ -98,8 +98,10 @@ struct TrackerOptions {
   // the image intervals (1 when Track gets no times).
   bool motion_prediction = false;
   // Given row times (Track), compensate the motion during the scan with the constant velocity
-  // of the last two good images (first order in the velocity).
-  bool scan_compensation = true;
+  // of the last two good images (first order in the velocity). Opt-in: it assumes the body
+  // keeps moving while the frame is scanned, which a stage that steps and settles between
+  // frames does not (the force demo's probe: +7% on the spring stiffness with it on).
+  bool scan_compensation = false;
   int max_iterations = 10;           // per image
   int min_iterations = 1;
   double convergence_px = 0.02;      // stop when the update moves no sample further than this

@@ -4,7 +4,7 @@
 // Options JSON mirrors TrackerOptions; every key is optional, unknown keys are errors:
 // {"se2": false, "optical_axis_constraint": false, "weak_direction_sigma_px": 1.0,
 //  "weak_direction_relative_info": 1e-4,
-//  "coarse_half_length_px": 0, "motion_prediction": false, "scan_compensation": true,
+//  "coarse_half_length_px": 0, "motion_prediction": false, "scan_compensation": false,
 //  "max_iterations": 10, "min_iterations": 1, "convergence_px": 0.02, "convergence_sigma": 0.25,
 //  "smoothing_sigma_px": 1.0,
 //  "search": {"half_length_px": 12, "selection": "max_gradient"|"nearest_above_threshold",
