@@ -236,29 +236,18 @@ class Parser {
                            << result_->skipped_cylinders << " cylinder(s), " << result_->skipped_circles
                            << " circle(s) and " << result_->skipped_faces << " empty face(s) skipped)");
     WeldVertices(0.0, &mesh);
-    std::vector<std::pair<std::array<int, 3>, std::size_t>> keys;
     std::vector<char> keep(mesh.triangles.size(), 1);
-    int degenerate = 0, repeated = 0;
+    int degenerate = 0;
     for (std::size_t t = 0; t < mesh.triangles.size(); ++t) {
       const Eigen::Vector3i& v = mesh.triangles[t];
       if (v[0] == v[1] || v[1] == v[2] || v[2] == v[0]) {
         keep[t] = 0;
         ++degenerate;
-        continue;
       }
-      std::array<int, 3> key{v[0], v[1], v[2]};
-      std::sort(key.begin(), key.end());
-      keys.emplace_back(key, t);
     }
     // A face listed twice, or once per side of a thin wall, would give non-manifold edges
     // whose diagonals ClassifyEdges calls sharp; keep the first copy.
-    std::sort(keys.begin(), keys.end());
-    for (std::size_t i = 1; i < keys.size(); ++i) {
-      if (keys[i].first == keys[i - 1].first) {
-        keep[keys[i].second] = 0;
-        ++repeated;
-      }
-    }
+    const int repeated = MarkRepeatedTriangles(mesh, &keep);
     std::size_t kept = 0;
     for (std::size_t t = 0; t < mesh.triangles.size(); ++t) {
       if (!keep[t]) continue;

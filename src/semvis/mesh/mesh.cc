@@ -351,4 +351,25 @@ bool IsWatertight(const TriangleMesh& mesh) {
   return true;
 }
 
+int MarkRepeatedTriangles(const TriangleMesh& mesh, std::vector<char>* keep) {
+  SEMVIS_CHECK(keep->size() == mesh.triangles.size(), "one keep flag per triangle");
+  std::vector<std::pair<std::array<int, 3>, std::size_t>> keys;
+  keys.reserve(mesh.triangles.size());
+  for (std::size_t t = 0; t < mesh.triangles.size(); ++t) {
+    if (!(*keep)[t]) continue;
+    std::array<int, 3> key{mesh.triangles[t][0], mesh.triangles[t][1], mesh.triangles[t][2]};
+    std::sort(key.begin(), key.end());
+    keys.emplace_back(key, t);
+  }
+  std::sort(keys.begin(), keys.end());  // equal keys in triangle order: the first copy stays
+  int repeated = 0;
+  for (std::size_t i = 1; i < keys.size(); ++i) {
+    if (keys[i].first == keys[i - 1].first) {
+      (*keep)[keys[i].second] = 0;
+      ++repeated;
+    }
+  }
+  return repeated;
+}
+
 }  // namespace semvis

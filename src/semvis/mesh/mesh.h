@@ -57,6 +57,11 @@ int WeldVertices(double tolerance_m, TriangleMesh* mesh);
 // other side, or -1 for a boundary or non-manifold edge.
 std::vector<std::array<int, 3>> TriangleNeighbours(const TriangleMesh& mesh);
 
+// Clears keep[t] for every kept triangle whose three vertices (in any order) repeat those of an
+// earlier kept one, so the first copy stays; returns how many it cleared. `keep` has one entry
+// per triangle. Readers use it before ClassifyEdges: a face listed twice gives non-manifold edges.
+int MarkRepeatedTriangles(const TriangleMesh& mesh, std::vector<char>* keep);
+
 enum class EdgeClass { kSharp, kSilhouette, kInvisible, kBoundary };
 const char* EdgeClassName(EdgeClass edge_class);  // "sharp", "silhouette", ...
 

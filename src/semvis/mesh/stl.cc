@@ -329,21 +329,7 @@ StlReadResult Finish(Soup soup, std::string_view source, const StlReadOptions& o
     }
   }
   // Duplicates: the same three vertices in any order; the first one stays.
-  std::vector<std::pair<std::array<int, 3>, std::size_t>> sorted;
-  sorted.reserve(num_facets);
-  for (std::size_t f = 0; f < num_facets; ++f) {
-    if (!keep[f]) continue;
-    std::array<int, 3> key{mesh.triangles[f][0], mesh.triangles[f][1], mesh.triangles[f][2]};
-    std::sort(key.begin(), key.end());
-    sorted.emplace_back(key, f);
-  }
-  std::sort(sorted.begin(), sorted.end());
-  for (std::size_t i = 1; i < sorted.size(); ++i) {
-    if (sorted[i].first == sorted[i - 1].first) {
-      keep[sorted[i].second] = 0;
-      ++result.dropped_duplicate;
-    }
-  }
+  result.dropped_duplicate += MarkRepeatedTriangles(mesh, &keep);
   std::size_t kept = 0;
   for (std::size_t f = 0; f < num_facets; ++f) {
     if (keep[f]) mesh.triangles[kept++] = mesh.triangles[f];
