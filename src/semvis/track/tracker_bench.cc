@@ -30,6 +30,7 @@
 #include "semvis/microscope/simulated_sem.h"
 #include "semvis/track/smoothing.h"
 #include "semvis/track/tracker.h"
+#include "semvis/track/tracker_io.h"
 
 namespace semvis {
 namespace {
@@ -145,16 +146,11 @@ void BM_SE2(benchmark::State& s) { Run(s, "cantilever_static_se2.json", true); }
 void BM_SE3Iteration(benchmark::State& s) { RunMarginal(s, "gripper_static_500x.json", false); }
 void BM_SE2Iteration(benchmark::State& s) { RunMarginal(s, "cantilever_static_se2.json", true); }
 // The two arms linked except along the opening direction and held on the optical axis
-// (examples/constraints/gripper_linked.json): one coupled 12-unknown solve per iteration.
+// (examples/constraints/gripper_linked.json, read as shipped): one coupled 12-unknown solve.
 void BM_SE3LinkedIteration(benchmark::State& s) {
-  ConstraintSet linked;
-  TrackConstraint link;
-  link.type = ConstraintType::kLinked;
-  link.other_body = 1;
-  link.free = {Eigen::VectorXd::Unit(6, 0)};
-  TrackConstraint axis0, axis1;
-  axis1.body = 1;
-  linked.constraints = {link, axis0, axis1};
+  const std::vector<std::string> arms = {"gripper_left", "gripper_right"};
+  const ConstraintSet linked = ReadConstraints(
+      std::filesystem::path(SEMVIS_SOURCE_DIR) / "examples" / "constraints" / "gripper_linked.json", arms, false);
   RunMarginal(s, "gripper_static_500x.json", false, linked);
 }
 
