@@ -20,7 +20,7 @@
 // finds a feasible start or proves there is none; then blocking constraints are added and the
 // one with the most negative multiplier dropped, each step solving the equality-constrained
 // subproblem in the null space of the working set by an eigen-decomposition with a relative
-// cut-off (the idea of PseudoInverse in pose_solver.h). A singular H (e.g. motion along the
+// cut-off (the idea of PseudoInverse in pseudo_inverse.h). A singular H (e.g. motion along the
 // optical axis under parallel projection, eq. 4.11 remark) gives the minimum-norm solution: when
 // the optimum is not unique, a last small QP picks the point of the optimal set with the least
 // ||u|| = ||D^-1 x||, so x moves in unobservable directions only as far as the constraints force.
@@ -75,7 +75,7 @@ struct ConstrainedLsqResult {
 
 struct ConstrainedLsqOptions {
   // Eigenvalues of the reduced, unit-diagonal Hessian at or below this are taken as zero (the
-  // same 1e-9 as PseudoInverse in pose_solver.h).
+  // same 1e-9 as PseudoInverse in pseudo_inverse.h).
   double relative_cutoff = 1e-9;
   // Per phase; 0 = 10 (n + q) + 20. Reaching it gives kIterationLimit (a guard against cycling).
   int max_iterations = 0;

@@ -22,6 +22,7 @@
 #include "semvis/lie/se3.h"
 #include "semvis/track/constrained_lsq.h"
 #include "semvis/track/pose_solver.h"
+#include "semvis/track/pseudo_inverse.h"
 
 namespace semvis {
 namespace {

@@ -26,6 +26,7 @@
 #include "semvis/core/check.h"
 #include "semvis/lie/se3.h"
 #include "semvis/track/pose_solver.h"
+#include "semvis/track/pseudo_inverse.h"
 
 namespace semvis {
 namespace {
