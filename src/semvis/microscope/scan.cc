@@ -1,9 +1,11 @@
 #include "semvis/microscope/scan.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <limits>
 #include <sstream>
+#include <thread>
 
 #include "semvis/core/check.h"
 #include "semvis/core/log.h"
@@ -38,6 +40,16 @@ double ScanResult::PixelTime(int u, int v) const {
     if (it->v == v && u >= it->u_begin && u < it->u_end) return it->PixelTime(u);
   }
   return std::numeric_limits<double>::quiet_NaN();
+}
+
+double ScanController::now_s() const {
+  using Clock = std::chrono::steady_clock;
+  return std::chrono::duration<double>(Clock::now().time_since_epoch()).count();
+}
+
+void ScanController::WaitUntil(double t_s) {
+  const double wait_s = t_s - now_s();
+  if (wait_s > 0) std::this_thread::sleep_for(std::chrono::duration<double>(wait_s));
 }
 
 bool ScanCapabilities::Check() const {

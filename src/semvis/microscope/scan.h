@@ -112,6 +112,13 @@ class ScanController {
   // Scans the request; implementations call CheckRequest first.
   virtual ScanResult Scan(const ScanRequest& request) = 0;
 
+  // The back-end's own clock, seconds: simulated time for the simulated SEM, wall time
+  // (std::chrono::steady_clock) for an instrument, which is the default. A live session
+  // (live/live_session.h) times its poses and rates by it, so the same loop runs on both.
+  virtual double now_s() const;
+  // Returns once now_s() >= t_s (the simulator jumps its clock; the default sleeps).
+  virtual void WaitUntil(double t_s);
+
   // Throws InvalidArgument naming the region and the problem: empty grid, step < 1, no regions,
   // more than max_regions, a region empty or outside the grid, the grid outside the field, a
   // dwell outside the allowed range. Off-grid dwells: warning (see the file comment).

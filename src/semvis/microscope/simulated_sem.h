@@ -79,7 +79,8 @@ class SimulatedSem : public ScanController {
   const ScanCapabilities& capabilities() const override { return options_.capabilities; }
   ScanResult Scan(const ScanRequest& request) override;
 
-  double now_s() const { return now_s_; }
+  double now_s() const override { return now_s_; }
+  void WaitUntil(double t_s) override { AdvanceTo(t_s); }
   void Wait(double seconds);
   void AdvanceTo(double t_s);  // no-op when t_s <= now_s()
   std::uint64_t scan_index() const { return scan_index_; }  // scans done so far
