@@ -1,6 +1,6 @@
 semvis_add_library(NAME microscope
   SRCS scan.cc timing.cc sem_metadata.cc sem_tiff.cc replay.cc
-    trajectory.cc contrast.cc scene.cc simulated_sem.cc scenario.cc
+    trajectory.cc contrast.cc scene.cc simulated_sem.cc scenario.cc scan_faults.cc
   DEPS semvis::core semvis::lie semvis::camera semvis::mesh semvis::render
   PRIVATE_DEPS TIFF::TIFF nlohmann_json::nlohmann_json)
 
@@ -16,4 +16,5 @@ if(TARGET test_microscope_simulated_sem)
   target_include_directories(test_microscope_simulated_sem SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 endif()
 semvis_add_test(MODULE microscope NAME scenario SRCS scenario_test.cc DEPS semvis::microscope)
+semvis_add_test(MODULE microscope NAME scan_faults SRCS scan_faults_test.cc DEPS semvis::microscope)
 semvis_add_benchmark(NAME simsem SRCS simulated_sem_bench.cc DEPS semvis::microscope)

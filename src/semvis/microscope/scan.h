@@ -30,6 +30,7 @@
 // region is a list of (x, y, dwell) points, which is exactly the field-address mapping above.
 #pragma once
 
+#include <string>
 #include <vector>
 
 #include "semvis/core/image.h"
@@ -79,6 +80,12 @@ struct ScanResult {
   double start_s = 0;           // request start (before the request overhead)
   double duration_s = 0;        // EstimateDuration of the request
   SemMetadata metadata;
+  // Faults the controller itself knows of: a real scan controller reports lost lines (FIFO
+  // overrun), a region that timed out and an aborted scan, and their pixels have mask 0 and
+  // no ScanLine. It cannot know of charging or a blanked beam: such an image says complete,
+  // with mask 1, and only the image itself shows it (scan_faults.h injects both kinds).
+  bool complete = true;  // false: some requested lines did not arrive
+  std::string fault;     // what was reported, for logs; empty when nothing was
   // Scan time (dwell centre) of a scanned pixel, the last scan if it was scanned twice; NaN if
   // (u, v) was not scanned or is outside the image.
   double PixelTime(int u, int v) const;
