@@ -1,5 +1,6 @@
 #include "semvis/microscope/scenario.h"
 
+#include <algorithm>
 #include <cmath>
 #include <initializer_list>
 #include <memory>
@@ -475,6 +476,83 @@ void ParseBodies(const Node& root, const std::filesystem::path& base_dir,
   }
 }
 
+double Probability(const Node& n) {
+  const double p = n.NonNegative("probability", 0);
+  if (p > 1) n.At("probability").Fail("expected a number in [0, 1]");
+  return p;
+}
+
+std::vector<ScheduledScanFault> ParseFaultSchedule(const Node& list) {
+  std::vector<ScheduledScanFault> schedule;
+  const std::size_t count = list.ExpectArray();
+  for (std::size_t i = 0; i < count; ++i) {
+    const Node item = list.Item(i);
+    item.ExpectObject({"scan", "kind"});
+    if (!item.Has("scan") || !item.Has("kind")) item.Fail("expected {\"scan\": index, \"kind\": name}");
+    ScheduledScanFault fault;
+    fault.scan = item.Seed("scan", 0);
+    try {
+      fault.kind = ParseScanFaultKind(item.String("kind", ""));
+    } catch (const InvalidArgument& e) {
+      item.At("kind").Fail(WithoutLocation(e.what()));
+    }
+    schedule.push_back(fault);
+  }
+  return schedule;
+}
+
+// The "faults" object (scenario.h); the black level defaults to the microscope's brightness.
+ScanFaultOptions ParseFaults(const Node& n, double brightness_counts) {
+  n.ExpectObject({"seed", "black_level_counts", "schedule", "dropped_lines", "region_timeout",
+                  "partial_scan", "charging_burst", "beam_blanked"});
+  ScanFaultOptions o;
+  o.seed = n.Seed("seed", o.seed);
+  o.black_level_counts = n.NonNegative("black_level_counts", brightness_counts);
+  if (n.Has("schedule")) o.schedule = ParseFaultSchedule(n.At("schedule"));
+  if (n.Has("dropped_lines")) {
+    const Node d = n.At("dropped_lines");
+    d.ExpectObject({"probability", "fraction", "burst_lines"});
+    o.dropped_lines.probability = Probability(d);
+    o.dropped_lines.fraction = d.Positive("fraction", o.dropped_lines.fraction);
+    o.dropped_lines.burst_lines = d.Integer("burst_lines", o.dropped_lines.burst_lines, 1, 1 << 20);
+  }
+  if (n.Has("region_timeout")) {
+    const Node d = n.At("region_timeout");
+    d.ExpectObject({"probability", "timeout_ms"});
+    o.region_timeout.probability = Probability(d);
+    o.region_timeout.timeout_s = d.NonNegative("timeout_ms", o.region_timeout.timeout_s * 1e3) / 1e3;
+  }
+  if (n.Has("partial_scan")) {
+    const Node d = n.At("partial_scan");
+    d.ExpectObject({"probability", "min_kept", "max_kept"});
+    o.partial_scan.probability = Probability(d);
+    o.partial_scan.min_kept = d.NonNegative("min_kept", o.partial_scan.min_kept);
+    o.partial_scan.max_kept = d.NonNegative("max_kept", o.partial_scan.max_kept);
+  }
+  if (n.Has("charging_burst")) {
+    const Node d = n.At("charging_burst");
+    d.ExpectObject({"probability", "duration_s", "ramp_s", "gain", "offset_counts", "blob_counts",
+                    "blob_radius_px"});
+    ChargingBurstFault& c = o.charging_burst;
+    c.probability = Probability(d);
+    c.duration_s = d.Positive("duration_s", c.duration_s);
+    c.ramp_s = d.NonNegative("ramp_s", c.ramp_s);
+    c.gain = d.Number("gain", c.gain);
+    c.offset_counts = d.Number("offset_counts", c.offset_counts);
+    c.blob_counts = d.NonNegative("blob_counts", c.blob_counts);
+    c.blob_radius_px = d.Positive("blob_radius_px", c.blob_radius_px);
+  }
+  if (n.Has("beam_blanked")) {
+    const Node d = n.At("beam_blanked");
+    d.ExpectObject({"probability", "noise_counts"});
+    o.beam_blanked.probability = Probability(d);
+    o.beam_blanked.noise_counts = d.NonNegative("noise_counts", o.beam_blanked.noise_counts);
+  }
+  const std::string problem = o.Problem();
+  if (!problem.empty()) n.Fail(problem);
+  return o;
+}
+
 }  // namespace
 
 ScanRequest Scenario::FrameRequest() const {
@@ -497,7 +575,7 @@ Scenario ParseScenario(std::string_view json_text, std::string_view source_name,
   }
   const Node root(doc, "", &source);
   root.ExpectObject({"description", "microscope", "contrast", "substrate", "drift", "charging",
-                     "sequence", "bodies"});
+                     "sequence", "faults", "bodies"});
   Scenario s;
   s.description = root.String("description", "");
 
@@ -629,6 +707,9 @@ Scenario ParseScenario(std::string_view json_text, std::string_view source_name,
       }
     }
   }
+  // The black level is the detector offset (brightness) also when faults come from elsewhere.
+  s.faults.black_level_counts = std::max(0.0, noise.offset_counts);
+  if (root.Has("faults")) s.faults = ParseFaults(root.At("faults"), s.faults.black_level_counts);
   if (overrides.frames) {
     SEMVIS_CHECK(*overrides.frames >= 1, "frames must be >= 1, got " << *overrides.frames);
     s.frames = *overrides.frames;

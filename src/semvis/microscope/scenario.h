@@ -20,6 +20,13 @@
 //                vibration_frequency_hz, vibration_phase_deg, line_jitter_px}
 //   charging:   {enabled, gain_amplitude, offset_amplitude, time_scale_s, seed}
 //   sequence:   {frames (1), frame_interval_s (0: back to back), regions [[u0, v0, w, h], ...]}
+//   faults:     {seed (1), black_level_counts (brightness), schedule [{scan*, kind*}, ...],
+//                dropped_lines {probability, fraction, burst_lines},
+//                region_timeout {probability, timeout_ms}, partial_scan {probability,
+//                min_kept, max_kept}, charging_burst {probability, duration_s, ramp_s, gain,
+//                offset_counts, blob_counts, blob_radius_px}, beam_blanked {probability,
+//                noise_counts}}: scan faults for a FaultInjectingController (scan_faults.h,
+//                defaults there; every probability 0 unless given)
 //   bodies*:    [{name, stl | generator*, stl_unit ("m" | "mm" | "um"), options {...},
 //                 yield (0.5), texture {amplitude, grain_um, seed}, smooth_shading (false:
 //                 facet normals; true: interpolated vertex normals, scene.h), pose,
@@ -44,6 +51,7 @@
 #include <vector>
 
 #include "semvis/camera/sem_optics.h"
+#include "semvis/microscope/scan_faults.h"
 #include "semvis/microscope/scene.h"
 #include "semvis/microscope/simulated_sem.h"
 
@@ -58,6 +66,7 @@ struct Scenario {
   int frames = 1;
   double frame_interval_s = 0;       // 0: frames back to back
   std::vector<ScanRegion> regions;   // empty: full frames (dwell_s each)
+  ScanFaultOptions faults;           // for a FaultInjectingController around the SEM; off by default
   // The request of one frame (full frame or the regions, at dwell_s).
   ScanRequest FrameRequest() const;
 };

@@ -124,6 +124,53 @@ TEST(Scenario, BodyTextureIsParsedAndChecked) {
   EXPECT_DOUBLE_EQ(pollen.scene.bodies.at(0).texture.amplitude, 0.6);
 }
 
+TEST(Scenario, FaultsAreParsedWithFileUnitsAndChecked) {
+  // The black level follows the microscope's brightness, with or without a faults object.
+  const std::string dim = R"({"microscope": {"magnification": 500, "width": 64, "height": 48, "brightness": 3000},)";
+  const Scenario none = ParseScenario(dim + R"("bodies": []})", "test.json", ".");
+  EXPECT_FALSE(none.faults.Enabled());
+  EXPECT_DOUBLE_EQ(none.faults.black_level_counts, 3000);
+  const Scenario given = ParseScenario(dim + R"("faults": {"seed": 2}, "bodies": []})", "test.json", ".");
+  EXPECT_DOUBLE_EQ(given.faults.black_level_counts, 3000);
+  EXPECT_FALSE(given.faults.Enabled());
+  const Scenario s = ParseScenario(
+      Minimal("[]", R"("faults": {"seed": 3, "dropped_lines": {"probability": 0.1, "burst_lines": 2},
+                                  "region_timeout": {"probability": 0.05, "timeout_ms": 30},
+                                  "partial_scan": {"min_kept": 0.3, "max_kept": 0.5},
+                                  "charging_burst": {"probability": 0.02, "duration_s": 2, "gain": -0.4,
+                                                     "blob_counts": 5000},
+                                  "beam_blanked": {"probability": 0.01, "noise_counts": 150},
+                                  "schedule": [{"scan": 7, "kind": "partial_scan"}]}, )"),
+      "test.json", ".");
+  const ScanFaultOptions& f = s.faults;
+  EXPECT_TRUE(f.Enabled());
+  EXPECT_EQ(f.seed, 3u);
+  EXPECT_DOUBLE_EQ(f.black_level_counts, 4000);
+  EXPECT_DOUBLE_EQ(f.Probability(ScanFaultKind::kDroppedLines), 0.1);
+  EXPECT_EQ(f.dropped_lines.burst_lines, 2);
+  EXPECT_DOUBLE_EQ(f.dropped_lines.fraction, ScanFaultOptions{}.dropped_lines.fraction);
+  EXPECT_DOUBLE_EQ(f.region_timeout.timeout_s, 0.03);
+  EXPECT_DOUBLE_EQ(f.Probability(ScanFaultKind::kPartialScan), 0);
+  EXPECT_DOUBLE_EQ(f.partial_scan.max_kept, 0.5);
+  EXPECT_DOUBLE_EQ(f.charging_burst.gain, -0.4);
+  EXPECT_DOUBLE_EQ(f.charging_burst.blob_counts, 5000);
+  EXPECT_DOUBLE_EQ(f.beam_blanked.noise_counts, 150);
+  ASSERT_EQ(f.schedule.size(), 1u);
+  EXPECT_EQ(f.schedule[0].scan, 7u);
+  EXPECT_EQ(f.schedule[0].kind, ScanFaultKind::kPartialScan);
+
+  auto error = [](const std::string& faults) {
+    return ErrorOf<InvalidArgument>(Minimal("[]", R"("faults": )" + faults + ", "));
+  };
+  EXPECT_NE(error(R"({"beam_blanked": {"probability": 2}})").find("test.json: faults.beam_blanked.probability: expected a number in [0, 1]"),
+            std::string::npos);
+  EXPECT_NE(error(R"({"dropped_line": {}})").find("faults.dropped_line: unknown key"), std::string::npos);
+  EXPECT_NE(error(R"({"schedule": [{"scan": 1, "kind": "blank"}]})").find("faults.schedule[0].kind: unknown scan fault \"blank\""),
+            std::string::npos);
+  EXPECT_NE(error(R"({"partial_scan": {"min_kept": 0.8, "max_kept": 0.4}})").find("faults: partial_scan.min_kept and max_kept"),
+            std::string::npos);
+}
+
 TEST(Scenario, StlBodiesAreReadRelativeToTheScenarioAndErrorsNameTheFile) {
   const std::filesystem::path dir = std::filesystem::temp_directory_path() / "semvis_scenario_test";
   std::filesystem::create_directories(dir / "models");
