@@ -6,7 +6,8 @@
 //   dropped_lines   reported. Short bursts of consecutive lines are lost, as a frame grabber's
 //                   FIFO overrun loses them: about `fraction` of the request's lines.
 //   region_timeout  reported. One region of the request (the frame, for a full frame) never
-//                   completes, and the clock is charged `timeout_s` (WaitUntil) for the wait.
+//                   completes, and the clock is charged `timeout_s` (WaitUntil) for the wait,
+//                   after the request: the later regions' line times are not delayed.
 //   partial_scan    reported. The request aborts after a uniform random fraction in
 //                   [min_kept, max_kept] of its lines, in scan order; the rest is lost.
 //   charging_burst  NOT reported (mask 1). For duration_s of the controller's clock from the
