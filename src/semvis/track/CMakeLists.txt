@@ -48,3 +48,10 @@ semvis_add_benchmark(NAME track_region_planner SRCS region_planner_bench.cc DEPS
 if(TARGET bench_track_region_planner)
   target_compile_definitions(bench_track_region_planner PRIVATE SEMVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
+# Global re-acquisition after a loss (issue 13 item 4).
+target_sources(semvis_track PRIVATE reacquire.cc)
+semvis_add_test(MODULE track NAME reacquire SRCS reacquire_test.cc DEPS semvis::track semvis::microscope)
+semvis_add_benchmark(NAME track_reacquire SRCS reacquire_bench.cc DEPS semvis::track semvis::microscope)
+if(TARGET bench_track_reacquire)
+  target_compile_definitions(bench_track_reacquire PRIVATE SEMVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()
