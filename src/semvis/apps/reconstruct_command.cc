@@ -28,7 +28,7 @@
 #include "semvis/core/log.h"
 #include "semvis/microscope/sem_tiff.h"
 #include "semvis/sfm/export.h"
-#include "semvis/sfm/features.h"
+#include "semvis/features/features.h"
 #include "semvis/sfm/reconstruction.h"
 #include "semvis/sfm/report.h"
 #include "semvis/sfm/surface_mesh.h"

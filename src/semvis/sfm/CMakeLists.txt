@@ -1,4 +1,4 @@
-set(semvis_sfm_deps semvis::core semvis::lie)
+set(semvis_sfm_deps semvis::core semvis::lie semvis::features)
 if(TARGET semvis_camera)
   list(APPEND semvis_sfm_deps semvis::camera)
 endif()
@@ -14,7 +14,7 @@ target_link_libraries(semvis_sfm_cgal PRIVATE CGAL::CGAL semvis::core semvis::li
 
 semvis_add_library(NAME sfm
   SRCS measurement_matrix.cc factorization.cc metric_upgrade.cc
-       features.cc matching.cc tracks.cc track_completion.cc observation_refinement.cc reconstruction.cc export.cc report.cc
+       track_completion.cc observation_refinement.cc reconstruction.cc export.cc report.cc
        bundle_adjustment.cc $<TARGET_OBJECTS:semvis_sfm_cgal>
   DEPS ${semvis_sfm_deps} semvis::mesh semvis::render Eigen3::Eigen
   PRIVATE_DEPS ${OpenCV_LIBS} nlohmann_json::nlohmann_json Ceres::ceres
@@ -24,9 +24,6 @@ target_include_directories(semvis_sfm SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 semvis_add_test(MODULE sfm NAME measurement_matrix SRCS measurement_matrix_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME factorization SRCS factorization_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME metric_upgrade SRCS metric_upgrade_test.cc DEPS semvis::sfm)
-semvis_add_test(MODULE sfm NAME features SRCS features_test.cc DEPS semvis::sfm)
-semvis_add_test(MODULE sfm NAME matching SRCS matching_test.cc DEPS semvis::sfm)
-semvis_add_test(MODULE sfm NAME tracks SRCS tracks_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME track_completion SRCS track_completion_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME observation_refinement SRCS observation_refinement_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME bundle_adjustment SRCS bundle_adjustment_test.cc DEPS semvis::sfm)
@@ -40,9 +37,6 @@ endif()
 
 semvis_add_benchmark(NAME factorization SRCS factorization_bench.cc DEPS semvis::sfm)
 semvis_add_benchmark(NAME bundle_adjustment SRCS bundle_adjustment_bench.cc DEPS semvis::sfm)
-if(TARGET semvis_microscope)
-  semvis_add_benchmark(NAME features SRCS features_bench.cc DEPS semvis::sfm semvis::microscope)
-endif()
 
 # Issue 5 acceptance figures on simulated series and the real ones (not a ctest: minutes).
 if(TARGET semvis_microscope)

@@ -11,6 +11,9 @@
 #include <filesystem>
 #include <vector>
 
+#include "semvis/features/features.h"
+#include "semvis/features/tracks.h"
+
 namespace semvis {
 
 struct MeasurementMatrix {
@@ -46,6 +49,11 @@ void WriteMatrixText(const std::filesystem::path& path, const Eigen::MatrixXd& m
 MeasurementMatrix ReadMeasurementMatrix(const std::filesystem::path& m_path,
                                         const std::filesystem::path& w_path,
                                         bool require_frame_pairs = true);
+
+// M (2F x P, pixels; row 2f: u, 2f + 1: v) and W from the tracks' keypoint positions; M is 0
+// under W = 0.
+MeasurementMatrix BuildMeasurementMatrix(const std::vector<Track>& tracks,
+                                         const std::vector<FrameFeatures>& frames);
 
 // Synthetic rotation series for tests and benchmarks: scaled-orthographic (affine) cameras
 // u = s_f * R_f.topRows<2>() * X + t_f with R_f = rotation by angle_f about a fixed axis,

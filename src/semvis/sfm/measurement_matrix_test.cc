@@ -7,6 +7,7 @@
 #include <fstream>
 #include <limits>
 #include <string>
+#include <vector>
 
 #include "semvis/core/check.h"
 
@@ -169,6 +170,31 @@ TEST(MatrixText, MeasurementFilesAreCheckedTogether) {
   const MeasurementMatrix data = ReadMeasurementMatrix(m_path, w_path);
   EXPECT_EQ(data.Observed(), 2);
   EXPECT_DOUBLE_EQ(data.MissingFraction(), 0.5);
+}
+
+TEST(MeasurementMatrix, BuiltFromTracksHoldsPositionsAndMask) {
+  std::vector<FrameFeatures> frames(3);
+  for (int f = 0; f < 3; ++f) {
+    for (int k = 0; k < 2; ++k) {
+      Keypoint p;
+      p.xy = Eigen::Vector2d(10 * f + k, 100 + 10 * f + k);
+      frames[f].keypoints.push_back(p);
+    }
+  }
+  // (frame, keypoint) per observation, as BuildTracks orders them.
+  const std::vector<Track> tracks = {{{{0, 0}, {1, 1}, {2, 0}}}, {{{0, 1}, {2, 1}}}};
+  const MeasurementMatrix m = BuildMeasurementMatrix(tracks, frames);
+  ASSERT_EQ(m.Rows(), 6);
+  ASSERT_EQ(m.Cols(), 2);
+  EXPECT_EQ(m.m(0, 0), 0.0);  // frame 0 keypoint 0
+  EXPECT_EQ(m.m(1, 0), 100.0);
+  EXPECT_EQ(m.m(2, 0), 11.0);   // frame 1 keypoint 1
+  EXPECT_EQ(m.m(5, 0), 120.0);  // frame 2 keypoint 0, v
+  EXPECT_EQ(m.w.col(0).sum(), 6.0);
+  EXPECT_EQ(m.w(2, 1), 0.0);  // second track: frames 0 and 2 only
+  EXPECT_EQ(m.m(4, 1), 21.0);
+  EXPECT_EQ(m.Observed(), 10);
+  EXPECT_NO_THROW(CheckMeasurementMatrix(m));
 }
 
 }  // namespace

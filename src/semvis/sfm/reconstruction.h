@@ -31,10 +31,10 @@
 #include "semvis/camera/sem_optics.h"
 #include "semvis/core/image.h"
 #include "semvis/sfm/factorization.h"
-#include "semvis/sfm/features.h"
-#include "semvis/sfm/matching.h"
+#include "semvis/features/features.h"
+#include "semvis/features/matching.h"
 #include "semvis/sfm/measurement_matrix.h"
-#include "semvis/sfm/tracks.h"
+#include "semvis/features/tracks.h"
 
 namespace semvis {
 

@@ -14,7 +14,7 @@
 #include "semvis/lie/se3.h"
 #include "semvis/microscope/scenario.h"
 #include "semvis/microscope/simulated_sem.h"
-#include "semvis/sfm/features.h"
+#include "semvis/features/features.h"
 
 namespace semvis {
 

@@ -26,9 +26,9 @@
 
 #include <vector>
 
-#include "semvis/sfm/features.h"
+#include "semvis/features/features.h"
 #include "semvis/sfm/reconstruction.h"
-#include "semvis/sfm/tracks.h"
+#include "semvis/features/tracks.h"
 
 namespace semvis {
 

@@ -30,7 +30,7 @@
 
 #include <Eigen/Core>
 
-#include "semvis/sfm/features.h"
+#include "semvis/features/features.h"
 
 namespace semvis {
 

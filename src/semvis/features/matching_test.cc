@@ -1,4 +1,4 @@
-#include "semvis/sfm/matching.h"
+#include "semvis/features/matching.h"
 
 #include <algorithm>
 #include <bit>

@@ -1,4 +1,4 @@
-#include "semvis/sfm/tracks.h"
+#include "semvis/features/tracks.h"
 
 #include <algorithm>
 #include <numeric>
@@ -94,29 +94,6 @@ TrackSet BuildTracks(const std::vector<int>& keypoints_per_frame,
     return oa.frame != ob.frame ? oa.frame < ob.frame : oa.keypoint < ob.keypoint;
   });
   return result;
-}
-
-MeasurementMatrix BuildMeasurementMatrix(const std::vector<Track>& tracks,
-                                         const std::vector<FrameFeatures>& frames) {
-  const int num_frames = static_cast<int>(frames.size());
-  MeasurementMatrix data;
-  data.m = Eigen::MatrixXd::Zero(2 * num_frames, static_cast<int>(tracks.size()));
-  data.w = Eigen::MatrixXd::Zero(2 * num_frames, static_cast<int>(tracks.size()));
-  for (int p = 0; p < static_cast<int>(tracks.size()); ++p) {
-    for (const Observation& o : tracks[p].observations) {
-      SEMVIS_CHECK(o.frame >= 0 && o.frame < num_frames && o.keypoint >= 0 &&
-                       o.keypoint < frames[o.frame].size(),
-                   "BuildMeasurementMatrix: track " << p << " names frame " << o.frame
-                                                    << " keypoint " << o.keypoint
-                                                    << " out of range");
-      const Eigen::Vector2d& xy = frames[o.frame].keypoints[o.keypoint].xy;
-      data.m(2 * o.frame, p) = xy.x();
-      data.m(2 * o.frame + 1, p) = xy.y();
-      data.w(2 * o.frame, p) = 1;
-      data.w(2 * o.frame + 1, p) = 1;
-    }
-  }
-  return data;
 }
 
 }  // namespace semvis

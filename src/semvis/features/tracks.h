@@ -1,4 +1,4 @@
-// Feature tracks across a series and the measurement matrix they fill (thesis Fig. 5.1).
+// Feature tracks across a series (thesis Fig. 5.1; sfm/measurement_matrix.h fills M and W from them).
 //
 // Nodes are (frame, keypoint); every filtered pairwise match joins two nodes (union-find with
 // path halving and union by size). A connected set is a track. A track with two keypoints in
@@ -8,9 +8,8 @@
 
 #include <vector>
 
-#include "semvis/sfm/features.h"
-#include "semvis/sfm/matching.h"
-#include "semvis/sfm/measurement_matrix.h"
+#include "semvis/features/features.h"
+#include "semvis/features/matching.h"
 
 namespace semvis {
 
@@ -52,10 +51,5 @@ struct TrackSet {
 // naming a frame or keypoint out of range.
 TrackSet BuildTracks(const std::vector<int>& keypoints_per_frame,
                      const std::vector<PairMatches>& pairs, const TrackOptions& options);
-
-// M (2F x P, pixels; row 2f: u, 2f + 1: v) and W from the tracks' keypoint positions; M is 0
-// under W = 0.
-MeasurementMatrix BuildMeasurementMatrix(const std::vector<Track>& tracks,
-                                         const std::vector<FrameFeatures>& frames);
 
 }  // namespace semvis

@@ -11,8 +11,8 @@
 #include <vector>
 
 #include "semvis/microscope/sem_tiff.h"
-#include "semvis/sfm/features.h"
-#include "semvis/sfm/matching.h"
+#include "semvis/features/features.h"
+#include "semvis/features/matching.h"
 
 namespace semvis {
 namespace {

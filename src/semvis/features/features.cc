@@ -1,4 +1,4 @@
-#include "semvis/sfm/features.h"
+#include "semvis/features/features.h"
 
 #include <algorithm>
 #include <atomic>

@@ -1,4 +1,4 @@
-#include "semvis/sfm/tracks.h"
+#include "semvis/features/tracks.h"
 
 #include <gtest/gtest.h>
 
@@ -57,32 +57,6 @@ TEST(Tracks, ChainsMatchesAcrossFramesAndWindows) {
   const TrackSet long_only = BuildTracks({3, 3, 3, 3}, pairs, longer);
   EXPECT_EQ(long_only.tracks.size(), 1u);
   EXPECT_EQ(long_only.rejected_short, 1);
-}
-
-TEST(Tracks, MeasurementMatrixHoldsPositionsAndMask) {
-  std::vector<FrameFeatures> frames(3);
-  for (int f = 0; f < 3; ++f) {
-    for (int k = 0; k < 2; ++k) {
-      Keypoint p;
-      p.xy = Eigen::Vector2d(10 * f + k, 100 + 10 * f + k);
-      frames[f].keypoints.push_back(p);
-    }
-  }
-  const TrackSet set = BuildTracks(
-      {2, 2, 2}, {Pair(0, 1, {{0, 1}}), Pair(1, 2, {{1, 0}}), Pair(0, 2, {{1, 1}})}, {});
-  ASSERT_EQ(set.tracks.size(), 2u);
-  const MeasurementMatrix m = BuildMeasurementMatrix(set.tracks, frames);
-  ASSERT_EQ(m.Rows(), 6);
-  ASSERT_EQ(m.Cols(), 2);
-  EXPECT_EQ(m.m(0, 0), 0.0);  // frame 0 keypoint 0
-  EXPECT_EQ(m.m(1, 0), 100.0);
-  EXPECT_EQ(m.m(2, 0), 11.0);   // frame 1 keypoint 1
-  EXPECT_EQ(m.m(5, 0), 120.0);  // frame 2 keypoint 0, v
-  EXPECT_EQ(m.w.col(0).sum(), 6.0);
-  EXPECT_EQ(m.w(2, 1), 0.0);  // second track: frames 0 and 2 only
-  EXPECT_EQ(m.m(4, 1), 21.0);
-  EXPECT_EQ(m.Observed(), 10);
-  EXPECT_NO_THROW(CheckMeasurementMatrix(m));
 }
 
 TEST(Tracks, RejectsOutOfRangeMatches) {
