@@ -27,14 +27,14 @@
 // grid_step_px, scored on a subset of the template with the wider grid_truncation_px; the best
 // distinct grid nodes are refined by a pattern search on (theta, t) down to final_step_px with
 // the exact 3D poses projected through `camera`. The result is good to about one pixel of the
-// image searched (reacquire_test: <= 0.6 px of a step-4 field, 2.4 px at full resolution); refine
+// image searched (reacquire_test: <= 0.55 px of a step-4 field, 2.2 px at full resolution); refine
 // it with the tracker, Tracker::ResetPose then Track on a full-resolution scan, whose fine
 // search (+-12 px) covers that. (A coarse first search, TrackerOptions::coarse_half_length_px 16,
 // made the tracker diverge on the 200x gripper even from the truth: it picks neighbouring edges.)
 // The rotation is only as well determined as the in-view edges make it: a short piece of the
 // group in view (the jaws alone) can leave it off by degrees.
 // Cost: the grid dominates, about (2 range R / grid_step) (W H / grid_step^2) grid_samples
-// lookups for R the template radius in px (bench_track_reacquire: 84 ms CPU for 125 x 125, 0.45 s
+// lookups for R the template radius in px (bench_track_reacquire: 31 ms CPU for 125 x 125, 0.17 s
 // for 250 x 250, the 200x gripper).
 //
 // Units: pixels of the image searched, radians; poses in metres.
@@ -67,8 +67,8 @@ struct ReacquireEdgeOptions {
 
 struct ReacquireOptions {
   double rotation_range_deg = 30.0;  // theta in +-range about the reference
-  double grid_step_px = 2.0;         // grid: translation step and arc of the farthest sample
-  double grid_truncation_px = 4.0;   // tau on the grid (wide: the truth is between nodes)
+  double grid_step_px = 3.0;         // grid: translation step and arc of the farthest sample
+  double grid_truncation_px = 5.0;   // tau on the grid (wide: the truth is between nodes)
   int grid_samples = 200;            // template samples in view at the reference, on the grid
   int candidates = 8;                // distinct grid nodes refined
   double truncation_px = 3.0;        // tau in the refinement and the reported score

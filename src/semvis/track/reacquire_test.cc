@@ -134,10 +134,12 @@ void Print(const char* what, const JumpOutcome& o) {
 }
 
 // Issue 13's acceptance: over 20 random 50 um jumps (5 seeds), 19 or more re-acquired.
-// Measured (step 4, 200 ns): 20 of 20 found, coarse error 0.12-2.36 px (<= 0.6 coarse px), and
-// the frame tracked from the reacquired poses lands within 0.09 px of the same frame tracked from
-// the truth. The tracked error itself (0.72-1.02 px) is the tracker's static error on this
-// simulated gripper at 200x (scan_input_test: about 0.75 px), not the re-acquisition's.
+// Measured (step 4, 200 ns): 20 of 20 found, coarse error 0.10-2.20 px (<= 0.55 coarse px), and
+// the frame tracked from the reacquired poses lands within 0.10 px (tracker at 46d7e8a) or
+// 0.14 px (with the edge-profile offsets in progress) of the same frame tracked from the truth:
+// the weak-direction prior and the profile calibration start from the pose they are given. The
+// tracked error itself is the tracker's (46d7e8a: 0.72-1.02 px, the static 200x error of
+// scan_input_test; with the profile offsets 0.09-0.35 px), so it is not asserted here.
 TEST(Reacquire, FindsTheGripperAfterRandomJumps) {
   int reacquired = 0, total = 0;
   double worst_coarse = 0.0, worst_extra = 0.0;
@@ -155,7 +157,7 @@ TEST(Reacquire, FindsTheGripperAfterRandomJumps) {
       if (o.reacquired.status != ReacquireStatus::kFound) continue;
       EXPECT_LT(o.coarse_error_px, 3.0) << what;
       EXPECT_TRUE(o.tracked_ok) << what;
-      EXPECT_NEAR(o.tracked_error_px, o.baseline_error_px, 0.15) << what;
+      EXPECT_NEAR(o.tracked_error_px, o.baseline_error_px, 0.2) << what;
       worst_coarse = std::max(worst_coarse, o.coarse_error_px);
       worst_extra = std::max(worst_extra, std::abs(o.tracked_error_px - o.baseline_error_px));
       if (o.coarse_error_px < 3.0 && o.tracked_ok) ++reacquired;
