@@ -1,6 +1,6 @@
 // `semvis reconstruct [--camera parallel|perspective|auto] [--pixel-size M] [--focal-length PX]
 // [--window W] [--no-mesh] [--mesh-points N] [--no-report] [--ascii-mesh] -o DIR IMAGES...`:
-// structure from motion of an SEM series (thesis secs. 5.1, 5.3; sfm/reconstruction.h). Writes,
+// structure from motion of an SEM series (thesis secs. 5.1, 5.3; sfm/pipeline.h). Writes,
 // atomically:
 //   DIR/points.ply, DIR/cameras.json         (sfm/export.h)
 //   DIR/colmap/{cameras,images,points3D}.txt  COLMAP text model (sfm/export.h)
@@ -8,7 +8,7 @@
 //   DIR/report/*.png, DIR/report/report.md    figures and summary (sfm/report.h), unless --no-report
 // and one JSON summary line to stdout; progress and notes go to stderr.
 // Scale: --pixel-size, else the pixel size in the first image's SEM metadata, else pixels.
-// perspective: the affine result refined as pinhole cameras (sfm/reconstruction.h), focal
+// perspective: the affine result refined as pinhole cameras (sfm/pipeline.h), focal
 // length from --focal-length, else from the first image's magnification and working distance.
 // Bad input (fewer than 3 images, unreadable file, different sizes, bad option): one line,
 // exit 2; a reconstruction that fails at run time: exit 1. A failed mesh is a warning.
@@ -17,7 +17,6 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <numbers>
-#include <utility>
 #include <string>
 #include <vector>
 
@@ -27,61 +26,13 @@
 #include "semvis/core/file.h"
 #include "semvis/core/log.h"
 #include "semvis/microscope/sem_tiff.h"
-#include "semvis/sfm/export.h"
 #include "semvis/features/features.h"
-#include "semvis/sfm/reconstruction.h"
+#include "semvis/sfm/export.h"
+#include "semvis/sfm/pipeline.h"
 #include "semvis/sfm/report.h"
 #include "semvis/sfm/surface_mesh.h"
 
 namespace semvis::apps {
-
-namespace {
-
-// Poisson surface of the cloud, normals oriented toward the cameras that observed each point.
-SurfaceMeshResult MeshCloud(const Reconstruction& rec, const SurfaceMeshOptions& options) {
-  std::vector<Eigen::Vector3d> positions;
-  for (const ReconstructedPoint& p : rec.points) positions.push_back(p.position);
-  SurfaceMeshResult mesh;
-  try {
-    mesh = ReconstructSurfaceMesh(positions, TowardViewerDirections(rec, rec.observations),
-                                  options);
-  } catch (const InvalidArgument& e) {
-    mesh.message = WithoutLocation(e.what());
-  } catch (const RuntimeError& e) {
-    mesh.message = WithoutLocation(e.what());
-  }
-  if (!mesh.ok) LogWarning("no mesh: " + mesh.message);
-  return mesh;
-}
-
-// The same mirror as MirrorDepth on the mesh: z negated, winding reversed (still outward).
-void MirrorMeshDepth(TriangleMesh& mesh) {
-  for (Eigen::Vector3d& v : mesh.vertices) v.z() = -v.z();
-  for (Eigen::Vector3i& t : mesh.triangles) std::swap(t[1], t[2]);
-}
-
-// Affine cameras cannot tell the cloud from its depth-reversed mirror (Necker), but occlusion
-// can: points seen by a camera must lie on the mesh surface nearest to it. When fewer than half
-// do, the mirror is the solution that explains the images, so take it.
-DepthOrder ResolveDepthReversal(Reconstruction& rec, SurfaceMeshResult& mesh, int width, int height) {
-  DepthOrder order = CheckDepthOrder(mesh.mesh, rec, &rec.observations, width, height);
-  if (order.tested == 0 || order.Fraction() >= 0.5) return order;
-  const double before = order.Fraction();
-  MirrorDepth(rec);
-  MirrorMeshDepth(mesh.mesh);
-  order = CheckDepthOrder(mesh.mesh, rec, &rec.observations, width, height);
-  LogInfo("depth reversal (affine Necker ambiguity) resolved by occlusion: " +
-          std::to_string(static_cast<int>(std::lround(100 * before))) + "% -> " +
-          std::to_string(static_cast<int>(std::lround(100 * order.Fraction()))) +
-          "% of the observed points on the surface nearest their camera");
-  if (order.Fraction() < 0.5) {
-    LogWarning("neither depth order puts most observed points in front: the depth order is "
-               "uncertain");
-  }
-  return order;
-}
-
-}  // namespace
 
 int RunReconstruct(int argc, char** argv) {
   CLI::App app(
@@ -220,9 +171,9 @@ int RunReconstruct(int argc, char** argv) {
   DepthOrder depth_order;
   if (!no_mesh) {
     LogInfo("meshing " + std::to_string(rec.points.size()) + " points (Poisson)");
-    mesh = MeshCloud(rec, mesh_options);
-    if (mesh.ok && rec.camera_model != "perspective") {
-      depth_order = ResolveDepthReversal(rec, mesh, images[0].width(), images[0].height());
+    mesh = MeshReconstruction(rec, mesh_options);
+    if (mesh.ok) {
+      depth_order = ResolveDepthReversal(rec, mesh.mesh, images[0].width(), images[0].height());
     }
   }
 

@@ -14,7 +14,8 @@ target_link_libraries(semvis_sfm_cgal PRIVATE CGAL::CGAL semvis::core semvis::li
 
 semvis_add_library(NAME sfm
   SRCS measurement_matrix.cc factorization.cc metric_upgrade.cc
-       track_completion.cc observation_refinement.cc reconstruction.cc export.cc report.cc
+       track_completion.cc observation_refinement.cc reconstruction.cc pipeline.cc depth_order.cc
+       export.cc report.cc
        bundle_adjustment.cc $<TARGET_OBJECTS:semvis_sfm_cgal>
   DEPS ${semvis_sfm_deps} semvis::mesh semvis::render Eigen3::Eigen
   PRIVATE_DEPS ${OpenCV_LIBS} nlohmann_json::nlohmann_json Ceres::ceres
@@ -29,9 +30,10 @@ semvis_add_test(MODULE sfm NAME observation_refinement SRCS observation_refineme
 semvis_add_test(MODULE sfm NAME bundle_adjustment SRCS bundle_adjustment_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME surface_mesh SRCS surface_mesh_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME report SRCS report_test.cc DEPS semvis::sfm)
+semvis_add_test(MODULE sfm NAME depth_order SRCS depth_order_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME export SRCS export_test.cc DEPS semvis::sfm nlohmann_json::nlohmann_json)
 if(TARGET semvis_microscope)
-  semvis_add_test(MODULE sfm NAME reconstruction SRCS reconstruction_test.cc
+  semvis_add_test(MODULE sfm NAME pipeline SRCS pipeline_test.cc
     DEPS semvis::sfm semvis::microscope nlohmann_json::nlohmann_json)
 endif()
 

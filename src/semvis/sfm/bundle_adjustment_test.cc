@@ -9,6 +9,7 @@
 
 #include "semvis/camera/sem_optics.h"
 #include "semvis/core/check.h"
+#include "semvis/sfm/pipeline.h"
 
 namespace semvis {
 namespace {

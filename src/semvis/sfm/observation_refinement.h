@@ -61,7 +61,43 @@
 
 namespace semvis {
 
-// ObservationRefinementOptions: in reconstruction.h (part of ReconstructionOptions).
+// Least-squares matching of the observations after track completion (the file comment says
+// why and how).
+struct ObservationRefinementOptions {
+  int rounds = 2;               // refine + refit rounds (Reconstruct); 0: off
+  int half_width_px = 4;        // patch of (2 h + 1)^2 samples in the reference view
+  int normal_neighbours = 24;   // k of the jet-fitted normals
+  int max_iterations = 12;      // Gauss-Newton steps per observation
+  double max_shift_px = 1.0;    // farther from the measurement: not refined
+  double min_ncc = 0.8;         // lower final correlation: not refined
+  double max_foreshortening = 3.0;  // singular values of H_f within [1/x, x], else not refined
+  // An observation that is not refined is dropped (true) or kept as measured (false).
+  bool drop_unmatched = true;
+  // Radiometry: a gain that varies linearly across the patch (true) or a uniform gain.
+  bool gain_ramp = true;
+  // A track's reference view: the one that sees its tangent plane most squarely among the
+  // frames whose largest angle to the track's others is within this of the smallest (0: the
+  // view closest to all the others, ties to the more frontal; 180: the most frontal).
+  double reference_margin_deg = 10.0;
+  // Frames that miss a point, within this angle of its reference view, are searched from
+  // the point's projection; a match of correlation >= extend_min_ncc adds an observation.
+  double extend_max_angle_deg = 60.0;  // 0: refine only
+  double extend_min_ncc = 0.8;
+  // An added frame is at least this far from the track's other frames: views closer than a
+  // few degrees add little baseline but cost matching and bundle adjustment (a 3.6 degree
+  // series would otherwise add every frame of a 60 degree window).
+  double extend_min_step_deg = 6.0;
+  // After each round, points farther from the plane through their surface_neighbours nearest
+  // points than this times the median such distance are dropped (0: keep all).
+  double surface_outlier_factor = 5.0;
+  int surface_neighbours = 16;
+  // After the last round, points whose position moves more per pixel of image noise (along
+  // their views' worst-determined direction) than this times the median point's are dropped
+  // (0: keep all).
+  double point_sigma_factor = 4.0;
+  int threads = 2;
+  bool Check() const;
+};
 
 struct ObservationRefinementResult {
   MeasurementMatrix observations;  // rec.observations with the refined positions

@@ -23,6 +23,7 @@
 #include <Eigen/Core>
 
 #include "semvis/core/image.h"
+#include "semvis/sfm/depth_order.h"
 #include "semvis/sfm/measurement_matrix.h"
 #include "semvis/sfm/reconstruction.h"
 #include "semvis/sfm/surface_mesh.h"
@@ -38,13 +39,6 @@ struct ReportOptions {
   int render_size = 800;              // point-cloud views are render_size x render_size
   std::vector<double> view_angles_deg = {0.0, 90.0};  // about the fitted axis
   bool Check() const;
-};
-
-// See CheckDepthOrder.
-struct DepthOrder {
-  long tested = 0;
-  long in_front = 0;
-  double Fraction() const { return tested > 0 ? static_cast<double>(in_front) / tested : 0.0; }
 };
 
 // What the report can show beyond the Reconstruction itself; all optional.
@@ -104,18 +98,6 @@ PointCloudView RenderPointCloud(const std::vector<Eigen::Vector3d>& points,
 // viewer: grey = 30 + 210 |n_z|; background kViewBackground.
 ImageRgb8 RenderMeshView(const TriangleMesh& mesh, const Eigen::Matrix3d& view_from_world,
                          const PointCloudView& framing);
-
-// Depth-order test of the affine depth-reversal (Necker) ambiguity: an observed point lies on
-// the part of the surface nearest to the camera that saw it, so in a depth-reversed
-// reconstruction (the mirrored cloud with mirrored rotations fits the images equally well)
-// nearly every point lies behind the mesh. With observations every kept observation is tested
-// against its frame's z-buffer (render/raster.h); without them only frame 0, over all points,
-// and only when every frame is within 45 degrees of frame 0 (else tested = 0). A point counts
-// as in front when it is within tolerance (x the cloud's bounding-box diagonal) of the nearest
-// surface or nearer. image_width/height: the images' size in pixels.
-DepthOrder CheckDepthOrder(const TriangleMesh& mesh, const Reconstruction& reconstruction,
-                           const MeasurementMatrix* observations, int image_width,
-                           int image_height, double tolerance = 0.02);
 
 // Writes every figure and report.md into `dir` (created if missing).
 ReportResult WriteReport(const std::filesystem::path& dir, const Reconstruction& reconstruction,

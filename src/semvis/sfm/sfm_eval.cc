@@ -46,7 +46,7 @@
 #include "semvis/sfm/metric_upgrade.h"
 #include "semvis/sfm/observation_refinement.h"
 #include "semvis/sfm/bundle_adjustment.h"
-#include "semvis/sfm/reconstruction.h"
+#include "semvis/sfm/pipeline.h"
 #include "semvis/sfm/sim_series.h"
 #include "semvis/sfm/surface_mesh.h"
 

@@ -27,12 +27,22 @@
 #include <vector>
 
 #include "semvis/features/features.h"
-#include "semvis/sfm/reconstruction.h"
 #include "semvis/features/tracks.h"
+#include "semvis/sfm/reconstruction.h"
 
 namespace semvis {
 
-// TrackCompletionOptions: in reconstruction.h (part of ReconstructionOptions).
+// Track completion and merging after the first BA (the file comment says why and how).
+struct TrackCompletionOptions {
+  int rounds = 1;                     // completion + refit rounds (Reconstruct); 0: off
+  double radius_px = 2.0;             // projection to keypoint, after the first BA
+  double search_factor = 2.5;         // the ratio test's neighbourhood, in radius_px
+  double max_view_angle_deg = 30.0;   // from the nearest observing frame (per round)
+  double ratio = 0.9;                 // best descriptor distance < ratio x second best
+  // and < distance_factor x the largest distance between consecutive observations of the track
+  double distance_factor = 3.0;
+  bool Check() const;
+};
 
 struct TrackCompletionResult {
   std::vector<Track> tracks;     // the completed tracks (merged points appear once)

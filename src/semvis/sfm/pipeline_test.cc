@@ -1,4 +1,4 @@
-#include "semvis/sfm/reconstruction.h"
+#include "semvis/sfm/pipeline.h"
 
 #include <gtest/gtest.h>
 
@@ -7,9 +7,11 @@
 #include <nlohmann/json.hpp>
 #include <numbers>
 #include <random>
+#include <Eigen/Geometry>
 
 #include "semvis/core/check.h"
 #include "semvis/core/file.h"
+#include "semvis/mesh/generators.h"
 #include "semvis/microscope/scenario.h"
 #include "semvis/microscope/simulated_sem.h"
 #include "semvis/sfm/metric_upgrade.h"
@@ -145,6 +147,86 @@ TEST(MirrorDepth, KeepsReprojectionsAndIsAnInvolution) {
   for (std::size_t f = 0; f < rec.frames.size(); ++f) {
     EXPECT_LT((mirrored.frames[f].camera_from_world - rec.frames[f].camera_from_world).norm(), 1e-12);
   }
+}
+
+// Points on the z < 0 half of a sphere, seen by three cameras that look along +z from
+// slightly different directions about y: the half that faces them.
+Reconstruction SphereFacingCameras() {
+  Reconstruction rec;
+  rec.ok = true;
+  for (int f = 0; f < 3; ++f) {
+    ReconstructedFrame frame;
+    frame.camera_from_world =
+        Eigen::AngleAxisd(0.1 * f, Eigen::Vector3d::UnitY()).toRotationMatrix();
+    frame.translation_px = Eigen::Vector2d(50, 50);
+    rec.frames.push_back(frame);
+  }
+  std::mt19937 rng(4);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  for (int p = 0; p < 300; ++p) {
+    ReconstructedPoint point;
+    point.position = 30 * Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+    point.position.z() = -std::abs(point.position.z());
+    rec.points.push_back(point);
+  }
+  rec.observations.m = Eigen::MatrixXd::Zero(6, 300);
+  rec.observations.w = Eigen::MatrixXd::Ones(6, 300);
+  FitRotationAxis(rec);
+  return rec;
+}
+
+TEST(ResolveDepthReversal, MirrorsADepthReversedReconstructionBack) {
+  SphereOptions sphere;
+  sphere.diameter_m = 60.0;
+  sphere.frequency = 12;
+  const TriangleMesh sphere_mesh = MakeSphere(sphere);
+  const Reconstruction truth = SphereFacingCameras();
+
+  // The seen side stays as it is.
+  Reconstruction kept = truth;
+  TriangleMesh kept_mesh = sphere_mesh;
+  const DepthOrder kept_order = ResolveDepthReversal(kept, kept_mesh, 100, 100);
+  EXPECT_GT(kept_order.tested, 3 * 250);
+  EXPECT_GT(kept_order.Fraction(), 0.9);
+  EXPECT_EQ(kept.points[7].position, truth.points[7].position);
+  EXPECT_EQ(kept_mesh.triangles[0], sphere_mesh.triangles[0]);
+
+  // The depth-reversed twin (same reprojections) is mirrored back, mesh included.
+  Reconstruction reversed = truth;
+  MirrorDepth(reversed);
+  TriangleMesh mesh = sphere_mesh;
+  const DepthOrder order = ResolveDepthReversal(reversed, mesh, 100, 100);
+  EXPECT_GT(order.tested, 3 * 250);
+  EXPECT_GT(order.Fraction(), 0.9);
+  for (std::size_t p = 0; p < truth.points.size(); ++p) {
+    ASSERT_EQ(reversed.points[p].position, truth.points[p].position) << p;
+  }
+  for (std::size_t f = 0; f < truth.frames.size(); ++f) {
+    EXPECT_EQ(reversed.frames[f].camera_from_world, truth.frames[f].camera_from_world) << f;
+  }
+  EXPECT_NEAR(reversed.axis.dot(truth.axis), 1.0, 1e-12);
+  // Mesh: z negated and the winding reversed, so its normals still point outward.
+  EXPECT_EQ(mesh.vertices[5].z(), -sphere_mesh.vertices[5].z());
+  EXPECT_EQ(mesh.triangles[0][1], sphere_mesh.triangles[0][2]);
+  EXPECT_EQ(mesh.triangles[0][2], sphere_mesh.triangles[0][1]);
+}
+
+TEST(ResolveDepthReversal, LeavesPerspectiveReconstructionsAlone) {
+  Reconstruction rec = SphereFacingCameras();
+  MirrorDepth(rec);
+  rec.camera_model = "perspective";
+  const Reconstruction before = rec;
+  TriangleMesh mesh = MakeSphere();
+  EXPECT_EQ(ResolveDepthReversal(rec, mesh, 100, 100).tested, 0);
+  EXPECT_EQ(rec.points[3].position, before.points[3].position);
+}
+
+TEST(ResolveDepthReversal, RejectsObservationsOfAnotherShape) {
+  Reconstruction rec = SphereFacingCameras();
+  rec.observations.m.resize(4, 300);
+  rec.observations.w = Eigen::MatrixXd::Ones(4, 300);
+  TriangleMesh mesh = MakeSphere();
+  EXPECT_THROW(ResolveDepthReversal(rec, mesh, 100, 100), InvalidArgument);
 }
 
 TEST(ReconstructFromMeasurements, RejectsTooFewFrames) {
