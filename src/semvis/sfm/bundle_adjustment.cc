@@ -45,8 +45,8 @@ struct OrthographicResidual {
   Eigen::Vector2d pixel_;
 };
 
-// Perspective model (eq. 3.5-3.8), blocks: quaternion, t (3), intrinsics (fx, fy, u0, v0),
-// X (3); the skew is a constant of the observation's camera.
+// Perspective model (eq. 3.5-3.8), blocks: quaternion, t (3), intrinsics (fu, fv, u0, v0),
+// X (3); the skew s is a constant of the observation's camera.
 struct PerspectiveResidual {
   PerspectiveResidual(const Eigen::Vector2d& pixel, double skew) : pixel_(pixel), skew_(skew) {}
 
@@ -118,12 +118,12 @@ void CheckInputs(const std::vector<BaObservation>& observations,
     SEMVIS_CHECK(cam.translation.allFinite(),
                  "BundleAdjust: camera " << c << ": translation is not finite");
     if (perspective) {
-      SEMVIS_CHECK(std::isfinite(cam.fx) && std::isfinite(cam.fy) && cam.fx > 0 && cam.fy > 0 &&
-                       std::isfinite(cam.skew) && std::isfinite(cam.u0) && std::isfinite(cam.v0),
-                   "BundleAdjust: camera " << c << ": intrinsics (fx " << cam.fx << ", fy "
-                                           << cam.fy << ", skew " << cam.skew << ", u0 " << cam.u0
+      SEMVIS_CHECK(std::isfinite(cam.fu) && std::isfinite(cam.fv) && cam.fu > 0 && cam.fv > 0 &&
+                       std::isfinite(cam.s) && std::isfinite(cam.u0) && std::isfinite(cam.v0),
+                   "BundleAdjust: camera " << c << ": intrinsics (fu " << cam.fu << ", fv "
+                                           << cam.fv << ", s " << cam.s << ", u0 " << cam.u0
                                            << ", v0 " << cam.v0
-                                           << ") need finite values and fx, fy > 0");
+                                           << ") need finite values and fu, fv > 0");
     } else {
       SEMVIS_CHECK(std::isfinite(cam.scale) && cam.scale > 0,
                    "BundleAdjust: camera " << c << ": scale " << cam.scale << " must be > 0");
@@ -164,11 +164,11 @@ CameraBlocks ToBlocks(const BaCamera& cam, double factor) {
   b.ts[0] = cam.translation.x();
   b.ts[1] = cam.translation.y();
   b.ts[2] = cam.scale / factor;
-  b.k[0] = cam.fx;
-  b.k[1] = cam.fy;
+  b.k[0] = cam.fu;
+  b.k[1] = cam.fv;
   b.k[2] = cam.u0;
   b.k[3] = cam.v0;
-  b.skew = cam.skew;
+  b.skew = cam.s;
   return b;
 }
 
@@ -235,14 +235,14 @@ double ReprojectionRms(const std::vector<BaObservation>& observations, Model mod
 void CheckSharedIntrinsics(const std::vector<BaCamera>& cameras, const std::vector<int>& count,
                            int reference) {
   const BaCamera& r = cameras[reference];
-  const double tolerance = 1e-9 * std::max(r.fx, r.fy);
+  const double tolerance = 1e-9 * std::max(r.fu, r.fv);
   for (std::size_t c = 0; c < cameras.size(); ++c) {
     if (count[c] == 0) continue;
     const BaCamera& o = cameras[c];
-    const bool same = std::abs(o.fx - r.fx) <= tolerance && std::abs(o.fy - r.fy) <= tolerance &&
+    const bool same = std::abs(o.fu - r.fu) <= tolerance && std::abs(o.fv - r.fv) <= tolerance &&
                       std::abs(o.u0 - r.u0) <= tolerance && std::abs(o.v0 - r.v0) <= tolerance;
     SEMVIS_CHECK(same, "BundleAdjust: shared_intrinsics: camera "
-                           << c << " (fx " << o.fx << ", fy " << o.fy << ", u0 " << o.u0 << ", v0 "
+                           << c << " (fu " << o.fu << ", fv " << o.fv << ", u0 " << o.u0 << ", v0 "
                            << o.v0 << ") differs from camera " << reference);
   }
 }
@@ -451,8 +451,8 @@ BundleAdjustmentResult BundleAdjust(const std::vector<BaObservation>& observatio
     if (perspective) {
       cam.translation = Eigen::Map<const Eigen::Vector3d>(b.t) / factor;
       const double* k = intrinsics[c];
-      cam.fx = k[0];
-      cam.fy = k[1];
+      cam.fu = k[0];
+      cam.fv = k[1];
       cam.u0 = k[2];
       cam.v0 = k[3];
     } else {

@@ -3,8 +3,9 @@
 // pipeline; ch. 3.4-3.5: calibration of the perspective intrinsics by bundle adjustment).
 //
 //   scaled orthographic (parallel, eq. 3.9 with s = 0):  u = s_c R_c.topRows<2>() X + t_c
-//   perspective (eq. 3.5-3.8):   p = R_c X + t_c,  u = fx p_x/p_z + skew p_y/p_z + u0,
-//                                                  v = fy p_y/p_z + v0
+//                                                  (sfm/affine_camera.h)
+//   perspective (eq. 3.5-3.8):   p = R_c X + t_c,  u = fu p_x/p_z + s p_y/p_z + u0,
+//                                                  v = fv p_y/p_z + v0
 // R_c = camera_from_world (rotation), X in world units, pixels as everywhere (0, 0 = centre of
 // the top-left pixel). Minimised: sum over observations of rho(|u(c, X_p) - pixel|^2), rho the
 // robust loss (Huber / Cauchy with scale loss_scale_px, applied to the 2D error of one
@@ -13,8 +14,8 @@
 // Parametrisation: rotations as unit quaternions on the SO(3) manifold (3 local dof per
 // camera), translations t (2 for the parallel model: the depth translation is unobservable
 // and not a parameter; 3 for perspective), the parallel scale s (pixels per world unit; one
-// block (t_x, t_y, s) with the translation), perspective intrinsics (fx, fy, u0, v0; skew is
-// held fixed), points X (3).
+// block (t_x, t_y, s) with the translation), perspective intrinsics (fu, fv, u0, v0; the skew
+// s is held fixed), points X (3).
 //
 // Gauge (fix_first_camera): the gauge camera is the lowest-index camera with observations.
 //   parallel (7 dof: rotation, translation, scale of the world): its rotation, t and s are
@@ -60,7 +61,7 @@ struct BundleAdjustmentOptions {
   Model model = Model::kScaledOrthographic;
   Loss loss = Loss::kHuber;
   double loss_scale_px = 1.0;  // where the robust loss leaves the quadratic (~3 sigma)
-  // Perspective: fx, fy, u0, v0 become parameters (skew stays fixed). Parallel: nothing extra
+  // Perspective: fu, fv, u0, v0 become parameters (the skew s stays fixed). Parallel: nothing extra
   // (the scale is always a parameter).
   bool refine_intrinsics = false;
   // With refine_intrinsics: also u0, v0. At SEM fields of view (a few degrees) a principal
@@ -85,13 +86,14 @@ struct BundleAdjustmentOptions {
 };
 
 // One camera. Parallel model: camera_from_world, translation.head<2>() (pixels), scale (pixels
-// per world unit); translation.z() is ignored and kept. Perspective: camera_from_world,
-// translation (world units), fx, fy, skew, u0, v0 (pixels); scale is ignored and kept.
+// per world unit), as in AffineCamera (sfm/affine_camera.h); translation.z() is ignored and kept. Perspective: camera_from_world,
+// translation (world units), fu, fv, s, u0, v0 (pixels; the names of camera/camera.h's
+// PerspectiveCamera); scale is ignored and kept.
 struct BaCamera {
   Eigen::Matrix3d camera_from_world = Eigen::Matrix3d::Identity();
   Eigen::Vector3d translation = Eigen::Vector3d::Zero();
   double scale = 1.0;
-  double fx = 0, fy = 0, skew = 0, u0 = 0, v0 = 0;
+  double fu = 0, fv = 0, s = 0, u0 = 0, v0 = 0;
 };
 
 struct BaObservation {

@@ -77,7 +77,7 @@ void Perturb(double angle_rad, double shift, double point_shift, std::uint64_t s
         Eigen::AngleAxisd(angle_rad, RandomUnit(rng)).toRotationMatrix() *
         cameras[c].camera_from_world;
     Eigen::Vector3d d = RandomUnit(rng);
-    if (cameras[c].fx == 0) d = Eigen::Vector3d(d.x(), d.y(), 0).normalized();
+    if (cameras[c].fu == 0) d = Eigen::Vector3d(d.x(), d.y(), 0).normalized();
     cameras[c].translation += shift * d;
     cameras[c].scale *= 1.0 + 0.01 * normal(rng);
   }
@@ -439,9 +439,9 @@ class PerspectiveSeriesBuilder {
     BaCamera cam;
     cam.camera_from_world = camera_from_world;
     cam.translation = Eigen::Vector3d(2e-6 * normal_(rng_), 2e-6 * normal_(rng_), series_.z0_m);
-    cam.fx = k_.fu;
-    cam.fy = k_.fv;
-    cam.skew = k_.s;
+    cam.fu = k_.fu;
+    cam.fv = k_.fv;
+    cam.s = k_.s;
     cam.u0 = k_.u0;
     cam.v0 = k_.v0;
     series_.scene.cameras.push_back(cam);
@@ -457,8 +457,8 @@ class PerspectiveSeriesBuilder {
       if (!visible(c)) continue;
       const BaCamera& cam = scene.cameras[c];
       const Eigen::Vector3d q = cam.camera_from_world * x + cam.translation;
-      const Eigen::Vector2d pixel(cam.fx * q.x() / q.z() + cam.skew * q.y() / q.z() + cam.u0,
-                                  cam.fy * q.y() / q.z() + cam.v0);
+      const Eigen::Vector2d pixel(cam.fu * q.x() / q.z() + cam.s * q.y() / q.z() + cam.u0,
+                                  cam.fv * q.y() / q.z() + cam.v0);
       const Eigen::Vector2d noise(normal_(rng_), normal_(rng_));
       scene.observations.push_back({c, p, pixel + scene.noise_px * noise});
     }
@@ -510,7 +510,7 @@ TEST(BundleAdjustment, PerspectiveRecoversRotationsAtTheNoiseLevel) {
   EXPECT_FALSE(optics.Regime(50, 0.010, 1024, 768, 1.6e-3, 1.0).parallel_ok);
   std::vector<BaCamera> parallel = scene.cameras;
   for (BaCamera& cam : parallel) {
-    cam.scale = cam.fx / cam.translation.z();
+    cam.scale = cam.fu / cam.translation.z();
     cam.translation.head<2>() =
         cam.scale * cam.translation.head<2>() + Eigen::Vector2d(cam.u0, cam.v0);
   }
@@ -555,7 +555,7 @@ struct IntrinsicsRun {
   std::vector<BaCamera> cameras;
 };
 
-// From a 1-degree / 2 px start with fx, fy 3% too long and (with the principal point refined)
+// From a 1-degree / 2 px start with fu, fv 3% too long and (with the principal point refined)
 // the principal point 5 px off in u and v.
 IntrinsicsRun RefineIntrinsics(const PerspectiveSeries& series, bool principal_point) {
   IntrinsicsRun run;
@@ -563,8 +563,8 @@ IntrinsicsRun RefineIntrinsics(const PerspectiveSeries& series, bool principal_p
   std::vector<Eigen::Vector3d> points = series.scene.points;
   Perturb(1.0 * kDeg, 2 * series.pixel_m, 2 * series.pixel_m, 9, run.cameras, points);
   for (BaCamera& cam : run.cameras) {
-    cam.fx *= 1.03;
-    cam.fy *= 1.03;
+    cam.fu *= 1.03;
+    cam.fv *= 1.03;
     if (principal_point) {
       cam.u0 += 5;
       cam.v0 -= 5;
@@ -580,7 +580,7 @@ IntrinsicsRun RefineIntrinsics(const PerspectiveSeries& series, bool principal_p
 
 // Tolerance on the focal length: the focal length rests on the perspective foreshortening, a
 // relative change of image size of depth / z0 (0.4 mm / 50 mm here) over the image; measured
-// error 0.10% at 0.3 px noise for this specimen, the tolerance 0.5%. The aspect fy / fx is fixed
+// error 0.10% at 0.3 px noise for this specimen, the tolerance 0.5%. The aspect fv / fu is fixed
 // by the two tilt axes much better (measured 1e-5, tolerance 5e-4).
 TEST(BundleAdjustment, PerspectiveRefinesIntrinsics) {
   // 50x: f = 22,398 px; a 1.2 x 1.2 x 0.4 mm specimen, 500 points, 26 views.
@@ -588,24 +588,24 @@ TEST(BundleAdjustment, PerspectiveRefinesIntrinsics) {
   const Scene& scene = series.scene;
   const BaCamera& truth = scene.cameras[0];
   for (bool principal_point : {true, false}) {
-    SCOPED_TRACE(principal_point ? "fx, fy, u0, v0" : "fx, fy");
+    SCOPED_TRACE(principal_point ? "fu, fv, u0, v0" : "fu, fv");
     const IntrinsicsRun run = RefineIntrinsics(series, principal_point);
     EXPECT_TRUE(run.result.converged) << run.result.message;
     EXPECT_NEAR(run.result.final_rms_px / ExpectedRmsPx(scene, 6, principal_point ? 4 : 2), 1.0,
                 0.05);
     for (const BaCamera& cam : run.cameras) {  // one shared block
-      EXPECT_EQ(cam.fx, run.cameras[0].fx);
+      EXPECT_EQ(cam.fu, run.cameras[0].fu);
       EXPECT_EQ(cam.v0, run.cameras[0].v0);
     }
     const BaCamera& cam = run.cameras[0];
-    EXPECT_NEAR(cam.fx / truth.fx, 1.0, 0.005);
-    EXPECT_NEAR(cam.fy / cam.fx, truth.fy / truth.fx, 5e-4);
+    EXPECT_NEAR(cam.fu / truth.fu, 1.0, 0.005);
+    EXPECT_NEAR(cam.fv / cam.fu, truth.fv / truth.fu, 5e-4);
     if (principal_point) {
       // A principal point shift du is nearly a rotation by du / f: the principal point is off
       // by tens of pixels (measured 27, 57 px) and the rotations by up to ~(57 / f) rad.
       EXPECT_LT(
           CompareRotations(run.cameras, scene.cameras).max_deg,
-          kRotationMaxTolDeg + std::hypot(cam.u0 - truth.u0, cam.v0 - truth.v0) / cam.fx / kDeg);
+          kRotationMaxTolDeg + std::hypot(cam.u0 - truth.u0, cam.v0 - truth.v0) / cam.fu / kDeg);
     } else {
       EXPECT_EQ(cam.u0, truth.u0);
       ExpectWithinTolerance(CompareRotations(run.cameras, scene.cameras));
@@ -614,8 +614,8 @@ TEST(BundleAdjustment, PerspectiveRefinesIntrinsics) {
   // Without noise the intrinsics come back exactly: no bias in the model.
   const PerspectiveSeries exact = MakeCalibrationSeries(500, 0.6e-3, 0.2e-3, 50, 0.0, 32);
   const IntrinsicsRun run = RefineIntrinsics(exact, true);
-  EXPECT_NEAR(run.cameras[0].fx / truth.fx, 1.0, 1e-6) << run.result.message;
-  EXPECT_NEAR(run.cameras[0].fy / truth.fy, 1.0, 1e-6);
+  EXPECT_NEAR(run.cameras[0].fu / truth.fu, 1.0, 1e-6) << run.result.message;
+  EXPECT_NEAR(run.cameras[0].fv / truth.fv, 1.0, 1e-6);
   EXPECT_NEAR(run.cameras[0].u0, truth.u0, 1e-2);
   EXPECT_NEAR(run.cameras[0].v0, truth.v0, 1e-2);
 }
@@ -630,7 +630,7 @@ TEST(BundleAdjustment, PerspectiveBadInput) {
       InvalidArgumentMessage(series.scene.observations, cameras, series.scene.points, options),
       testing::HasSubstr("is behind camera 3"));
   cameras = series.scene.cameras;
-  cameras[4].fx *= 1.01;
+  cameras[4].fu *= 1.01;
   options.refine_intrinsics = true;
   EXPECT_THAT(
       InvalidArgumentMessage(series.scene.observations, cameras, series.scene.points, options),

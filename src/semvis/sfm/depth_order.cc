@@ -49,12 +49,7 @@ DepthOrder CheckDepthOrder(const TriangleMesh& mesh, const Reconstruction& rec,
   RenderBuffers buffers;
   for (int f = 0; f < frames; ++f) {
     const ReconstructedFrame& frame = rec.frames[f];
-    ParallelCamera camera;  // u = s (R X).xy + t: the pipeline's scaled-orthographic camera
-    camera.k = frame.scale;
-    camera.u0 = frame.translation_px.x();
-    camera.v0 = frame.translation_px.y();
-    camera.width = image_width;
-    camera.height = image_height;
+    const ParallelCamera camera = frame.Parallel(image_width, image_height);
     const std::vector<RenderBody> bodies = {
         {&mesh, SE3(SO3::FromMatrix(frame.camera_from_world), Eigen::Vector3d::Zero()), 0}};
     Rasterize(camera, bodies, RasterOptions{}, &buffers);

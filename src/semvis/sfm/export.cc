@@ -222,7 +222,7 @@ ColmapModel MakeColmapModel(const Reconstruction& rec, const MeasurementMatrix* 
       model.camera_distance.push_back(distance);
       model.max_error_bound_px =
           std::max(model.max_error_bound_px, s * radius * radius / (2 * (distance - radius)));
-      principal = s * r.topRows<2>() * centre + frame.translation_px + Eigen::Vector2d(0.5, 0.5);
+      principal = frame.Project(centre) + Eigen::Vector2d(0.5, 0.5);
       translation = -r * centre + Eigen::Vector3d(0, 0, distance);
       focal_px = s * distance;
     }

@@ -11,6 +11,7 @@
 
 #include "semvis/core/check.h"
 #include "semvis/core/file.h"
+#include "semvis/sfm/affine_camera.h"
 
 namespace semvis {
 
@@ -181,7 +182,7 @@ SyntheticSeries MakeSyntheticRotationSeries(const SyntheticSeriesOptions& option
                                       options.translation_px * normal(rng));
     series.camera_from_world.push_back(rotation);
     series.scales.push_back(scale);
-    series.a_true.block<2, 3>(2 * f, 0) = scale * rotation.topRows<2>();
+    series.a_true.block<2, 3>(2 * f, 0) = AffineCamera{rotation, scale, translation}.Linear();
     series.a_true.block<2, 1>(2 * f, 3) = translation;
   }
   series.m_true = series.a_true * series.b_true.transpose();

@@ -242,7 +242,7 @@ Outcome MatchPatch(const ImageU8& image, const Patch& patch, const Eigen::Matrix
 
 // A_f U: the image of the tangent basis in frame f.
 Eigen::Matrix2d ProjectedBasis(const ReconstructedFrame& frame, const Eigen::Matrix<double, 3, 2>& u) {
-  return frame.scale * frame.camera_from_world.topRows<2>() * u;
+  return frame.Linear() * u;
 }
 
 }  // namespace
@@ -368,7 +368,7 @@ void RefinePoint(const Reconstruction& rec, const std::vector<const ImageU8*>& i
         return rec.frames[g].camera_from_world.row(2).dot(view_f) > step_cos;
       });
       if (crowded) continue;
-      p = frame.scale * frame.camera_from_world.topRows<2>() * x_world + frame.translation_px;
+      p = frame.Project(x_world);
     }
     const Eigen::Matrix2d h = ProjectedBasis(frame, u) * basis_r_inverse;
     const Eigen::Vector2d sv = Eigen::JacobiSVD<Eigen::Matrix2d>(h).singularValues();

@@ -125,7 +125,7 @@ Eigen::MatrixXd MetricCameras(const std::vector<Eigen::Matrix3d>& rotations,
   const int frames = static_cast<int>(rotations.size());
   Eigen::MatrixXd a(2 * frames, 4);
   for (int f = 0; f < frames; ++f) {
-    a.block<2, 3>(2 * f, 0) = scales[f] * rotations[f].topRows<2>();
+    a.block<2, 3>(2 * f, 0) = AffineCamera{rotations[f], scales[f], translations[f]}.Linear();
     a.block<2, 1>(2 * f, 3) = translations[f];
   }
   return a;
@@ -266,7 +266,7 @@ bool RefinePerspective(const MeasurementMatrix& data, const ReconstructionOption
     // The cloud's centroid at depth f / s: there the perspective magnification is s.
     c.translation << (frame.translation_px - centre) / frame.scale,
         focal_px / frame.scale - (frame.camera_from_world * centroid).z();
-    c.fx = c.fy = focal_px;
+    c.fu = c.fv = focal_px;
     c.u0 = centre.x();
     c.v0 = centre.y();
   }

@@ -60,7 +60,7 @@ std::vector<double> PositionSigmas(const Reconstruction& reconstruction,
     for (int f = 0; f < frames; ++f) {
       if (observations.w(2 * f, k) == 0) continue;
       const ReconstructedFrame& frame = reconstruction.frames[f];
-      const Eigen::Matrix<double, 2, 3> a = frame.scale * frame.camera_from_world.topRows<2>();
+      const Eigen::Matrix<double, 2, 3> a = frame.Linear();
       information += a.transpose() * a;
     }
     const double smallest =

@@ -18,16 +18,17 @@
 
 #include "semvis/core/image.h"
 #include "semvis/features/matching.h"
+#include "semvis/sfm/affine_camera.h"
 #include "semvis/sfm/measurement_matrix.h"
 
 namespace semvis {
 
-struct ReconstructedFrame {
+// A frame's camera: camera_from_world, scale (pixels per world unit; world units: see `units`)
+// and translation_px (the image of the world origin) from AffineCamera; a perspective
+// reconstruction uses camera_from_world and `translation` with its focal length instead.
+struct ReconstructedFrame : AffineCamera {
   int image_index = 0;  // index into the input images
-  Eigen::Matrix3d camera_from_world = Eigen::Matrix3d::Identity();
-  Eigen::Vector2d translation_px = Eigen::Vector2d::Zero();  // image of the world origin
   Eigen::Vector3d translation = Eigen::Vector3d::Zero();     // perspective: p = R X + T (units)
-  double scale = 1.0;      // pixels per world unit (world units: see `units`)
   double angle_rad = 0.0;  // about the fitted axis, relative to the first frame
   int observations = 0;
   double rms_px = 0.0;

@@ -168,12 +168,9 @@ std::vector<double> ReprojectionErrors(const Reconstruction& rec,
   std::vector<double> errors;
   for (std::size_t f = 0; f < rec.frames.size(); ++f) {
     const ReconstructedFrame& frame = rec.frames[f];
-    const Eigen::Matrix<double, 2, 3> projection =
-        frame.scale * frame.camera_from_world.topRows<2>();
     for (std::size_t p = 0; p < rec.points.size(); ++p) {
       if (observations.w(2 * f, p) == 0) continue;
-      const Eigen::Vector2d projected =
-          projection * rec.points[p].position + frame.translation_px;
+      const Eigen::Vector2d projected = frame.Project(rec.points[p].position);
       const Eigen::Vector2d observed(observations.m(2 * f, p), observations.m(2 * f + 1, p));
       errors.push_back((observed - projected).norm());
     }

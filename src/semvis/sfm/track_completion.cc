@@ -111,8 +111,7 @@ void ProposeForPoint(int k, const Reconstruction& rec, const Track& track,
     }
     if (nearest < 0 || cos_between(f, nearest) < min_cos) continue;
     const ReconstructedFrame& frame = rec.frames[f];
-    const Eigen::Vector2d p =
-        frame.scale * (frame.camera_from_world.topRows<2>() * x) + frame.translation_px;
+    const Eigen::Vector2d p = frame.Project(x);
     const FrameFeatures& target = features[f];
     if (!(p.x() >= 0 && p.y() >= 0 && p.x() < target.width && p.y() < target.height)) continue;
     const int reference = observed_in[nearest];
