@@ -11,6 +11,7 @@ int RunModel(int argc, char** argv);
 int RunMeshInfo(int argc, char** argv);
 int RunSimulate(int argc, char** argv);
 int RunTrack(int argc, char** argv);
+int RunLive(int argc, char** argv);
 int RunPlot(int argc, char** argv);
 int RunForce(int argc, char** argv);
 int RunFactorize(int argc, char** argv);

@@ -102,11 +102,9 @@ struct ErrorStats {
   }
 };
 
-// Metres per pixel at the body's depth (perspective: z / f; parallel: 1 / k).
+// Metres per pixel at the body's model origin.
 double PixelSizeM(const Camera& camera, const SE3& camera_from_model) {
-  if (const auto* parallel = std::get_if<ParallelCamera>(&camera)) return 1.0 / parallel->k;
-  const auto& perspective = std::get<PerspectiveCamera>(camera);
-  return std::abs(camera_from_model.translation().z()) / perspective.fu;
+  return PixelSizeAt(camera, camera_from_model.translation());
 }
 
 // What the one-paragraph summary reports per body: frames ok, the tracker's own precision

@@ -28,4 +28,9 @@ int Height(const Camera& cam) {
 
 bool IsParallel(const Camera& cam) { return std::holds_alternative<ParallelCamera>(cam); }
 
+double PixelSizeAt(const Camera& camera, const Eigen::Vector3d& p_in_camera) {
+  if (const auto* parallel = std::get_if<ParallelCamera>(&camera)) return 1.0 / parallel->k;
+  return std::abs(p_in_camera.z()) / std::get<PerspectiveCamera>(camera).fu;
+}
+
 }  // namespace semvis

@@ -39,6 +39,8 @@ bool CheckCamera(const Camera&);  // finite, positive focal/k, positive size
 int Width(const Camera&);
 int Height(const Camera&);
 bool IsParallel(const Camera&);
+// Metres per pixel at a point of the camera frame: |z| / fu (perspective), 1 / k (parallel).
+double PixelSizeAt(const Camera&, const Eigen::Vector3d& p_in_camera);
 
 // Projection of a point in the camera frame; optional J_pixel_point (2x3). Perspective
 // needs z > 0 (caller's duty; returns a NaN pixel, and leaves J untouched, when z <= 0 so

@@ -187,7 +187,7 @@ Motion ParseMotion(const Node& n, const ScenarioOverrides& overrides) {
       m.axis_u = n.UnitVector("axis_u", ex);
       m.axis_v = n.UnitVector("axis_v", ey);
       CheckOrthogonal(n, m.axis_u, m.axis_v);
-      m.start_s = n.Number("start_s", 0);
+      m.start_s = overrides.path_start_s.value_or(n.Number("start_s", 0));
       return m;
     }
     if (type == "circle") {
@@ -198,7 +198,7 @@ Motion ParseMotion(const Node& n, const ScenarioOverrides& overrides) {
       m.axis_u = n.UnitVector("axis_u", ex);
       m.axis_v = n.UnitVector("axis_v", ey);
       CheckOrthogonal(n, m.axis_u, m.axis_v);
-      m.start_s = n.Number("start_s", 0);
+      m.start_s = overrides.path_start_s.value_or(n.Number("start_s", 0));
       return m;
     }
     if (type == "opening") {

@@ -76,6 +76,7 @@ struct ScenarioOverrides {
   std::optional<int> frames;
   std::optional<std::uint64_t> seed;
   std::optional<double> speed_m_per_s;  // replaces the speed of every rectangle/circle path
+  std::optional<double> path_start_s;   // ... and its start time (at rest before it)
   std::optional<double> dwell_s;
 };
 

@@ -509,12 +509,6 @@ RegionPlan Planner::Run() {
 
 bool Finite(const Eigen::Vector2d& v) { return std::isfinite(v.x()) && std::isfinite(v.y()); }
 
-// Metres per pixel at a point of the camera frame.
-double PixelSizeAt(const Camera& camera, const Eigen::Vector3d& p_in_camera) {
-  if (const auto* parallel = std::get_if<ParallelCamera>(&camera)) return 1.0 / parallel->k;
-  return std::abs(p_in_camera.z()) / std::get<PerspectiveCamera>(camera).fu;
-}
-
 }  // namespace
 
 const char* RegionPlanStatusName(RegionPlanStatus status) {
@@ -579,6 +573,27 @@ RegionPlan PlanRegions(std::span<const PlannerSample> samples, std::span<const P
   return Planner(samples, bodies, controller, full_frame, options).Run();
 }
 
+namespace {
+
+// Per body: the median weight of its used samples (0 when none).
+std::vector<double> NominalWeights(const std::vector<EdgeSample>& samples, const std::vector<double>& weights,
+                                   const std::vector<std::uint8_t>& scanned, std::size_t bodies) {
+  std::vector<std::vector<double>> used(bodies);
+  for (std::size_t i = 0; i < samples.size() && i < weights.size(); ++i) {
+    if (weights[i] > 0 && (i >= scanned.size() || scanned[i])) used[samples[i].body].push_back(weights[i]);
+  }
+  std::vector<double> nominal(bodies, 0.0);
+  for (std::size_t b = 0; b < bodies; ++b) {
+    if (used[b].empty()) continue;
+    auto mid = used[b].begin() + used[b].size() / 2;
+    std::nth_element(used[b].begin(), mid, used[b].end());
+    nominal[b] = *mid;
+  }
+  return nominal;
+}
+
+}  // namespace
+
 RegionPlan PlanRegions(const Tracker& tracker, const std::vector<Eigen::Vector2d>& predicted_motion_px,
                        const ScanController& controller, const ScanRequest& full_frame,
                        const RegionPlannerOptions& options) {
@@ -602,6 +617,8 @@ RegionPlan PlanRegions(const Tracker& tracker, const std::vector<Eigen::Vector2d
   const std::vector<JacobianRow>& rows = tracker.last_rows();
   SEMVIS_CHECK(weights.size() == edge_samples.size() && rows.size() >= edge_samples.size(),
                "the tracker's last samples, weights and rows differ in size");
+  const std::vector<std::uint8_t>& scanned = tracker.last_scanned();
+  const std::vector<double> nominal = NominalWeights(edge_samples, weights, scanned, models.size());
   std::vector<PlannerSample> samples(edge_samples.size());
   for (std::size_t i = 0; i < edge_samples.size(); ++i) {
     const EdgeSample& e = edge_samples[i];
@@ -609,7 +626,10 @@ RegionPlan PlanRegions(const Tracker& tracker, const std::vector<Eigen::Vector2d
     // At the final pose, which the last iteration's rows preceded by one small update.
     samples[i].pixel = Project(camera, poses[e.body] * e.p_in_model);
     samples[i].row = rows[i];
-    samples[i].weight = weights[i];
+    // A sample the last (partial) scan left out has no weight of its own; it gets its body's
+    // median, so that the plan can return to edges a region left out when they carry the
+    // information (otherwise a plan could only ever shrink to what it scanned before).
+    samples[i].weight = i < scanned.size() && !scanned[i] ? nominal[e.body] : weights[i];
     if (!Finite(samples[i].pixel)) samples[i].weight = 0.0;  // behind a perspective camera
     if (!Finite(samples[i].pixel)) samples[i].pixel = e.pixel;
   }

@@ -126,7 +126,9 @@ RegionPlan PlanRegions(std::span<const PlannerSample> samples, std::span<const P
                        const RegionPlannerOptions& options);
 
 // The same from the tracker's last iteration: samples at the tracker's final poses, rows and
-// weights of its last iteration, pixel sizes and radii at its poses. Throws InvalidArgument
+// weights of its last iteration, pixel sizes and radii at its poses. A sample whose search line
+// the last (partial) scan left out (Tracker::last_scanned) gets its body's median used weight,
+// so a plan can move back to edges that earlier regions did not hold. Throws InvalidArgument
 // also when the full frame's grid is not the tracker camera's size or the motion count differs
 // from the bodies'.
 RegionPlan PlanRegions(const Tracker& tracker, const std::vector<Eigen::Vector2d>& predicted_motion_px,

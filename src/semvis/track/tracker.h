@@ -171,6 +171,8 @@ class Tracker {
   const std::vector<SE3>& poses() const { return poses_; }
   const std::vector<EdgeSample>& last_samples() const { return samples_; }
   const std::vector<double>& last_weights() const { return weights_; }
+  // Per sample of the last iteration: 1 when its search line lay in scanned pixels (see mask).
+  const std::vector<std::uint8_t>& last_scanned() const { return scanned_; }
   const std::vector<EdgeObservation>& last_observations() const { return observations_; }
   const std::vector<JacobianRow>& last_rows() const { return rows_; }  // eq. 4.9, per sample
   const std::vector<EdgeModel>& models() const { return models_; }
