@@ -58,7 +58,9 @@ endif()
 
 # Install and export so that users can find_package(semvis CONFIG).
 include(CMakePackageConfigHelpers)
-install(DIRECTORY src/semvis DESTINATION include FILES_MATCHING PATTERN "*.h")
+# src/semvis/eval holds the evaluation programs and their helpers: never installed.
+install(DIRECTORY src/semvis DESTINATION include FILES_MATCHING PATTERN "*.h"
+  PATTERN "eval" EXCLUDE)
 install(EXPORT semvisTargets NAMESPACE semvis:: DESTINATION lib/cmake/semvis)
 configure_package_config_file(cmake/semvisConfig.cmake.in
   ${CMAKE_CURRENT_BINARY_DIR}/semvisConfig.cmake INSTALL_DESTINATION lib/cmake/semvis)

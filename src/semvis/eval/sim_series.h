@@ -1,5 +1,6 @@
 // Simulated image series with ground truth for the reconstruction tests and semvis_sfm_eval
-// (header only: the sfm library itself does not link the simulator).
+// (header only, in eval/ because it drives the simulator of semvis::microscope, which
+// semvis::sfm does not link; its users link both).
 //
 // SimulatePollenSeries scans every frame of a scenario at its frame times (full frames,
 // StretchToU8) and keeps each body-0 pose camera_from_model at the frame's mid time. The
@@ -11,10 +12,10 @@
 #include <vector>
 
 #include "semvis/core/image.h"
+#include "semvis/features/features.h"
 #include "semvis/lie/se3.h"
 #include "semvis/microscope/scenario.h"
 #include "semvis/microscope/simulated_sem.h"
-#include "semvis/features/features.h"
 
 namespace semvis {
 

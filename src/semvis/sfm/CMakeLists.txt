@@ -39,10 +39,3 @@ endif()
 
 semvis_add_benchmark(NAME factorization SRCS factorization_bench.cc DEPS semvis::sfm)
 semvis_add_benchmark(NAME bundle_adjustment SRCS bundle_adjustment_bench.cc DEPS semvis::sfm)
-
-# Issue 5 acceptance figures on simulated series and the real ones (not a ctest: minutes).
-if(TARGET semvis_microscope)
-  add_executable(semvis_sfm_eval sfm_eval.cc)
-  target_link_libraries(semvis_sfm_eval PRIVATE semvis::sfm semvis::microscope semvis::render)
-  target_compile_options(semvis_sfm_eval PRIVATE ${SEMVIS_WARNINGS})
-endif()

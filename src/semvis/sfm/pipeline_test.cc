@@ -15,7 +15,7 @@
 #include "semvis/microscope/scenario.h"
 #include "semvis/microscope/simulated_sem.h"
 #include "semvis/sfm/metric_upgrade.h"
-#include "semvis/sfm/sim_series.h"
+#include "semvis/eval/sim_series.h"
 
 namespace semvis {
 namespace {

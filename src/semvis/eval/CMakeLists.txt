@@ -1,0 +1,10 @@
+# Evaluation programs: the acceptance figures of the docs on simulated and real series
+# (minutes each, so not ctests). Built with the project, as `make test` builds it, and never
+# installed; they may use any layer, the simulator included.
+
+# Issue 5 acceptance figures of the reconstruction (docs/reconstruction_results.md).
+if(TARGET semvis_sfm AND TARGET semvis_microscope)
+  add_executable(semvis_sfm_eval sfm_eval.cc)
+  target_link_libraries(semvis_sfm_eval PRIVATE semvis::sfm semvis::microscope semvis::render)
+  target_compile_options(semvis_sfm_eval PRIVATE ${SEMVIS_WARNINGS})
+endif()
