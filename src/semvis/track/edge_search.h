@@ -7,6 +7,10 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <span>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "semvis/core/image.h"
 
@@ -41,9 +45,11 @@ struct EdgeObservation {
 };
 
 // `normal` must be unit length. Samples outside the image make the search fail
-// (found = false) rather than read clamped values. Allocates nothing.
+// (found = false) rather than read clamped values. Allocates nothing. A non-empty `line`
+// (at least 2 L + 3 values) receives the sampled line, value i at offset i - L - 1 px.
 EdgeObservation SearchAlongNormal(const ImageView<float>& image, const Eigen::Vector2d& pixel,
-                                  const Eigen::Vector2d& normal, const EdgeSearchOptions& options);
+                                  const Eigen::Vector2d& normal, const EdgeSearchOptions& options,
+                                  std::span<float> line = {});
 
 // Bilinear interpolation at a real pixel position; the caller guarantees
 // 0 <= u <= width-1 and 0 <= v <= height-1.
@@ -58,5 +64,107 @@ inline float Bilinear(const ImageView<float>& image, double u, double v) {
   const float* r1 = image.row(v0 + 1) + u0;
   return (1 - b) * ((1 - a) * r0[0] + a * r0[1]) + b * ((1 - a) * r1[0] + a * r1[1]);
 }
+
+// SEM edge profile (thesis sec. 3.1: SE yield by tilt and at edges; issue 12). Across a body's
+// outline a secondary-electron image shows a step, a bright rim on the body side that decays
+// over the electron range, and a line where a grazing wall is seen edge-on. The max-gradient
+// peak of that profile is not the geometric edge: the rim's falling flank pushes it outward
+// and the line pulls it by up to its own width over the step. The profile's shape is a
+// property of the model edge, not of one sample, so it is fitted once to the mean profile of
+// all of an edge's samples (aligned on their gradient peaks, body side positive):
+//   f(t) = c + s Phi(u / sigma) + r exp(sigma^2 / (2 lambda^2) - u / lambda) Phi(u / sigma - sigma / lambda)
+//          + a exp(-u^2 / (2 sigma^2)),   u = t - offset,
+// i.e. a step, a one-sided exponential rim exp(-u / lambda) (u > 0) and a line, each blurred
+// by a Gaussian of sigma (the beam, the pixel and the tracker's smoothing together). c, s, r, a
+// are linear and solved in closed form (variable projection); offset, sigma and lambda by a
+// grid and a pattern search. The located edge of every sample of the edge then moves by
+// `offset` toward the body: the per-sample precision stays that of the gradient peak.
+// A line alone is a shift to first order (Phi(u - d) = Phi(u) - d G(u)); the fit separates them
+// by the second order, which at the lines that matter (a / s of 0.3-1 px) is resolved in the
+// mean of tens of samples.
+struct EdgeProfileOptions {
+  bool enabled = true;
+  double window_px = 6.0;    // the profile within +-window of the gradient peak
+  double bin_px = 0.25;      // resolution of the mean profile
+  int min_samples = 12;      // an edge with fewer samples pools with the body's other small edges
+  // Evidence that the profile is not a plain step: a rim of at least this fraction of the step,
+  // or a line of at least this fraction of the step times sigma. Below both, no offset.
+  double min_feature_ratio = 0.1;
+  double max_fit_rms = 0.05;  // residual RMS of the mean profile over |s|: the model explains it
+  double max_offset_px = 1.5;
+  // Fit the line term only on edges whose model has a grazing wall there (EdgeSample): a free
+  // line trades against the offset, so elsewhere it would turn any skew of the blur into a shift.
+  bool line = false;
+  std::string Problem() const;  // empty when valid, else the field and its value
+  bool Check() const { return Problem().empty(); }
+};
+
+struct EdgeProfileFit {
+  double offset_px = 0.0;  // geometric edge minus gradient peak, toward the body (px)
+  double sigma_px = 0.0, rim_decay_px = 0.0;
+  double base = 0.0, step = 0.0, rim = 0.0, line = 0.0;  // c, s, r, a (image units; a: x px)
+  double rms = 0.0;        // residual RMS of the mean profile, image units
+  int samples = 0;
+  bool fitted = false;     // enough samples and bins to fit
+  bool sem_profile = false;  // the evidence test passed: offset_px applies
+};
+
+// Mean profile of one edge's samples, binned at bin_px relative to each sample's gradient peak.
+class EdgeProfileAccumulator {
+ public:
+  explicit EdgeProfileAccumulator(const EdgeProfileOptions& options = {});
+  // `line` as SearchAlongNormal writes it (value i at offset i - (size - 1) / 2 px), `peak_px`
+  // the observation's distance, `body_side` +1 when the body lies along +normal, -1 along -normal.
+  void Add(std::span<const float> line, double peak_px, int body_side);
+  // The image's own pixels within half a pixel of the search line (each at its distance along
+  // the normal): unlike bilinear samples at one sub-pixel phase, which blur an edge along a row
+  // with a skewed two-tap kernel, they keep the profile's symmetry. Pixels outside the image
+  // are skipped.
+  void AddPixels(const ImageView<float>& image, const Eigen::Vector2d& pixel, const Eigen::Vector2d& normal,
+                 double peak_px, int body_side, bool grazing_wall = false);
+  void Merge(const EdgeProfileAccumulator& other);
+  int samples() const { return samples_; }
+  // The mean profile: per non-empty bin its mean position, mean value and count.
+  void MeanProfile(std::vector<double>* t, std::vector<double>* value, std::vector<double>* weight) const;
+  EdgeProfileFit Fit() const;
+
+ private:
+  EdgeProfileOptions options_;
+  std::vector<double> sum_;
+  std::vector<std::pair<double, double>> points_;  // AddPixels: one sample's (t, value)
+  int samples_ = 0;
+  int grazing_ = 0;  // samples with a grazing wall
+};
+
+// The fit above on (t, mean, weight) points directly (tests, diagnostics).
+EdgeProfileFit FitEdgeProfile(std::span<const double> t, std::span<const double> value,
+                              std::span<const double> weight, const EdgeProfileOptions& options);
+
+// The fitted model's value at t (relative to the gradient peak, body side positive).
+double EvaluateEdgeProfile(const EdgeProfileFit& fit, double t);
+
+struct EdgeSample;  // visible_edges.h
+
+// The profiles of every body's model edges from one image: Add each searched sample, Fit, then
+// Offset(sample) is the px to add to its located edge along its normal (0 for an edge whose
+// profile is a plain step, failed the evidence test, or has no body side).
+class EdgeProfileCalibration {
+ public:
+  // `edges_per_body[b]`: the size of body b's EdgeModel::edges.
+  void Reset(std::span<const int> edges_per_body, const EdgeProfileOptions& options);
+  void Add(const ImageView<float>& image, const EdgeSample& sample, const EdgeObservation& observation);
+  // Each edge with min_samples or more on its own, the rest of a body pooled.
+  void Fit();
+  double Offset(const EdgeSample& sample) const;
+  const EdgeProfileFit& FitOf(int body, int edge) const { return fits_[body][edge]; }
+  const EdgeProfileAccumulator& ProfileOf(int body, int edge) const { return edges_[body][edge]; }
+  bool calibrated() const { return calibrated_; }
+
+ private:
+  EdgeProfileOptions options_;
+  std::vector<std::vector<EdgeProfileAccumulator>> edges_;
+  std::vector<std::vector<EdgeProfileFit>> fits_;
+  bool calibrated_ = false;
+};
 
 }  // namespace semvis

@@ -3,8 +3,10 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <random>
 #include <vector>
 
+#include "semvis/track/visible_edges.h"
 #include "semvis/track/weights.h"
 
 namespace semvis {
@@ -64,6 +66,127 @@ TEST(EdgeSearch, FailsNearBorderAndOnFlatImage) {
   EdgeSearchOptions options;
   options.threshold = 0.01;
   EXPECT_FALSE(SearchAlongNormal(flat.view(), {30.0, 16.0}, {1.0, 0.0}, options).found);
+}
+
+// An SEM-like edge: substrate 0.25, body 0.5 on the side u > x0(v) = x0 + slope v, brightened by
+// 1 + rim exp(-d / decay) with d the distance into the body and clipped beyond 6 px (as an electron
+// range is finite), blurred by a Gaussian of sigma and averaged over each pixel's area (numerically,
+// 1/8 px steps), plus Gaussian noise. The closed form of the fit is not used to render it.
+ImageF32 SemEdgeImage(double x0, double slope, double rim, double decay, double sigma, double noise,
+                      unsigned seed, int w = 48, int h = 160) {
+  const auto unblurred = [&](double d) {
+    if (d < 0) return 0.25;
+    return 0.5 * (1.0 + (d < 6.0 ? rim * std::exp(-d / decay) : 0.0));
+  };
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> gauss(0.0, noise);
+  ImageF32 image(w, h);
+  constexpr int kSub = 8;
+  const double step = 1.0 / kSub;
+  const double cos_a = 1.0 / std::sqrt(1.0 + slope * slope);
+  for (int v = 0; v < h; ++v) {
+    for (int u = 0; u < w; ++u) {
+      double sum = 0.0, wsum = 0.0;
+      // Distance of the pixel's area samples to the slanted edge, then the Gaussian in 1D along it.
+      for (int i = 0; i < kSub; ++i) {
+        const double du = u - 0.5 + (i + 0.5) * step;
+        const double d0 = (du - x0 - slope * v) * cos_a;
+        for (int k = -5 * kSub; k <= 5 * kSub; ++k) {
+          const double t = k * step;
+          const double g = std::exp(-0.5 * (t / sigma) * (t / sigma));
+          sum += g * unblurred(d0 - t);
+          wsum += g;
+        }
+      }
+      image(u, v) = static_cast<float>(sum / wsum + (noise > 0 ? gauss(rng) : 0.0));
+    }
+  }
+  return image;
+}
+
+struct ProfileRun {
+  double raw = 0.0;        // mean located distance along the normal from the true edge, px
+  double corrected = 0.0;  // the same with the profile offsets
+  EdgeProfileFit fit;
+};
+
+// Samples on the true edge every 6 px, normals into the body; the calibration as the tracker runs it.
+ProfileRun LocateAlongEdge(const ImageF32& image, double x0, double slope) {
+  const Eigen::Vector2d normal = Eigen::Vector2d(1.0, -slope).normalized();
+  std::vector<EdgeSample> samples;
+  for (int v = 16; v < image.height() - 16; v += 6) {
+    EdgeSample s;
+    s.p_in_model.setZero();
+    s.pixel = {x0 + slope * v, static_cast<double>(v)};
+    s.normal = normal;
+    s.body_side = 1;
+    s.edge = 0;
+    samples.push_back(s);
+  }
+  EdgeSearchOptions search;
+  search.half_length_px = 10;
+  EdgeProfileCalibration calibration;
+  const int edges[] = {1};
+  calibration.Reset(edges, EdgeProfileOptions{});
+  std::vector<EdgeObservation> obs;
+  for (const EdgeSample& s : samples) {
+    obs.push_back(SearchAlongNormal(image.view(), s.pixel, s.normal, search));
+    calibration.Add(image.view(), s, obs.back());
+  }
+  calibration.Fit();
+  ProfileRun run;
+  int n = 0;
+  for (std::size_t i = 0; i < samples.size(); ++i) {
+    if (!obs[i].found) continue;
+    run.raw += obs[i].distance_px;
+    run.corrected += obs[i].distance_px + calibration.Offset(samples[i]);
+    ++n;
+  }
+  run.raw /= n;
+  run.corrected /= n;
+  run.fit = calibration.FitOf(0, 0);
+  return run;
+}
+
+TEST(EdgeProfile, SemRimOffsetIsRecoveredWhereTheGradientPeakIsBiased) {
+  // Rim of half the body's yield decaying over 0.7-1.5 px, blur 1.1-1.3 px (beam and smoothing),
+  // noise 2% of the step on every pixel, 61 samples (a jaw edge of the 1000x gripper has 60); the
+  // edge slanted so that the samples fall at all sub-pixel phases.
+  int seed = 1;
+  for (double decay : {0.7, 1.0, 1.5}) {
+    for (double sigma : {1.1, 1.3}) {
+      const double x0 = 20.3;
+      const ImageF32 image = SemEdgeImage(x0, 0.03, 0.5, decay, sigma, 0.005, seed++, 48, 400);
+      const ProfileRun run = LocateAlongEdge(image, x0, 0.03);
+      // The rim's falling flank pushes the gradient peak outward, away from the body.
+      EXPECT_LT(run.raw, -0.2) << "decay " << decay << " sigma " << sigma;
+      EXPECT_TRUE(run.fit.sem_profile) << "decay " << decay << " sigma " << sigma;
+      EXPECT_NEAR(run.corrected, 0.0, 0.05) << "decay " << decay << " sigma " << sigma << " raw " << run.raw
+                                            << " fitted decay " << run.fit.rim_decay_px;
+    }
+  }
+}
+
+TEST(EdgeProfile, PlainStepGetsNoOffset) {
+  for (double slope : {0.0, 0.03}) {
+    const double x0 = 20.6;
+    const ImageF32 image = SemEdgeImage(x0, slope, 0.0, 1.0, 1.2, 0.005, 7);
+    const ProfileRun run = LocateAlongEdge(image, x0, slope);
+    EXPECT_NEAR(run.raw, 0.0, 0.05) << slope;
+    EXPECT_NEAR(run.corrected, 0.0, 0.05) << slope << " offset " << run.fit.offset_px;
+    EXPECT_FALSE(run.fit.sem_profile) << slope << " rim " << run.fit.rim;
+  }
+}
+
+TEST(EdgeProfile, OptionsNameTheBadField) {
+  EdgeProfileOptions o;
+  EXPECT_EQ(o.Problem(), "");
+  o.bin_px = 0.0;
+  EXPECT_EQ(o.Problem(), "bin_px 0");
+  o = EdgeProfileOptions{};
+  o.max_offset_px = 10.0;
+  EXPECT_EQ(o.Problem(), "max_offset_px 10");
+  EXPECT_FALSE(o.Check());
 }
 
 TEST(Weights, CombineCriteriaAndRejectLargest) {

@@ -1209,13 +1209,41 @@ int Bias(const std::string& path) {
     TrackResult r;
     for (int i = 0; i < 10; ++i) r = tracker.Track(scan.image.view());
     std::printf("%s: %s\n", path.c_str(), v.name);
+    // The SEM profile calibration at the truth (edge_search.h), as the tracker does it.
+    EdgeProfileCalibration calibration;
+    {
+      std::vector<int> edges_per_body;
+      for (const EdgeModel& m : s.models) edges_per_body.push_back(static_cast<int>(m.edges.size()));
+      calibration.Reset(edges_per_body, options.edge_profile);
+      for (const EdgeSample& e : samples) {
+        calibration.Add(smoothed.view(), e, SearchAlongNormal(smoothed.view(), e.pixel, e.normal, options.search));
+      }
+      calibration.Fit();
+      for (std::size_t b = 0; b < s.models.size(); ++b) {
+        for (std::size_t k = 0; k < s.models[b].edges.size(); ++k) {
+          const EdgeProfileFit& f = calibration.FitOf(static_cast<int>(b), static_cast<int>(k));
+          if (f.samples == 0) continue;
+          std::printf("  body %zu edge %zu: %d samples, offset %.3f px, sigma %.3f, lambda %.3f, c %.4f s %.4f r %.4f a %.4f, rms %.5f, %s\n",
+                      b, k, f.samples, f.offset_px, f.sigma_px, f.rim_decay_px, f.base, f.step, f.rim, f.line, f.rms,
+                      f.sem_profile ? "SEM profile" : (f.fitted ? "plain" : "not fitted"));
+          if (std::getenv("SEMVIS_EVAL_PROFILE_DUMP") && f.fitted) {
+            std::vector<double> t, y, w;
+            calibration.ProfileOf(static_cast<int>(b), static_cast<int>(k)).MeanProfile(&t, &y, &w);
+            for (std::size_t i = 0; i < t.size(); ++i) {
+              std::printf("    t %.3f y %.5f model %.5f n %.0f\n", t[i], y[i], EvaluateEdgeProfile(f, t[i]), w[i]);
+            }
+          }
+        }
+      }
+    }
     for (std::size_t b = 0; b < truth.size(); ++b) {
       double sum[4] = {0, 0, 0, 0};
       int count[4] = {0, 0, 0, 0};
       for (const EdgeSample& e : samples) {
         if (e.body != static_cast<int>(b)) continue;
-        const EdgeObservation o = SearchAlongNormal(smoothed.view(), e.pixel, e.normal, options.search);
+        EdgeObservation o = SearchAlongNormal(smoothed.view(), e.pixel, e.normal, options.search);
         if (!o.found) continue;
+        if (options.edge_profile.enabled) o.distance_px += calibration.Offset(e);
         const int k = std::abs(e.normal.x()) > std::abs(e.normal.y()) ? (e.normal.x() > 0 ? 0 : 1)
                                                                        : (e.normal.y() > 0 ? 2 : 3);
         // Signed along the image axis, not the normal: + means the edge lies at larger u (v).

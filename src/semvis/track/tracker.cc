@@ -99,7 +99,7 @@ bool TrackerOptions::Check() const {
          smoothing_sigma_px <= 10 &&
          (coarse_half_length_px == 0 || (coarse_half_length_px >= search.half_length_px &&
                                          coarse_half_length_px <= EdgeSearchOptions::kMaxHalfLength)) &&
-         search.Check() && weights.Check() && sampling.Check() &&
+         search.Check() && edge_profile.Check() && weights.Check() && sampling.Check() &&
          edge_classes.Check() && loss.Check();
 }
 
@@ -270,6 +270,24 @@ Eigen::Vector2d Tracker::ProjectCentre(int body, const SE3& pose) const {
   return Project(camera_, pose * models_[body].centre_in_model);
 }
 
+// The SEM edge-profile offsets (edge_search.h): the profile of each model edge is a property of
+// the microscope and the body, so it is fitted once, on the first image's samples, and every
+// later search moves its located edge by its edge's offset.
+void Tracker::CorrectEdgeProfiles(const ImageView<float>& image) {
+  if (!edge_profile_.calibrated()) {
+    std::vector<int> edges_per_body;
+    for (const EdgeModel& m : models_) edges_per_body.push_back(static_cast<int>(m.edges.size()));
+    edge_profile_.Reset(edges_per_body, options_.edge_profile);
+    for (std::size_t i = 0; i < samples_.size(); ++i) {
+      if (scanned_[i]) edge_profile_.Add(image, samples_[i], observations_[i]);
+    }
+    edge_profile_.Fit();
+  }
+  for (std::size_t i = 0; i < samples_.size(); ++i) {
+    if (observations_[i].found) observations_[i].distance_px += edge_profile_.Offset(samples_[i]);
+  }
+}
+
 // One Gauss-Newton step for every body; returns the largest predicted sample motion (px).
 double Tracker::Iterate(BodyTrackResult* results, bool last) {
   SampleVisibleEdges(camera_, models_, poses_, options_.sampling, &spacing_, &samples_);
@@ -319,6 +337,7 @@ double Tracker::Iterate(BodyTrackResult* results, bool last) {
     }
     rows_[i] = row;
   }
+  if (options_.edge_profile.enabled) CorrectEdgeProfiles(image);
 
   // Per body: residual-free weights, leverage in the body's free directions, then the robust
   // weights (leverage-protected) and the body's normal equations.

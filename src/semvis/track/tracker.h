@@ -111,6 +111,8 @@ struct TrackerOptions {
   double convergence_sigma = 0.25;
   double smoothing_sigma_px = 1.0;   // Gaussian pre-smoothing ("lightly smoothed image")
   EdgeSearchOptions search;
+  // The SEM edge-profile offsets (edge_search.h), calibrated on the first image.
+  EdgeProfileOptions edge_profile;
   WeightOptions weights;
   SamplingOptions sampling;
   EdgeClassOptions edge_classes;
@@ -208,6 +210,7 @@ class Tracker {
   int InitialHalfLength() const;
   void Restore(int body, const SE3& camera_from_model);
   double Iterate(BodyTrackResult* results, bool last);
+  void CorrectEdgeProfiles(const ImageView<float>& image);
   double SolveGroup(const std::vector<int>& group, BodyTrackResult* results, bool last);
   double PixelSizeAt(int body) const;  // metres per pixel at the body's centre
   bool LineScanned(const Eigen::Vector2d& pixel, const Eigen::Vector2d& normal, int half_length) const;
@@ -251,6 +254,7 @@ class Tracker {
   double pose_time_s_ = 0.0;  // largest step / sigma of the last iteration's groups
   std::vector<double> spacing_;
   std::vector<Eigen::Matrix<double, 1, 6>> rows_;
+  EdgeProfileCalibration edge_profile_;  // from the first image's first iteration
 };
 
 }  // namespace semvis

@@ -105,6 +105,19 @@ TrackerOptions TrackerOptionsFromJson(std::string_view text, std::string_view so
     }
     s.CheckNoUnknownKeys();
   }
+  if (const json* v = r.Object("edge_profile")) {
+    Reader e(*v, r.Child("edge_profile"), source);
+    e.Bool("enabled", &o.edge_profile.enabled);
+    e.Number("window_px", &o.edge_profile.window_px);
+    e.Number("bin_px", &o.edge_profile.bin_px);
+    e.Integer("min_samples", &o.edge_profile.min_samples);
+    e.Number("min_feature_ratio", &o.edge_profile.min_feature_ratio);
+    e.Number("max_fit_rms", &o.edge_profile.max_fit_rms);
+    e.Number("max_offset_px", &o.edge_profile.max_offset_px);
+    e.Bool("line", &o.edge_profile.line);
+    e.CheckNoUnknownKeys();
+    SEMVIS_CHECK(o.edge_profile.Check(), source << ": edge_profile." << o.edge_profile.Problem());
+  }
   if (const json* v = r.Object("weights")) {
     Reader w(*v, r.Child("weights"), source);
     w.Bool("false_matches", &o.weights.false_matches);

@@ -9,6 +9,8 @@
 //  "smoothing_sigma_px": 1.0,
 //  "search": {"half_length_px": 12, "selection": "max_gradient"|"nearest_above_threshold",
 //             "threshold": 0.0, "multiple_edge_ratio": 0.5},
+//  "edge_profile": {"enabled": true, "window_px": 6, "bin_px": 0.25, "min_samples": 12,
+//                   "min_feature_ratio": 0.1, "max_fit_rms": 0.05, "max_offset_px": 1.5, "line": false},
 //  "weights": {"false_matches": true, "multiple_edges": true, "edge_quality": true,
 //              "quality_low": 0.2, "quality_high": 0.5, "reject_fraction": 0.05,
 //              "min_sigma_px": 0.05},

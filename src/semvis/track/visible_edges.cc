@@ -135,6 +135,46 @@ bool SourceOutside(const Camera& camera, const EdgeModel& model, const SE3& pose
   return (c.array() < lo.array()).any() || (c.array() > hi.array()).any();
 }
 
+// EdgeSample::body_side: the sides of the edge's faces, by the projected distance of each
+// triangle's third vertex from the edge's line.
+struct EdgeSides {
+  int body_side = 0;
+  bool grazing_wall = false;
+};
+EdgeSides BodySide(const Camera& camera, const EdgeModel& model, const SE3& pose, const MeshEdge& edge,
+                   const Eigen::Vector2d& a_px, const Eigen::Vector2d& normal) {
+  constexpr double kWidePx = 1.0;
+  EdgeSides out;
+  int sides[2] = {0, 0};
+  bool front[2] = {false, false};
+  for (int k = 0; k < 2; ++k) {
+    const int t = k == 0 ? edge.t0 : edge.t1;
+    if (t < 0) continue;
+    const Eigen::Vector3i& tri = model.mesh.triangles[t];
+    int third = tri[0];
+    for (int j = 0; j < 3; ++j) {
+      if (tri[j] != edge.v0 && tri[j] != edge.v1) third = tri[j];
+    }
+    const Eigen::Vector3d p_c = pose * model.mesh.vertices[third];
+    const Eigen::Vector2d p_px = Project(camera, p_c);
+    if (!p_px.allFinite()) continue;
+    const double d = (p_px - a_px).dot(normal);
+    const bool facing = (pose.rotation() * model.face_normals[t]).dot(BeamDirection(camera, p_c)) < 0;
+    if (std::abs(d) < kWidePx) {
+      out.grazing_wall = out.grazing_wall || facing || !model.closed;
+      continue;
+    }
+    sides[k] = d > 0 ? 1 : -1;
+    front[k] = facing;
+  }
+  if (sides[0] == 0 || sides[1] == 0 || sides[0] == sides[1]) {
+    out.body_side = sides[0] != 0 ? sides[0] : sides[1];
+  } else if (model.closed && front[0] != front[1]) {
+    out.body_side = front[0] ? sides[0] : sides[1];
+  }  // else a crease seen from both sides: 0
+  return out;
+}
+
 }  // namespace
 
 bool IsPointVisible(const Camera& camera, std::span<const EdgeModel> models,
@@ -193,6 +233,8 @@ void SampleVisibleEdges(const Camera& camera, std::span<const EdgeModel> models,
         if (away) continue;
       }
       const Eigen::Vector2d normal(-along.y() / length_px, along.x() / length_px);
+      const EdgeSides sides = BodySide(camera, model, pose, edge, a_px, normal);
+      const int edge_index = static_cast<int>(&edge - model.edges.data());
       const int n = std::max(1, static_cast<int>(length_px / spacing));
       for (int i = 0; i < n; ++i) {
         // A straight edge projects to a straight line in both models, so sampling the 3D
@@ -202,7 +244,8 @@ void SampleVisibleEdges(const Camera& camera, std::span<const EdgeModel> models,
         const Eigen::Vector2d px = Project(camera, p_c);
         if (!(px.x() >= umin && px.x() <= umax && px.y() >= vmin && px.y() <= vmax)) continue;
         if (!IsVisible(camera, models, camera_from_model, p_c, px, bounds, num_bounds)) continue;
-        samples->push_back({(1.0 - s) * a_m + s * b_m, px, normal, static_cast<int>(b)});
+        samples->push_back({(1.0 - s) * a_m + s * b_m, px, normal, static_cast<int>(b), edge_index,
+                            sides.body_side, sides.grazing_wall});
       }
     }
     // Adapt the spacing towards the target count for the next call (and this body's count

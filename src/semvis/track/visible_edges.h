@@ -49,6 +49,15 @@ struct EdgeSample {
   Eigen::Vector2d pixel;
   Eigen::Vector2d normal;  // unit, image plane
   int body = 0;
+  int edge = -1;           // index into the body's EdgeModel::edges
+  // +1 when the body's image lies along +normal, -1 along -normal, 0 on a crease between two
+  // faces seen on both sides. From the edge's faces projected at least 1 px wide (a grazing
+  // wall narrower than that is part of the edge's profile, not a side); on both sides, the
+  // faces turned towards the beam decide (closed bodies).
+  int body_side = 0;
+  // One of the edge's faces is turned towards the beam but projects narrower than 1 px: a
+  // grazing wall, whose strong SE yield makes a line along the edge (edge_search.h).
+  bool grazing_wall = false;
 };
 
 struct SamplingOptions {
