@@ -34,6 +34,106 @@
 
 namespace semvis::apps {
 
+namespace {
+
+struct Series {
+  std::vector<ImageU8> images;
+  SemMetadata first_metadata;
+};
+
+// The images as 8-bit grey (StretchToU8), all of one size, and the first one's SEM metadata.
+Series ReadSeries(const std::vector<std::string>& paths) {
+  Series series;
+  std::vector<ImageU8>& images = series.images;
+  for (std::size_t i = 0; i < paths.size(); ++i) {
+    const SemImage image = ReadSemImage(paths[i]);
+    if (!images.empty()) {
+      SEMVIS_CHECK(
+          image.pixels.width() == images[0].width() && image.pixels.height() == images[0].height(),
+          paths[i] << ": image is " << image.pixels.width() << "x" << image.pixels.height()
+                   << ", but " << paths[0] << " is " << images[0].width() << "x"
+                   << images[0].height());
+    }
+    if (i == 0) series.first_metadata = image.metadata;
+    images.push_back(StretchToU8(image.pixels));
+    LogProgress("reading", static_cast<long>(i + 1), static_cast<long>(paths.size()));
+  }
+  EndProgress();
+  return series;
+}
+
+// What to write besides points.ply, cameras.json and colmap/.
+struct Outputs {
+  bool ascii_mesh = false;
+  bool mesh = true;    // mesh.ply (when the mesh succeeded), and the mesh in the report
+  bool report = true;  // report/
+};
+
+void WriteOutputs(const std::filesystem::path& dir, const Reconstruction& rec,
+                  const std::vector<std::string>& paths, int width, int height,
+                  const SurfaceMeshResult& mesh, const DepthOrder& depth_order,
+                  const Outputs& outputs) {
+  CreateDirectories(dir);
+  WritePointsPly(dir / "points.ply", rec);
+  WriteCamerasJson(dir / "cameras.json", rec, paths);
+  ColmapExportOptions colmap_options;
+  colmap_options.image_width = width;
+  colmap_options.image_height = height;
+  const ColmapModel colmap = MakeColmapModel(rec, &rec.observations, paths, colmap_options);
+  WriteColmapModel(dir / "colmap", colmap);
+  if (mesh.ok) {
+    WriteMeshPly(dir / "mesh.ply", mesh.mesh,
+                 outputs.ascii_mesh ? PlyFormat::kAscii : PlyFormat::kBinary);
+    LogInfo("mesh: " + std::to_string(mesh.triangles) + " triangles" +
+            (mesh.watertight ? ", closed" : ", not closed"));
+  }
+  LogInfo("wrote points.ply, cameras.json, colmap/" + std::string(mesh.ok ? ", mesh.ply" : "") +
+          " to " + dir.string());
+  if (outputs.report) {
+    LogInfo("drawing the report");
+    ReportExtras extras;
+    extras.observations = &rec.observations;
+    extras.image_names = paths;
+    if (outputs.mesh) {
+      extras.mesh = &mesh;
+      extras.depth_order = &depth_order;
+    }
+    WriteReport(dir / "report", rec, ReportOptions{}, extras);
+  }
+}
+
+// The one JSON line on stdout.
+nlohmann::ordered_json Summary(const std::filesystem::path& dir, const Reconstruction& rec,
+                               std::size_t images, const SurfaceMeshResult& mesh,
+                               const DepthOrder& depth_order, const Outputs& outputs) {
+  constexpr double kDeg = 180.0 / std::numbers::pi;
+  nlohmann::json angles = nlohmann::json::array();
+  for (const ReconstructedFrame& f : rec.frames)
+    angles.push_back(std::round(f.angle_rad * kDeg * 1e4) / 1e4);
+  nlohmann::ordered_json summary = {{"images", images},
+                                    {"frames", rec.frames.size()},
+                                    {"left_out", rec.left_out_frames},
+                                    {"points", rec.points.size()},
+                                    {"rms_px", rec.rms_px},
+                                    {"affine_rms_px", rec.affine_rms_px},
+                                    {"units", rec.units},
+                                    {"angles_deg", angles},
+                                    {"axis_rms_deg", rec.axis_rms_rad * kDeg},
+                                    {"output", dir.string()}};
+  if (outputs.mesh) {
+    summary["mesh"] = {{"ok", mesh.ok},
+                       {"triangles", mesh.triangles},
+                       {"closed", mesh.watertight},
+                       {"area", mesh.area},
+                       {"message", mesh.message}};
+    if (depth_order.tested > 0) summary["mesh"]["front_fraction"] = depth_order.Fraction();
+  }
+  summary["report"] = outputs.report;
+  return summary;
+}
+
+}  // namespace
+
 int RunReconstruct(int argc, char** argv) {
   CLI::App app(
       "3D reconstruction from an SEM tilt or rotation series (affine cameras): SIFT + AKAZE "
@@ -106,22 +206,9 @@ int RunReconstruct(int argc, char** argv) {
   SEMVIS_CHECK(focal_length_px == 0 || camera == "perspective",
                "--focal-length needs --camera perspective");
 
-  std::vector<ImageU8> images;
-  SemMetadata first_metadata;
-  for (std::size_t i = 0; i < paths.size(); ++i) {
-    const SemImage image = ReadSemImage(paths[i]);
-    if (!images.empty()) {
-      SEMVIS_CHECK(
-          image.pixels.width() == images[0].width() && image.pixels.height() == images[0].height(),
-          paths[i] << ": image is " << image.pixels.width() << "x" << image.pixels.height()
-                   << ", but " << paths[0] << " is " << images[0].width() << "x"
-                   << images[0].height());
-    }
-    if (i == 0) first_metadata = image.metadata;
-    images.push_back(StretchToU8(image.pixels));
-    LogProgress("reading", static_cast<long>(i + 1), static_cast<long>(paths.size()));
-  }
-  EndProgress();
+  const Series series = ReadSeries(paths);
+  const std::vector<ImageU8>& images = series.images;
+  const SemMetadata& first_metadata = series.first_metadata;
 
   ReconstructionOptions options;
   const auto decimate = [](const std::string& v) { return v == "auto" ? 0 : v == "on" ? 2 : 1; };
@@ -178,57 +265,10 @@ int RunReconstruct(int argc, char** argv) {
   }
 
   const std::filesystem::path dir(out_dir);
-  CreateDirectories(dir);
-  WritePointsPly(dir / "points.ply", rec);
-  WriteCamerasJson(dir / "cameras.json", rec, paths);
-  ColmapExportOptions colmap_options;
-  colmap_options.image_width = images[0].width();
-  colmap_options.image_height = images[0].height();
-  const ColmapModel colmap = MakeColmapModel(rec, &rec.observations, paths, colmap_options);
-  WriteColmapModel(dir / "colmap", colmap);
-  if (mesh.ok) {
-    WriteMeshPly(dir / "mesh.ply", mesh.mesh, ascii_mesh ? PlyFormat::kAscii : PlyFormat::kBinary);
-    LogInfo("mesh: " + std::to_string(mesh.triangles) + " triangles" +
-            (mesh.watertight ? ", closed" : ", not closed"));
-  }
-  LogInfo("wrote points.ply, cameras.json, colmap/" + std::string(mesh.ok ? ", mesh.ply" : "") +
-          " to " + dir.string());
-  if (!no_report) {
-    LogInfo("drawing the report");
-    ReportExtras extras;
-    extras.observations = &rec.observations;
-    extras.image_names = paths;
-    if (!no_mesh) {
-      extras.mesh = &mesh;
-      extras.depth_order = &depth_order;
-    }
-    WriteReport(dir / "report", rec, ReportOptions{}, extras);
-  }
-
-  constexpr double kDeg = 180.0 / std::numbers::pi;
-  nlohmann::json angles = nlohmann::json::array();
-  for (const ReconstructedFrame& f : rec.frames)
-    angles.push_back(std::round(f.angle_rad * kDeg * 1e4) / 1e4);
-  nlohmann::ordered_json summary = {{"images", paths.size()},
-                                    {"frames", rec.frames.size()},
-                                    {"left_out", rec.left_out_frames},
-                                    {"points", rec.points.size()},
-                                    {"rms_px", rec.rms_px},
-                                    {"affine_rms_px", rec.affine_rms_px},
-                                    {"units", rec.units},
-                                    {"angles_deg", angles},
-                                    {"axis_rms_deg", rec.axis_rms_rad * kDeg},
-                                    {"output", dir.string()}};
-  if (!no_mesh) {
-    summary["mesh"] = {{"ok", mesh.ok},
-                       {"triangles", mesh.triangles},
-                       {"closed", mesh.watertight},
-                       {"area", mesh.area},
-                       {"message", mesh.message}};
-    if (depth_order.tested > 0) summary["mesh"]["front_fraction"] = depth_order.Fraction();
-  }
-  summary["report"] = !no_report;
-  std::printf("%s\n", summary.dump().c_str());
+  const Outputs outputs{ascii_mesh, !no_mesh, !no_report};
+  WriteOutputs(dir, rec, paths, images[0].width(), images[0].height(), mesh, depth_order,
+               outputs);
+  std::printf("%s\n", Summary(dir, rec, paths.size(), mesh, depth_order, outputs).dump().c_str());
   return kExitOk;
 }
 
