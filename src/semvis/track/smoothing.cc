@@ -63,6 +63,75 @@ void SmoothCounts(const ImageView<std::uint16_t>& image, std::span<const float> 
   }
 }
 
+namespace {
+
+// Horizontal pass of one row over output columns [c0, c1] (inclusive), tap order as SmoothCounts.
+void SmoothRowRange(const std::uint16_t* in, int w, std::span<const float> kernel, float scale, int c0, int c1,
+                    float* padded, float* o) {
+  const int radius = static_cast<int>(kernel.size() / 2);
+  const int n = c1 - c0 + 1;
+  for (int j = 0; j < n + 2 * radius; ++j) padded[j] = static_cast<float>(in[std::clamp(c0 + j - radius, 0, w - 1)]);
+  float* out = o + c0;
+  std::fill(out, out + n, 0.0f);
+  for (std::size_t t = 0; t < kernel.size(); ++t) {
+    const float kt = kernel[t];
+    const float* p = padded + t;
+    for (int u = 0; u < n; ++u) out[u] += kt * p[u];
+  }
+  for (int u = 0; u < n; ++u) out[u] *= scale;
+}
+
+}  // namespace
+
+void SmoothCountsScanned(const ImageView<std::uint16_t>& image, const ImageView<std::uint8_t>& mask,
+                         std::span<const float> kernel, float scale, std::vector<float>* row_scratch,
+                         std::vector<int>* spans, ImageF32* scratch, ImageF32* out) {
+  SEMVIS_CHECK(kernel.size() % 2 == 1, "smoothing kernel must have odd length");
+  const int w = image.width(), h = image.height();
+  SEMVIS_CHECK(mask.width() == w && mask.height() == h, "mask is " << mask.width() << " x " << mask.height()
+                                                                   << " px, the image " << w << " x " << h);
+  const int radius = static_cast<int>(kernel.size() / 2);
+  EnsureSize(w, h, scratch);
+  EnsureSize(w, h, out);
+  if (w == 0 || h == 0) return;
+  row_scratch->resize(static_cast<std::size_t>(w) + 2 * radius);
+  // spans: [first, last] scanned column of each row (first > last: none), then the columns
+  // each row's horizontal pass must cover: the union over the rows within the radius.
+  spans->resize(2 * static_cast<std::size_t>(h));
+  int* first = spans->data();
+  int* last = first + h;
+  for (int v = 0; v < h; ++v) {
+    const std::uint8_t* m = mask.row(v);
+    int a = 0;
+    while (a < w && m[a] == 0) ++a;
+    int b = w - 1;
+    while (b >= a && m[b] == 0) --b;
+    first[v] = a;
+    last[v] = b;
+  }
+  for (int v = 0; v < h; ++v) {
+    int a = w, b = -1;
+    for (int d = -radius; d <= radius; ++d) {
+      const int r = v + d;
+      if (r < 0 || r >= h || first[r] > last[r]) continue;
+      a = std::min(a, first[r]);
+      b = std::max(b, last[r]);
+    }
+    if (a <= b) SmoothRowRange(image.row(v), w, kernel, scale, a, b, row_scratch->data(), scratch->row(v));
+  }
+  for (int v = 0; v < h; ++v) {
+    if (first[v] > last[v]) continue;
+    const int c0 = first[v], n = last[v] - first[v] + 1;
+    float* o = out->row(v) + c0;
+    std::fill(o, o + n, 0.0f);
+    for (std::size_t t = 0; t < kernel.size(); ++t) {
+      const float kt = kernel[t];
+      const float* p = scratch->row(std::clamp(v + static_cast<int>(t) - radius, 0, h - 1)) + c0;
+      for (int u = 0; u < n; ++u) o[u] += kt * p[u];
+    }
+  }
+}
+
 void SmoothCountsReference(const ImageView<std::uint16_t>& image, std::span<const float> kernel,
                            float scale, ImageF32* out) {
   const int w = image.width(), h = image.height();

@@ -52,6 +52,57 @@ TEST(SmoothCounts, EqualsClampedReference) {
   }
 }
 
+// On a partial scan: bit-equal to the full smoothing from each row's first to last scanned
+// pixel (regions at the borders, side by side on a row, one pixel wide), the rest untouched.
+TEST(SmoothCountsScanned, EqualsFullSmoothingOnScannedSpans) {
+  const int w = 97, h = 61;
+  ImageU16 image = RandomImage(w, h, 5);
+  ImageU8 mask(w, h);
+  auto region = [&](int u0, int v0, int rw, int rh) {
+    for (int v = v0; v < v0 + rh; ++v) {
+      for (int u = u0; u < u0 + rw; ++u) mask(u, v) = 1;
+    }
+  };
+  region(0, 0, 20, 9), region(40, 5, 30, 20), region(80, 15, 17, 46), region(10, 50, 1, 1);
+  for (int v = 0; v < h; ++v) {
+    for (int u = 0; u < w; ++u) {
+      if (!mask(u, v)) image(u, v) = 0;  // as ScanResult::image
+    }
+  }
+  for (double sigma : {0.0, 1.0, 2.5}) {
+    const std::vector<float> k = GaussianKernel(sigma);
+    ImageF32 full, scratch, partial(w, h), scratch2;
+    std::vector<float> row;
+    std::vector<int> spans;
+    SmoothCounts(image.view(), k, 1.0f / 65535.0f, &row, &scratch, &full);
+    for (int v = 0; v < h; ++v) {
+      for (int u = 0; u < w; ++u) partial(u, v) = -7.0f;
+    }
+    SmoothCountsScanned(image.view(), mask.view(), k, 1.0f / 65535.0f, &row, &spans, &scratch2, &partial);
+    int computed = 0;
+    for (int v = 0; v < h; ++v) {
+      int a = 0, b = w - 1;
+      while (a < w && !mask(a, v)) ++a;
+      while (b >= a && !mask(b, v)) --b;
+      for (int u = 0; u < w; ++u) {
+        if (u >= a && u <= b) {
+          ASSERT_EQ(partial(u, v), full(u, v)) << "sigma " << sigma << " at " << u << "," << v;
+          ++computed;
+        } else {
+          ASSERT_EQ(partial(u, v), -7.0f) << "sigma " << sigma << " at " << u << "," << v;
+        }
+      }
+    }
+    EXPECT_GT(computed, 1000);
+  }
+  ImageU8 wrong(w - 1, h);
+  ImageF32 scratch, out;
+  std::vector<float> row;
+  std::vector<int> spans;
+  EXPECT_THROW(SmoothCountsScanned(image.view(), wrong.view(), GaussianKernel(1.0), 1.0f, &row, &spans, &scratch, &out),
+               InvalidArgument);
+}
+
 TEST(SmoothCounts, ConstantImageStaysConstantAndBuffersAreReused) {
   ImageU16 image(40, 30, 30000);
   ImageF32 out, scratch;

@@ -246,6 +246,12 @@ void Tracker::Predict(double time_s) {
 }
 
 void Tracker::Smooth(const ImageView<std::uint16_t>& image) {
+  // On a partial scan only the scanned spans are read (LineScanned), so only they are smoothed.
+  if (!mask_.empty()) {
+    SmoothCountsScanned(image, mask_, kernel_, static_cast<float>(kCountsToUnit), &row_scratch_, &span_scratch_,
+                        &scratch_image_, &smoothed_);
+    return;
+  }
   SmoothCounts(image, kernel_, static_cast<float>(kCountsToUnit), &row_scratch_, &scratch_image_,
                &smoothed_);
 }

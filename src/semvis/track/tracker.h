@@ -235,6 +235,7 @@ class Tracker {
   ImageF32 smoothed_, scratch_image_;
   std::vector<float> kernel_;
   std::vector<float> row_scratch_;    // Smooth: one padded row
+  std::vector<int> span_scratch_;     // Smooth on a partial scan: scanned spans per row
   std::vector<EdgeSample> samples_;
   std::vector<EdgeObservation> observations_;
   std::vector<double> weights_;
