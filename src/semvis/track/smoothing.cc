@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 
 #include "semvis/core/check.h"
 
@@ -81,6 +82,22 @@ void SmoothRowRange(const std::uint16_t* in, int w, std::span<const float> kerne
   for (int u = 0; u < n; ++u) out[u] *= scale;
 }
 
+// The first index >= u of row m[0, w) whose byte is zero (nonzero == true) or non-zero, 8 bytes
+// at a time: on an ROI frame most of the mask is long runs, and the byte loop was 45% of the
+// partial smoothing.
+int SkipBytes(const std::uint8_t* m, int u, int w, bool nonzero) {
+  constexpr std::uint64_t kOnes = 0x0101010101010101ull, kHigh = 0x8080808080808080ull;
+  while (u + 8 <= w) {
+    std::uint64_t x;
+    std::memcpy(&x, m + u, 8);
+    const bool has_zero = ((x - kOnes) & ~x & kHigh) != 0;
+    if (nonzero ? has_zero : x != 0) break;
+    u += 8;
+  }
+  while (u < w && (m[u] != 0) == nonzero) ++u;
+  return u;
+}
+
 }  // namespace
 
 void SmoothCountsScanned(const ImageView<std::uint16_t>& image, const ImageView<std::uint8_t>& mask,
@@ -95,39 +112,58 @@ void SmoothCountsScanned(const ImageView<std::uint16_t>& image, const ImageView<
   EnsureSize(w, h, out);
   if (w == 0 || h == 0) return;
   row_scratch->resize(static_cast<std::size_t>(w) + 2 * radius);
-  // spans: [first, last] scanned column of each row (first > last: none), then the columns
-  // each row's horizontal pass must cover: the union over the rows within the radius.
-  spans->resize(2 * static_cast<std::size_t>(h));
-  int* first = spans->data();
-  int* last = first + h;
+  // spans: row v's runs of scanned pixels [a, b] (inclusive) start at offset[v] (h + 1 offsets
+  // first, then the runs as pairs). Regions side by side on a row are separate runs, so the gap
+  // between them is not smoothed.
+  spans->assign(static_cast<std::size_t>(h) + 1, 0);
   for (int v = 0; v < h; ++v) {
+    (*spans)[v] = static_cast<int>(spans->size());
     const std::uint8_t* m = mask.row(v);
-    int a = 0;
-    while (a < w && m[a] == 0) ++a;
-    int b = w - 1;
-    while (b >= a && m[b] == 0) --b;
-    first[v] = a;
-    last[v] = b;
-  }
-  for (int v = 0; v < h; ++v) {
-    int a = w, b = -1;
-    for (int d = -radius; d <= radius; ++d) {
-      const int r = v + d;
-      if (r < 0 || r >= h || first[r] > last[r]) continue;
-      a = std::min(a, first[r]);
-      b = std::max(b, last[r]);
+    for (int u = 0; u < w;) {
+      u = SkipBytes(m, u, w, false);
+      if (u == w) break;
+      const int a = u;
+      u = SkipBytes(m, u, w, true);
+      spans->push_back(a);
+      spans->push_back(u - 1);
     }
-    if (a <= b) SmoothRowRange(image.row(v), w, kernel, scale, a, b, row_scratch->data(), scratch->row(v));
+  }
+  (*spans)[h] = static_cast<int>(spans->size());
+  const int* runs = spans->data();
+  // Horizontal pass of row v over the union of the runs of the rows within the radius (the
+  // vertical pass reads exactly those columns), merged by smallest start.
+  SEMVIS_CHECK(2 * radius + 1 <= 64, "smoothing kernel of " << kernel.size() << " taps is too long for a partial scan");
+  for (int v = 0; v < h; ++v) {
+    int done_to = -1;  // columns <= done_to of this row are computed
+    // Merge the runs of rows v - r .. v + r by repeated minimum start (few rows, few runs).
+    int next[64];
+    const int r0 = std::max(0, v - radius), r1 = std::min(h - 1, v + radius);
+    const int nrows = r1 - r0 + 1;
+    for (int k = 0; k < nrows; ++k) next[k] = runs[r0 + k];
+    for (;;) {
+      int best = -1;
+      for (int k = 0; k < nrows; ++k) {
+        if (next[k] < runs[r0 + k + 1] && (best < 0 || runs[next[k]] < runs[next[best]])) best = k;
+      }
+      if (best < 0) break;
+      int a = runs[next[best]], b = runs[next[best] + 1];
+      next[best] += 2;
+      a = std::max(a, done_to + 1);
+      if (a > b) continue;
+      SmoothRowRange(image.row(v), w, kernel, scale, a, b, row_scratch->data(), scratch->row(v));
+      done_to = b;
+    }
   }
   for (int v = 0; v < h; ++v) {
-    if (first[v] > last[v]) continue;
-    const int c0 = first[v], n = last[v] - first[v] + 1;
-    float* o = out->row(v) + c0;
-    std::fill(o, o + n, 0.0f);
-    for (std::size_t t = 0; t < kernel.size(); ++t) {
-      const float kt = kernel[t];
-      const float* p = scratch->row(std::clamp(v + static_cast<int>(t) - radius, 0, h - 1)) + c0;
-      for (int u = 0; u < n; ++u) o[u] += kt * p[u];
+    for (int k = runs[v]; k < runs[v + 1]; k += 2) {
+      const int c0 = runs[k], n = runs[k + 1] - runs[k] + 1;
+      float* o = out->row(v) + c0;
+      std::fill(o, o + n, 0.0f);
+      for (std::size_t t = 0; t < kernel.size(); ++t) {
+        const float kt = kernel[t];
+        const float* p = scratch->row(std::clamp(v + static_cast<int>(t) - radius, 0, h - 1)) + c0;
+        for (int u = 0; u < n; ++u) o[u] += kt * p[u];
+      }
     }
   }
 }

@@ -25,8 +25,8 @@ void SmoothCounts(const ImageView<std::uint16_t>& image, std::span<const float> 
                   float scale, std::vector<float>* row_scratch, ImageF32* scratch, ImageF32* out);
 
 // The same on a partial scan (ScanResult::mask, non-zero where scanned): outputs are computed
-// only from each row's first to its last scanned pixel, and equal SmoothCounts's there (same
-// inputs, unscanned pixels included, same tap order); the rest of `out` keeps what it held.
+// only at scanned pixels, and equal SmoothCounts's there (same inputs, unscanned pixels
+// included, same tap order); the rest of `out` keeps what it held. Kernels up to 63 taps.
 // An ROI frame scans a few percent of the image, and smoothing all of it was most of the
 // tracker's time per ROI frame. `spans` is reused scratch.
 void SmoothCountsScanned(const ImageView<std::uint16_t>& image, const ImageView<std::uint8_t>& mask,

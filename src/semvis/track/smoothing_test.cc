@@ -52,8 +52,8 @@ TEST(SmoothCounts, EqualsClampedReference) {
   }
 }
 
-// On a partial scan: bit-equal to the full smoothing from each row's first to last scanned
-// pixel (regions at the borders, side by side on a row, one pixel wide), the rest untouched.
+// On a partial scan: bit-equal to the full smoothing at every scanned pixel (regions at the
+// borders, side by side on a row, one pixel wide), the rest untouched.
 TEST(SmoothCountsScanned, EqualsFullSmoothingOnScannedSpans) {
   const int w = 97, h = 61;
   ImageU16 image = RandomImage(w, h, 5);
@@ -81,11 +81,8 @@ TEST(SmoothCountsScanned, EqualsFullSmoothingOnScannedSpans) {
     SmoothCountsScanned(image.view(), mask.view(), k, 1.0f / 65535.0f, &row, &spans, &scratch2, &partial);
     int computed = 0;
     for (int v = 0; v < h; ++v) {
-      int a = 0, b = w - 1;
-      while (a < w && !mask(a, v)) ++a;
-      while (b >= a && !mask(b, v)) --b;
       for (int u = 0; u < w; ++u) {
-        if (u >= a && u <= b) {
+        if (mask(u, v)) {
           ASSERT_EQ(partial(u, v), full(u, v)) << "sigma " << sigma << " at " << u << "," << v;
           ++computed;
         } else {
