@@ -55,3 +55,4 @@ semvis_add_benchmark(NAME track_reacquire SRCS reacquire_bench.cc DEPS semvis::t
 if(TARGET bench_track_reacquire)
   target_compile_definitions(bench_track_reacquire PRIVATE SEMVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
+semvis_add_test(MODULE track NAME edge_profile_tracking SRCS edge_profile_tracking_test.cc DEPS semvis::track semvis::microscope)

@@ -62,10 +62,10 @@ TEST(ScanCompensation, RemovesMostOfTheShearOfAMovingGripper) {
   const double without = MeanErrorPx(false);
   const double with = MeanErrorPx(true);
   std::printf("mean image error: %.3f px without, %.3f px with the compensation\n", without, with);
-  // Measured 1.20 and 0.82 px; what remains is about the static 200x gripper's own error
-  // (0.75 px, not yet traced).
-  EXPECT_GT(without, 1.0);
-  EXPECT_LT(with, 0.9);
+  // Measured 0.90 and 0.25 px with the SEM edge-profile offsets (edge_search.h; without them
+  // 1.20 and 0.82 px, the static 200x gripper's edge bias making up most of the rest).
+  EXPECT_GT(without, 0.8);
+  EXPECT_LT(with, 0.35);
   EXPECT_LT(with, without - 0.3);
 }
 
