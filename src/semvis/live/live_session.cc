@@ -273,6 +273,27 @@ void LiveSession::PlanNext(const ScanResult& scan, LiveStep* step) {
   best_reachable_hz_ = plan_.rate_hz;
 }
 
+// The coarse scan's mask without the bodies still tracked, at their predicted place: a lost
+// gripper arm alone matches its twin nearly as well as itself (runner-up ratios of 0.89-0.95),
+// and it is not where the other arm is.
+const ImageU8& LiveSession::SearchMask(const ScanResult& scan, bool exclude_tracked) {
+  search_mask_ = scan.mask;
+  if (!exclude_tracked) return search_mask_;
+  const std::vector<Eigen::Vector2d> motion = PredictedMotionPx(scan.MidTime());
+  const double step = options_.coarse_step;
+  const int radius = 3;  // coarse pixels around each edge sample
+  const int w = search_mask_.width(), h = search_mask_.height();
+  for (const EdgeSample& sample : tracker_.last_samples()) {
+    if (lost_[sample.body]) continue;
+    const Eigen::Vector2d q = (sample.pixel + motion[sample.body]) / step;
+    const int u = static_cast<int>(std::lround(q.x())), v = static_cast<int>(std::lround(q.y()));
+    for (int y = std::max(0, v - radius); y <= std::min(h - 1, v + radius); ++y) {
+      for (int x = std::max(0, u - radius); x <= std::min(w - 1, u + radius); ++x) search_mask_(x, y) = 0;
+    }
+  }
+  return search_mask_;
+}
+
 void LiveSession::SearchScan(const ScanResult& scan, LiveStep* step) {
   std::vector<int> lost;
   std::vector<EdgeModel> models;
@@ -288,8 +309,8 @@ void LiveSession::SearchScan(const ScanResult& scan, LiveStep* step) {
     force_full_ = true;
     return;
   }
-  const ReacquireResult found =
-      Reacquire(scan.image.view(), scan.mask.view(), coarse_camera_, models, reference, options_.reacquire);
+  const ReacquireResult found = Reacquire(scan.image.view(), SearchMask(scan, lost.size() < lost_.size()).view(),
+                                          coarse_camera_, models, reference, options_.reacquire);
   std::ostringstream detail;
   detail << "score " << found.score << ", runner-up ratio " << found.runner_up_ratio;
   if (!found.reason.empty()) detail << ": " << found.reason;

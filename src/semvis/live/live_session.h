@@ -13,7 +13,8 @@
 // tracker reports lost is first retried on one full frame from its predicted pose (a single
 // bad frame: a blanked beam, a burst of charging). If it is still lost, the session scans a
 // coarse full field (a hardware pyramid: coarse_step field addresses per pixel and a short
-// dwell) until Reacquire (track/reacquire.h) finds the lost bodies, then resets their poses
+// dwell) until Reacquire (track/reacquire.h) finds the lost bodies (searched as one rigid
+// group, away from the bodies still tracked), then resets their poses
 // and refines them on a full frame before it goes back to ROI scans. A body whose edges a partial scan left out (TrackStatus::kUnscanned, a
 // region that timed out, an aborted scan) is rescanned on a full frame. So no frame reports an
 // `ok` pose that it did not measure.
@@ -136,6 +137,7 @@ class LiveSession {
   std::vector<Eigen::Vector2d> PredictedMotionPx(double until_s) const;
   void AddTruth(double t_s, LiveStep* step) const;
   bool Undetermined(int body, const ScanResult& scan, LivePose* pose);
+  const ImageU8& SearchMask(const ScanResult& scan, bool exclude_tracked);
 
   ScanController& controller_;
   ScanRequest full_frame_, coarse_;
@@ -159,6 +161,7 @@ class LiveSession {
   std::vector<double> typical_sigma_px_;  // per body, on complete scans (0: none yet)
   std::vector<SE3> last_ok_pose_;
   std::vector<double> row_times_;
+  ImageU8 search_mask_;  // the coarse scan's mask less the bodies still tracked
 };
 
 struct LiveSummary {

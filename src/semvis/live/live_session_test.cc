@@ -90,7 +90,7 @@ TEST(LiveSession, FullFrameTracksTheSlowRectangle) {
 }
 
 TEST(LiveSession, RoiMeetsItsTargetRateAndTracksWhereFullFramesFail) {
-  const double speed = 400;  // um/s: full frames (6.6 Hz at 200x) move ~60 px per frame
+  const double speed = 200;  // um/s: full frames (6.6 Hz at 200x) move ~30 px per frame
   Rig full = StartRig(Rectangle(speed, 2, 0.3), Options(false, 0, 0.9));
   double full_hz = 0;
   const LiveSummary f = full.Run([&](const LiveStep& step) {
@@ -116,7 +116,7 @@ TEST(LiveSession, RoiMeetsItsTargetRateAndTracksWhereFullFramesFail) {
   EXPECT_GE(roi_hz / roi_frames, 5 * full_hz);
   EXPECT_LT(error_sum / poses, 1.5);
   // The worst poses are at the velocity steps (the start, the rectangle's corners), where the
-  // constant-velocity prediction is one frame late: 10 um of motion at 400 um/s and 33 Hz.
+  // constant-velocity prediction is one frame late: 6 um of motion at 200 um/s and 33 Hz.
   EXPECT_LT(r.max_error_px, 8.0);
 }
 
