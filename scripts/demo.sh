@@ -35,6 +35,23 @@ echo "== tracking the gripper arms (SE(3), perspective, from the first frame's t
 "$semvis" plot "$out.tmp/track_poses.jsonl" -o "$out.tmp/track_poses.png"
 cat "$out.tmp/track_summary.txt"
 
+echo "== live closed loop (sec. 4.6): scan, track, plan the next regions, scan; rectangle path at 135 um/s =="
+# Tracking starts at rest; the path starts at 0.3 s. Full frames against regions of interest at
+# 5x the full frame's rate; the host's compute time is charged to the simulated clock.
+for mode in full roi; do
+  flags=(); [[ $mode == roi ]] && flags=(--roi --target-hz 30)
+  "$semvis" live scenarios/gripper_rectangle.json "${flags[@]}" --speed-um-s 135 --motion-start 0.3 \
+    --duration 1.5 -o "$out.tmp/live_$mode" > "$out.tmp/live_$mode.json"
+  summary=$(cat "$out.tmp/live_$mode.json")
+  field() { grep -o "\"$1\":[^,}]*" <<< "$summary" | cut -d: -f2; }
+  printf '%-4s %s frames, %.1f Hz measured, tracked to the end: %s, image error mean %.2f px, max %.2f px\n' \
+    "$mode" "$(field frames)" "$(field mean_measured_hz)" "$(field tracked_to_end)" "$(field mean_error_px)" \
+    "$(field max_error_px)"
+done
+"$semvis" plot --kind rates "$out.tmp/live_roi/frames.jsonl" -o "$out.tmp/live_rates.png"
+"$semvis" plot --kind trajectory "$out.tmp/live_full/poses.jsonl" "$out.tmp/live_roi/poses.jsonl" \
+  -o "$out.tmp/live_trajectories.png"
+
 echo "== force sensing (sec. 4.9.1): probe, nanospring and AFM cantilever (k_c = 0.03 N/m), 1000x, 54 frames =="
 force="$out.tmp/force_nanospring"
 "$semvis" simulate scenarios/force_nanospring.json -o "$force" > /dev/null

@@ -163,6 +163,9 @@ LiveStep LiveSession::Step() {
     TrackScan(scan, &step);
   }
   frame.compute_s = WallSeconds() - compute_start;
+  if (frame.kind == LiveScanKind::kRoi) {  // the recurring cost; a full frame's is larger
+    compute_ema_s_ = compute_ema_s_ > 0 ? 0.8 * compute_ema_s_ + 0.2 * frame.compute_s : frame.compute_s;
+  }
   if (options_.charge_compute) controller_.WaitUntil(controller_.now_s() + frame.compute_s);
   frame.cycle_s = controller_.now_s() - frame.start_s;
   frame.measured_hz = frame.cycle_s > 0 ? 1.0 / frame.cycle_s : 0.0;
@@ -263,6 +266,12 @@ std::vector<Eigen::Vector2d> LiveSession::PredictedMotionPx(double until_s) cons
 void LiveSession::PlanNext(const ScanResult& scan, LiveStep* step) {
   RegionPlannerOptions planner = options_.planner;
   planner.target_hz = options_.target_hz;
+  // With the compute time on the clock, a cycle is the scan plus the compute: the scan gets
+  // the period less the compute time recently taken.
+  if (options_.charge_compute && planner.target_hz > 0 && compute_ema_s_ > 0) {
+    const double scan_budget_s = 1.0 / planner.target_hz - compute_ema_s_;
+    planner.target_hz = scan_budget_s > 0 ? 1.0 / scan_budget_s : 1e9;
+  }
   // The next scan ends about one of this scan's durations from now; its regions must hold the
   // edges until then.
   const double until_s = controller_.now_s() + scan.duration_s;

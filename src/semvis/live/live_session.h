@@ -22,7 +22,8 @@
 // Time. A frame's poses refer to its scan's mid time; its cycle runs from its scan's start to
 // the next scan's start: scan, then tracking and planning. A simulated clock does not advance
 // while the host computes, so with charge_compute the session adds the measured compute time
-// to it (WaitUntil), as a real instrument's wall clock would; off, runs are deterministic.
+// to it (WaitUntil), as a real instrument's wall clock would, and the ROI plan's scan budget
+// is the target period less the recent compute time; off, runs are deterministic.
 #pragma once
 
 #include <functional>
@@ -162,6 +163,7 @@ class LiveSession {
   std::vector<SE3> last_ok_pose_;
   std::vector<double> row_times_;
   ImageU8 search_mask_;  // the coarse scan's mask less the bodies still tracked
+  double compute_ema_s_ = 0.0;  // recent compute time per frame (charge_compute: off the scan budget)
 };
 
 struct LiveSummary {
