@@ -11,6 +11,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -196,8 +197,11 @@ int RunLive(int argc, char** argv) {
     frames_file.Write(frame_line);
     for (const LivePose& pose : step.poses) poses_file.Write(PoseLine(step, pose));
     if (!warned && !session.target_reachable()) {
-      LogWarning("--target-hz " + std::to_string(target_hz) + " is out of reach even with the smallest useful regions; "
-                 "running at the best reachable rate, about " + std::to_string(session.best_reachable_hz()) + " Hz");
+      std::ostringstream message;
+      message.precision(3);
+      message << "--target-hz " << target_hz << " is out of reach even with the smallest useful regions; running at "
+              << "the best reachable rate, about " << session.best_reachable_hz() << " Hz";
+      LogWarning(message.str());
       warned = true;
     }
   });
