@@ -159,11 +159,7 @@ TEST(LiveSession, ReacquiresAfterAJump) {
   EXPECT_TRUE(searched);
   EXPECT_TRUE(reacquired);
   EXPECT_GT(ok_after, 5);
-  // Issue 13 asks 0.5 px of the first ok pose after re-acquisition. The committed tracker's own
-  // static error on this gripper is 0.7-1.0 px (issue 12: the max-gradient locator's bias on
-  // the SEM edge profile), whatever pose it starts from; with the SEM edge-profile locator in
-  // progress it is 0.3 px here.
-  EXPECT_LT(first_error, 1.2);
+  EXPECT_LT(first_error, 0.5);  // issue 13: the first ok pose after re-acquisition
   EXPECT_EQ(s.reacquisitions, 1);
   ASSERT_EQ(s.reacquire_times_s.size(), 1u);
   EXPECT_LT(worst_ok, 2.0);  // no ok pose far off, before or after
