@@ -684,10 +684,17 @@ ConstraintSet GripperConstraints(const Session& s, const ConstraintMode& mode) {
       ++optical;
       const bool follower = mode.linked && c.body == 1;
       if (mode.optical_axis && (!follower || mode.both_rows)) out.constraints.push_back(c);
+      // The example holds one row per linked group (ce72db2); the modes that track the right
+      // arm on its own, or that show both rows, take the same row for it.
+      if (mode.optical_axis && c.body == 0 && (!mode.linked || mode.both_rows)) {
+        TrackConstraint right = c;
+        right.body = 1;
+        out.constraints.push_back(right);
+      }
     }
   }
-  SEMVIS_CHECK(linked == 1 && optical == 2 && all.constraints.size() == 3,
-               kLinkedExample << ": expected one linked and two optical_axis constraints");
+  SEMVIS_CHECK(linked == 1 && optical == 1 && all.constraints.size() == 2,
+               kLinkedExample << ": expected one linked and one optical_axis constraint");
   return out;
 }
 
