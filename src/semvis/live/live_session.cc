@@ -134,7 +134,7 @@ ScanRequest LiveSession::NextRequest(LiveScanKind* kind) const {
   }
   const bool operator_view = options_.full_frame_period_s > 0 &&
                              controller_.now_s() - last_full_s_ >= options_.full_frame_period_s;
-  if (options_.roi && have_plan_ && !force_full_ && !operator_view && mode_ == Mode::kTracking) {
+  if (options_.roi && have_plan_ && !force_full_ && !operator_view) {
     *kind = LiveScanKind::kRoi;
     return plan_.request;
   }
@@ -204,7 +204,9 @@ void LiveSession::TrackScan(const ScanResult& scan, LiveStep* step) {
   AddTruth(frame.t_s, step);
   force_full_ = false;
   if (any_lost) {
-    // One full frame from the predicted pose first; then the coarse search.
+    // A body the retry's regions missed (unscanned) is as lost as the others: search it too.
+    for (int b = 0; b < n; ++b) lost_[b] = step->poses[b].result.status != TrackStatus::kOk;
+    // One retry from the predicted pose first; then the coarse search.
     if (mode_ == Mode::kTracking) retries_ = 0;
     if (retries_ < options_.retry_full_frames) {
       ++retries_;
@@ -214,8 +216,10 @@ void LiveSession::TrackScan(const ScanResult& scan, LiveStep* step) {
       mode_ = Mode::kSearching;
       frame.event = "searching";
     }
-    force_full_ = true;
-    have_plan_ = false;
+    // The retry: regions around where the lost bodies should be, when the loop scans regions
+    // (a full frame takes so long at speed that the body has moved on); else a full frame.
+    have_plan_ = mode_ == Mode::kRetrying && PlanAtPoses(controller_.now_s() + frame.scan_s);
+    force_full_ = !have_plan_;
     return;
   }
   if (mode_ != Mode::kTracking) frame.event = "recovered";
@@ -261,6 +265,38 @@ std::vector<Eigen::Vector2d> LiveSession::PredictedMotionPx(double until_s) cons
     motion[b] = velocity * std::max(0.0, until_s - good_s_[b]);
   }
   return motion;
+}
+
+// An ROI plan at the tracker's poses without a measurement: every visible edge sample with
+// unit weight, its Jacobian row at the pose (eq. 4.9), the squares grown by the predicted
+// motion until `until_s`. SE(3) only (SE(2) rows need the tracker's planar state): false, and
+// the caller scans a full frame, in SE(2), without regions, or when nothing is visible.
+bool LiveSession::PlanAtPoses(double until_s) {
+  if (!options_.roi || options_.tracker.se2) return false;
+  const std::vector<SE3>& poses = tracker_.poses();
+  SampleVisibleEdges(camera_, tracker_.models(), poses, options_.tracker.sampling, &plan_spacing_, &plan_edges_);
+  if (plan_edges_.empty()) return false;
+  std::vector<PlannerSample> samples(plan_edges_.size());
+  for (std::size_t i = 0; i < plan_edges_.size(); ++i) {
+    const EdgeSample& e = plan_edges_[i];
+    Eigen::Matrix<double, 2, 6> j = Eigen::Matrix<double, 2, 6>::Zero();
+    samples[i].body = e.body;
+    samples[i].pixel = ProjectModelPoint(camera_, poses[e.body], e.p_in_model, &j);
+    samples[i].row = e.normal.transpose() * j;
+    samples[i].weight = 1.0;
+  }
+  const std::vector<Eigen::Vector2d> motion = PredictedMotionPx(until_s);
+  std::vector<PlannerBody> bodies(poses.size());
+  for (std::size_t b = 0; b < poses.size(); ++b) {
+    const EdgeModel& model = tracker_.models()[b];
+    bodies[b].pixel_size_m = std::max(PixelSizeAt(camera_, poses[b] * model.centre_in_model), 1e-15);
+    bodies[b].radius_px = std::max(model.radius_m, 1e-12) / bodies[b].pixel_size_m;
+    bodies[b].predicted_motion_px = motion[b];
+  }
+  RegionPlannerOptions planner = options_.planner;
+  planner.target_hz = options_.target_hz;
+  plan_ = PlanRegions(samples, bodies, controller_, full_frame_, planner);
+  return plan_.status != RegionPlanStatus::kNoSamples;
 }
 
 void LiveSession::PlanNext(const ScanResult& scan, LiveStep* step) {
@@ -328,12 +364,17 @@ void LiveSession::SearchScan(const ScanResult& scan, LiveStep* step) {
     step->frame.event = "searching";
     return;
   }
-  for (std::size_t k = 0; k < lost.size(); ++k) tracker_.ResetPose(lost[k], found.camera_from_model[k]);
-  // The next full frame refines from here (the fine search holds about a coarse pixel).
+  for (std::size_t k = 0; k < lost.size(); ++k) {
+    tracker_.ResetPose(lost[k], found.camera_from_model[k]);
+    good_s_[lost[k]] = good_before_s_[lost[k]] = std::numeric_limits<double>::quiet_NaN();  // velocity unknown
+  }
+  // The next scan refines from here (the fine search holds about a coarse pixel): regions at
+  // the re-acquired poses, or a full frame.
   step->frame.event = "reacquired";
   mode_ = Mode::kRetrying;
   retries_ = 0;
-  force_full_ = true;
+  have_plan_ = PlanAtPoses(controller_.now_s());
+  force_full_ = !have_plan_;
 }
 
 void LiveSession::AddTruth(double t_s, LiveStep* step) const {

@@ -10,12 +10,15 @@
 // Between scans the tracker predicts with constant velocity (TrackerOptions::motion_prediction).
 //
 // Loss and re-acquisition (the thesis's sec. 6.3 names both as missing). A body that the
-// tracker reports lost is first retried on one full frame from its predicted pose (a single
-// bad frame: a blanked beam, a burst of charging). If it is still lost, the session scans a
+// tracker reports lost is first retried once from its predicted pose (a single bad frame: a
+// blanked beam, a burst of charging): in ROI mode on regions planned at that pose from the
+// model alone (PlanAtPoses: a full frame takes so long that a fast body has moved on), else on
+// a full frame. If it is still lost, the session scans a
 // coarse full field (a hardware pyramid: coarse_step field addresses per pixel and a short
 // dwell) until Reacquire (track/reacquire.h) finds the lost bodies (searched as one rigid
 // group, away from the bodies still tracked), then resets their poses
-// and refines them on a full frame before it goes back to ROI scans. A body whose edges a partial scan left out (TrackStatus::kUnscanned, a
+// and refines them the same way (regions at the re-acquired poses, or a full frame) before it
+// goes back to ROI scans. A body whose edges a partial scan left out (TrackStatus::kUnscanned, a
 // region that timed out, an aborted scan) is rescanned on a full frame. So no frame reports an
 // `ok` pose that it did not measure.
 //
@@ -139,6 +142,7 @@ class LiveSession {
   void AddTruth(double t_s, LiveStep* step) const;
   bool Undetermined(int body, const ScanResult& scan, LivePose* pose);
   const ImageU8& SearchMask(const ScanResult& scan, bool exclude_tracked);
+  bool PlanAtPoses(double until_s);
 
   ScanController& controller_;
   ScanRequest full_frame_, coarse_;
@@ -163,6 +167,8 @@ class LiveSession {
   std::vector<SE3> last_ok_pose_;
   std::vector<double> row_times_;
   ImageU8 search_mask_;  // the coarse scan's mask less the bodies still tracked
+  std::vector<EdgeSample> plan_edges_;  // PlanAtPoses
+  std::vector<double> plan_spacing_;
   double compute_ema_s_ = 0.0;  // recent compute time per frame (charge_compute: off the scan budget)
 };
 
