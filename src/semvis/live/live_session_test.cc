@@ -198,6 +198,26 @@ INSTANTIATE_TEST_SUITE_P(Kinds, LiveFaults,
                                            ScanFaultKind::kBeamBlanked),
                          [](const auto& info) { return std::string(ScanFaultKindName(info.param)); });
 
+// The operator's view: in ROI mode a full frame at least every full_frame_period_s.
+TEST(LiveSession, FullFrameEveryPeriodInRoiMode) {
+  LiveOptions options = Options(true, 0, 1.2);
+  options.full_frame_period_s = 0.4;
+  Rig rig = StartRig(Rectangle(28, 3), options);
+  std::vector<double> full_starts;
+  int roi = 0;
+  const LiveSummary s = rig.Run([&](const LiveStep& step) {
+    if (step.frame.kind == LiveScanKind::kFull) full_starts.push_back(step.frame.start_s);
+    roi += step.frame.kind == LiveScanKind::kRoi;
+  });
+  ASSERT_GE(full_starts.size(), 3u);
+  for (std::size_t k = 1; k < full_starts.size(); ++k) {
+    EXPECT_LE(full_starts[k] - full_starts[k - 1], 0.4 + 0.1) << k;  // + one ROI cycle
+    EXPECT_GE(full_starts[k] - full_starts[k - 1], 0.4) << k;
+  }
+  EXPECT_GT(roi, 10);
+  EXPECT_TRUE(s.tracked_to_end);
+}
+
 TEST(LiveSession, OptionsNameTheBadField) {
   LiveOptions o = LiveOptions::Default();
   o.duration_s = -1;
