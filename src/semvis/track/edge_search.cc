@@ -18,8 +18,7 @@ bool EdgeSearchOptions::Check() const {
 }
 
 EdgeObservation SearchAlongNormal(const ImageView<float>& image, const Eigen::Vector2d& pixel,
-                                  const Eigen::Vector2d& normal, const EdgeSearchOptions& options,
-                                  std::span<float> line) {
+                                  const Eigen::Vector2d& normal, const EdgeSearchOptions& options) {
   EdgeObservation out;
   const int L = options.half_length_px;
   const double umax = image.width() - 1.0;
@@ -69,7 +68,6 @@ EdgeObservation SearchAlongNormal(const ImageView<float>& image, const Eigen::Ve
       samples[i] = (1 - b) * ((1 - a) * c00[i] + a * c01[i]) + b * ((1 - a) * c10[i] + a * c11[i]);
     }
   }
-  if (static_cast<int>(line.size()) >= n) std::copy(samples, samples + n, line.begin());
   // gradient[j] is at offset k = j - L; the [-1 0 1] kernel spans samples j and j + 2.
   int best = -1;
   float best_strength = 0.0f;
@@ -279,24 +277,6 @@ double EvaluateEdgeProfile(const EdgeProfileFit& fit, double t) {
 EdgeProfileAccumulator::EdgeProfileAccumulator(const EdgeProfileOptions& options) : options_(options) {
   const int half = static_cast<int>(std::lround(options.window_px / options.bin_px));
   sum_.assign(3 * (2 * half + 1), 0.0);  // per bin: sum of values, of positions, count
-}
-
-void EdgeProfileAccumulator::Add(std::span<const float> line, double peak_px, int body_side) {
-  const int n = static_cast<int>(line.size());
-  const int half_line = (n - 1) / 2;
-  // Only samples whose window lies on the line, so every bin averages the same samples.
-  if (body_side == 0 || std::abs(peak_px) + options_.window_px > half_line) return;
-  const int bins = static_cast<int>(sum_.size() / 3);
-  const int half = bins / 2;
-  for (int i = 0; i < n; ++i) {
-    const double t = body_side * ((i - half_line) - peak_px);
-    const long b = std::lround(t / options_.bin_px) + half;
-    if (b < 0 || b >= bins) continue;
-    sum_[3 * b] += line[i];
-    sum_[3 * b + 1] += t;
-    sum_[3 * b + 2] += 1.0;
-  }
-  ++samples_;
 }
 
 void EdgeProfileAccumulator::AddPixels(const ImageView<float>& image, const Eigen::Vector2d& pixel,

@@ -1,4 +1,5 @@
-// 1D edge search along a sample's image normal (thesis sec. 4.2, Fig. 4.3).
+// 1D edge search along a sample's image normal (thesis sec. 4.2, Fig. 4.3), and the SEM
+// edge-profile offsets that the tracker adds to it (below).
 //
 // The line p + k n, k = -L-1 .. L+1 pixels, is sampled bilinearly and convolved with the
 // gradient kernel [-1 0 1]; the edge is the maximum |gradient| (or the nearest point to the
@@ -45,11 +46,9 @@ struct EdgeObservation {
 };
 
 // `normal` must be unit length. Samples outside the image make the search fail
-// (found = false) rather than read clamped values. Allocates nothing. A non-empty `line`
-// (at least 2 L + 3 values) receives the sampled line, value i at offset i - L - 1 px.
+// (found = false) rather than read clamped values. Allocates nothing.
 EdgeObservation SearchAlongNormal(const ImageView<float>& image, const Eigen::Vector2d& pixel,
-                                  const Eigen::Vector2d& normal, const EdgeSearchOptions& options,
-                                  std::span<float> line = {});
+                                  const Eigen::Vector2d& normal, const EdgeSearchOptions& options);
 
 // Bilinear interpolation at a real pixel position; the caller guarantees
 // 0 <= u <= width-1 and 0 <= v <= height-1.
@@ -66,22 +65,22 @@ inline float Bilinear(const ImageView<float>& image, double u, double v) {
 }
 
 // SEM edge profile (thesis sec. 3.1: SE yield by tilt and at edges; issue 12). Across a body's
-// outline a secondary-electron image shows a step, a bright rim on the body side that decays
-// over the electron range, and a line where a grazing wall is seen edge-on. The max-gradient
-// peak of that profile is not the geometric edge: the rim's falling flank pushes it outward
-// and the line pulls it by up to its own width over the step. The profile's shape is a
-// property of the model edge, not of one sample, so it is fitted once to the mean profile of
-// all of an edge's samples (aligned on their gradient peaks, body side positive):
+// outline a secondary-electron image shows a step and a bright rim on the body side that decays
+// over the electron range; a grazing wall seen edge-on adds a line. The max-gradient peak of
+// that profile is not the geometric edge: the rim's falling flank pushes it outward. The
+// profile's shape is a property of the model edge, not of one sample, so it is fitted once to
+// the mean profile of all of an edge's samples (the image's pixels along each search line, each
+// sample normalised by its own far levels, aligned on its gradient peak, body side positive):
 //   f(t) = c + s Phi(u / sigma) + r exp(sigma^2 / (2 lambda^2) - u / lambda) Phi(u / sigma - sigma / lambda)
-//          + a exp(-u^2 / (2 sigma^2)),   u = t - offset,
-// i.e. a step, a one-sided exponential rim exp(-u / lambda) (u > 0) and a line, each blurred
-// by a Gaussian of sigma (the beam, the pixel and the tracker's smoothing together). c, s, r, a
-// are linear and solved in closed form (variable projection); offset, sigma and lambda by a
-// grid and a pattern search. The located edge of every sample of the edge then moves by
-// `offset` toward the body: the per-sample precision stays that of the gradient peak.
-// A line alone is a shift to first order (Phi(u - d) = Phi(u) - d G(u)); the fit separates them
-// by the second order, which at the lines that matter (a / s of 0.3-1 px) is resolved in the
-// mean of tens of samples.
+//          [+ a exp(-u^2 / (2 sigma^2))],   u = t - offset,
+// a step, a one-sided exponential rim exp(-u / lambda) (u > 0) [and a line], each blurred by a
+// Gaussian of sigma (beam, pixel and the tracker's smoothing together). c, s, r (>= 0), a (>= 0)
+// are linear and solved in closed form (variable projection); offset, sigma and lambda
+// (>= sigma / 2) by a grid and a pattern search. Every sample of the edge then moves its located
+// edge by `offset` toward the body, so each keeps the precision of the gradient peak.
+// The line term is off by default: a line at the edge is a shifted step to first order
+// (Phi(u - d) = Phi(u) - d G(u)), and on plain edges the fit traded a spurious line against the
+// offset by 0.3-0.5 px (docs/tracker_defaults.md).
 struct EdgeProfileOptions {
   bool enabled = true;
   double window_px = 6.0;    // the profile within +-window of the gradient peak
@@ -92,8 +91,7 @@ struct EdgeProfileOptions {
   double min_feature_ratio = 0.1;
   double max_fit_rms = 0.05;  // residual RMS of the mean profile over |s|: the model explains it
   double max_offset_px = 1.5;
-  // Fit the line term only on edges whose model has a grazing wall there (EdgeSample): a free
-  // line trades against the offset, so elsewhere it would turn any skew of the blur into a shift.
+  // Fit the line term, on edges whose model has a grazing wall there (EdgeSample) only.
   bool line = false;
   std::string Problem() const;  // empty when valid, else the field and its value
   bool Check() const { return Problem().empty(); }
@@ -113,13 +111,11 @@ struct EdgeProfileFit {
 class EdgeProfileAccumulator {
  public:
   explicit EdgeProfileAccumulator(const EdgeProfileOptions& options = {});
-  // `line` as SearchAlongNormal writes it (value i at offset i - (size - 1) / 2 px), `peak_px`
-  // the observation's distance, `body_side` +1 when the body lies along +normal, -1 along -normal.
-  void Add(std::span<const float> line, double peak_px, int body_side);
-  // The image's own pixels within half a pixel of the search line (each at its distance along
-  // the normal): unlike bilinear samples at one sub-pixel phase, which blur an edge along a row
-  // with a skewed two-tap kernel, they keep the profile's symmetry. Pixels outside the image
-  // are skipped.
+  // The image's own pixels within half a pixel of the search line through `pixel`, each at its
+  // distance along the normal from `peak_px` (the observation's distance), times `body_side`
+  // (+1 when the body lies along +normal, -1 along -normal). Unlike bilinear samples at one
+  // sub-pixel phase, which blur an edge along a row with a skewed two-tap kernel, they keep the
+  // profile's symmetry. A sample whose window leaves the image is skipped.
   void AddPixels(const ImageView<float>& image, const Eigen::Vector2d& pixel, const Eigen::Vector2d& normal,
                  double peak_px, int body_side, bool grazing_wall = false);
   void Merge(const EdgeProfileAccumulator& other);
