@@ -2,11 +2,12 @@
 // process (SimulatedSem [+ FaultInjectingController] + LiveSession, no files), seeded. Prints
 // markdown on stdout; with --doc PATH also writes it there (atomically).
 //
-//   semvis_live_eval [--section NAME]... [--seeds N] [--no-compute-time] [--max-speed UM_S]
-//                    [--doc PATH]
+//   semvis_live_eval [--section NAME]... [--seeds N] [--no-compute-time] [--motion-start S]
+//                    [--max-speed UM_S] [--doc PATH]
 // Sections (all when none is named):
 //   speeds     Tables 4.6 (circle) and 4.7 (rectangle): share of seeds tracked to the end at
-//              28 ... 138 um/s, then doubling from 200 um/s while an ROI mode tracks every seed;
+//              28 ... 138 um/s, then by factors sqrt(2) from 200 um/s while an ROI mode tracks
+//              every seed;
 //              full frames against ROI at lambda 1.2 (target 0) and ROI at 5x the full-frame rate
 //   rate       ROI frame rate against full frames, the static scatter of each mode, and the
 //              measured rate against a few targets (one of them out of reach)
@@ -42,13 +43,17 @@ namespace {
 
 constexpr double kUm = 1e-6;
 constexpr double kPi = 3.14159265358979323846;
+constexpr double kFarPx = 5.0;
 const std::filesystem::path kScenarios = std::filesystem::path(SEMVIS_SOURCE_DIR) / "scenarios";
 
 struct Config {
   int seeds = 5;
   bool charge_compute = true;
   double max_speed_um_s = 3200;
-  double path_start_s = 0.35;  // tracking starts at rest
+  // Tracking starts at rest, and the loop is in its steady ROI state when the motion starts:
+  // with compute charged, the first frame's tracking (coarse-to-fine first search, the edge
+  // profile fit) takes 0.2-0.4 s of host time.
+  double path_start_s = 1.0;
 };
 
 std::string Fmt(const char* format, double a) {
@@ -162,7 +167,9 @@ double WorstError(const LiveStep& step) {
 struct RunStats {
   LiveSummary summary;
   double roi_hz_sum = 0, roi_estimated_sum = 0;
+  double roi_estimated_min = INFINITY, roi_estimated_max = 0;  // the plans' own rates
   int roi_frames = 0, full_frames = 0, coarse_frames = 0, rescans = 0, recoveries = 0;
+  int far_ok = 0;  // ok poses more than kFarPx from the truth
   bool threw = false;
   std::string what;
   double RoiHz() const { return roi_frames ? roi_hz_sum / roi_frames : 0.0; }
@@ -198,11 +205,14 @@ RunStats RunRig(Rig& rig, const std::function<void(const LiveStep&)>& on_step = 
         ++stats.roi_frames;
         stats.roi_hz_sum += f.measured_hz;
         stats.roi_estimated_sum += f.estimated_hz;
+        stats.roi_estimated_min = std::min(stats.roi_estimated_min, f.estimated_hz);
+        stats.roi_estimated_max = std::max(stats.roi_estimated_max, f.estimated_hz);
       }
       stats.full_frames += f.kind == LiveScanKind::kFull;
       stats.coarse_frames += f.kind == LiveScanKind::kCoarse;
       stats.rescans += f.event == "rescan";
       stats.recoveries += f.event == "recovered" || f.event == "reacquired";
+      for (const LivePose& p : step.poses) stats.far_ok += p.result.status == TrackStatus::kOk && p.error_px > kFarPx;
       if (trace) TraceStep(rig, step);
       if (on_step) on_step(step);
     });
@@ -225,7 +235,7 @@ struct PathCase {
 struct Cell {
   int tracked = 0, runs = 0;
   double error_sum = 0, error_max = 0, hz_sum = 0;
-  int error_runs = 0;
+  int error_runs = 0, far_ok = 0;
   bool run = false;
 };
 
@@ -239,12 +249,12 @@ void SpeedsTable(const PathCase& path, const Config& config, std::ostringstream&
      << " s, then the path for one lap or 2 s, whichever is shorter; " << config.seeds << " seeds; "
      << (config.charge_compute ? "compute time charged" : "compute time not charged") << ".\n\n"
      << "| um/s | px/s | motion s |";
-  for (Mode m : kModes) md << " " << ModeName(m) << ": tracked | mean / max px | Hz |";
+  for (Mode m : kModes) md << " " << ModeName(m) << ": tracked | mean / max px | ok > 5 px | Hz |";
   md << "\n|---|---|---|";
-  for (int k = 0; k < 3; ++k) md << "---|---|---|";
+  for (int k = 0; k < 3; ++k) md << "---|---|---|---|";
   md << "\n";
   std::vector<double> speeds = {28, 36, 84, 135, 138};
-  for (double s = 200; s <= config.max_speed_um_s; s *= 2) speeds.push_back(s);
+  for (double s = 200; s <= config.max_speed_um_s * 1.001; s *= std::sqrt(2.0)) speeds.push_back(std::round(s));
   bool dropped[3] = {false, false, false};
   double best_all[3] = {0, 0, 0};
   for (double speed : speeds) {
@@ -265,6 +275,7 @@ void SpeedsTable(const PathCase& path, const Config& config, std::ostringstream&
         ++c.runs;
         c.tracked += r.summary.tracked_to_end;
         c.hz_sum += r.summary.mean_measured_hz;
+        c.far_ok += r.far_ok;
         if (r.summary.ok_poses > 0) {
           c.error_sum += r.summary.mean_error_px;
           c.error_max = std::max(c.error_max, r.summary.max_error_px);
@@ -277,12 +288,12 @@ void SpeedsTable(const PathCase& path, const Config& config, std::ostringstream&
     md << "| " << speed << " | " << Fmt("%.0f", speed * kUm / pixel_m) << " | " << Fmt("%.2f", motion_s) << " |";
     for (const Cell& c : cells) {
       if (!c.run) {
-        md << " - | - | - |";
+        md << " - | - | - | - |";
         continue;
       }
       md << " " << c.tracked << "/" << c.runs << " | "
          << (c.error_runs ? Fmt("%.2f", c.error_sum / c.error_runs) + " / " + Fmt("%.1f", c.error_max) : "-") << " | "
-         << Fmt("%.1f", c.hz_sum / c.runs) << " |";
+         << c.far_ok << " | " << Fmt("%.1f", c.hz_sum / c.runs) << " |";
     }
     md << "\n" << std::flush;
     std::cerr << path.table << " " << speed << " um/s done\n";
@@ -296,7 +307,8 @@ void SpeedsTable(const PathCase& path, const Config& config, std::ostringstream&
   md << " ROI / full = " << (best_all[0] > 0 ? Fmt("%.1f", roi_best / best_all[0]) : std::string("inf"))
      << " (goal >= 4). A mode that tracked 0 of " << config.seeds
      << " at a speed is not run faster (\"-\"). Errors: mean over runs of the mean ok-pose error, and the "
-        "worst ok pose of any run (px of the edge samples against the truth). Hz: mean over all frames "
+        "worst ok pose of any run (px of the edge samples against the truth); ok > 5 px: ok poses of all runs more "
+        "than 5 px off. Hz: mean over all frames "
         "of 1 / cycle.\n";
 }
 
@@ -412,12 +424,11 @@ void TargetsTable(const Config& config, std::ostringstream& md) {
   md << "\n### Rate targets\n\ngripper_rectangle.json at " << speed << " um/s (after " << config.path_start_s
      << " s at rest), 2 s, seed 1; means over the ROI frames. Charged: the host's compute time is added to the "
         "simulated clock; not charged: the cycle is the scan.\n\n"
-     << "| target Hz | reachable | best reachable Hz | estimated Hz | measured Hz, charged | within 10% | "
-        "measured Hz, not charged | within 10% | tracked (charged / not) |\n|---|---|---|---|---|---|---|---|---|\n";
+     << "| target Hz | reachable | charged: plan Hz (mean, min-max) | measured Hz | within 10% | not charged: plan Hz "
+        "(mean, min-max) | measured Hz | within 10% | tracked (charged / not) |\n|---|---|---|---|---|---|---|---|---|\n";
   for (double target : {20.0, 30.0, 40.0, 2000.0}) {
     RunStats runs[2];
     bool reachable = true;
-    double best = 0;
     for (int c = 0; c < 2; ++c) {
       ScenarioOverrides o;
       o.speed_m_per_s = speed * kUm;
@@ -428,19 +439,23 @@ void TargetsTable(const Config& config, std::ostringstream& md) {
       options.charge_compute = c == 0;
       auto rig = StartRig(ReadScenario(kScenarios / "gripper_rectangle.json", o), options);
       runs[c] = RunRig(*rig);
-      if (c == 0) reachable = rig->session->target_reachable(), best = rig->session->best_reachable_hz();
+      reachable = reachable && rig->session->target_reachable();
     }
-    auto within = [&](const RunStats& r) {
-      const double goal = reachable ? target : best;
-      return std::abs(r.RoiHz() - goal) <= 0.1 * goal ? "yes" : "no";
+    // Out of reach, each plan is the smallest useful one, at its own rate: the goal is that rate.
+    auto cells = [&](const RunStats& r) {
+      const double goal = reachable ? target : r.RoiEstimatedHz();
+      return Fmt("%.1f", r.RoiEstimatedHz()) + " (" + Fmt("%.1f", r.roi_estimated_min) + "-" +
+             Fmt("%.1f", r.roi_estimated_max) + ") | " + Fmt("%.1f", r.RoiHz()) + " | " +
+             (std::abs(r.RoiHz() - goal) <= 0.1 * goal ? "yes" : "no");
     };
-    md << "| " << target << " | " << (reachable ? "yes" : "no") << " | " << (reachable ? "-" : Fmt("%.0f", best))
-       << " | " << Fmt("%.1f", runs[0].RoiEstimatedHz()) << " | " << Fmt("%.1f", runs[0].RoiHz()) << " | "
-       << within(runs[0]) << " | " << Fmt("%.1f", runs[1].RoiHz()) << " | " << within(runs[1]) << " | "
-       << (runs[0].summary.tracked_to_end ? "yes" : "no") << " / " << (runs[1].summary.tracked_to_end ? "yes" : "no")
-       << " |\n" << std::flush;
+    md << "| " << target << " | " << (reachable ? "yes" : "no") << " | " << cells(runs[0]) << " | " << cells(runs[1])
+       << " | " << (runs[0].summary.tracked_to_end ? "yes" : "no") << " / "
+       << (runs[1].summary.tracked_to_end ? "yes" : "no") << " |\n" << std::flush;
   }
-  md << "\nAn unreachable target is compared with the best reachable rate the plan reports.\n";
+  md << "\nPlan Hz: 1 / EstimateDuration of each ROI request (the plan's own rate). A reachable target is met "
+        "when the mean measured rate is within 10% of it; an unreachable one is reported by the plan "
+        "(target_unreachable) and then the goal is the smallest useful plan's own rate, which changes "
+        "frame by frame.\n";
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -663,6 +678,8 @@ int Main(int argc, char** argv) {
       sections.push_back(argv[++i]);
     } else if (a == "--seeds" && has_value) {
       config.seeds = std::stoi(argv[++i]);
+    } else if (a == "--motion-start" && has_value) {
+      config.path_start_s = std::stod(argv[++i]);
     } else if (a == "--max-speed" && has_value) {
       config.max_speed_um_s = std::stod(argv[++i]);
     } else if (a == "--doc" && has_value) {
@@ -671,7 +688,7 @@ int Main(int argc, char** argv) {
       config.charge_compute = false;
     } else {
       std::cerr << "usage: semvis_live_eval [--section speeds|rate|reacquire|faults]... [--seeds N] "
-                   "[--no-compute-time] [--max-speed UM_S] [--doc PATH]\n";
+                   "[--no-compute-time] [--motion-start S] [--max-speed UM_S] [--doc PATH]\n";
       return 2;
     }
   }
