@@ -130,13 +130,16 @@ std::string ModeName(Mode mode) {
 }
 
 // For diagnosis: SEMVIS_LIVE_EVAL_PREDICT=0|1, _COMPENSATE=0|1 and _LAMBDA=X override
-// motion_prediction, scan_compensation and the planner's fixed lambda.
+// motion_prediction, scan_compensation and the planner's fixed lambda, _COARSE_DWELL_NS=X the
+// coarse scan's dwell; SEMVIS_LIVE_EVAL_FAULT=KIND
+// runs the faults section for that kind (or "none") alone.
 LiveOptions DefaultOptions() {
   LiveOptions options = LiveOptions::Default();
   if (const char* v = std::getenv("SEMVIS_LIVE_EVAL_PREDICT")) options.tracker.motion_prediction = std::atoi(v) != 0;
   if (const char* v = std::getenv("SEMVIS_LIVE_EVAL_COMPENSATE")) options.tracker.scan_compensation = std::atoi(v) != 0;
   options.planner = RegionPlannerOptions::FromTracker(options.tracker);
   if (const char* v = std::getenv("SEMVIS_LIVE_EVAL_LAMBDA")) options.planner.lambda = std::atof(v);
+  if (const char* v = std::getenv("SEMVIS_LIVE_EVAL_COARSE_DWELL_NS")) options.coarse_dwell_s = std::atof(v) * 1e-9;
   return options;
 }
 
@@ -561,16 +564,23 @@ void JumpsTable(const Config& config, std::ostringstream& md) {
      << config.seeds << " seeds, ROI at lambda 1.2, " << duration_s
      << " s per seed. Re-acquired: an all-ok frame after a \"reacquired\" event before the next jump; loss to ok: "
         "from the first frame that reported the loss to that frame; wrong ok: ok poses > 2 px (scans "
-        "straddling a jump excluded).\n\n"
-     << "| seed | jump | lost | coarse scans | re-acquired | jump to loss s | loss to ok s | first ok px | "
-        "wrong ok |\n|---|---|---|---|---|---|---|---|---|\n";
+        "straddling a jump excluded); lost bodies: 0 left arm, 1 right arm; ambiguous: coarse searches "
+        "whose runner-up was above max_runner_up_ratio. A jump while the previous one is still searched for "
+        "takes over that search.\n\n"
+     << "| seed | jump | lost bodies | coarse scans (ambiguous) | re-acquired | jump to loss s | loss to ok s | "
+        "first ok px | wrong ok |\n|---|---|---|---|---|---|---|---|---|\n";
   int found = 0, total = 0, wrong_total = 0;
   double worst_time = 0;
   for (int seed = 1; seed <= config.seeds; ++seed) {
-    auto rig = StartRig(WaypointScenario(JumpOffsets(seed, jump_s), seed), RoiOptions(duration_s, config));
+    const std::vector<Offset> offsets = JumpOffsets(seed, jump_s);
+    if (std::getenv("SEMVIS_LIVE_EVAL_TRACE")) {
+      for (const Offset& o : offsets) std::fprintf(stderr, "seed %d offset t %.3f x %.1f y %.1f rz %.2f\n", seed, o.t_s, o.x_um, o.y_um, o.rz_deg);
+    }
+    auto rig = StartRig(WaypointScenario(offsets, seed), RoiOptions(duration_s, config));
     struct Jump {
       double lost_s = NAN, ok_s = NAN, first_error = NAN;
-      int coarse = 0, wrong = 0;
+      int coarse = 0, wrong = 0, ambiguous = 0;
+      std::string lost_bodies;  // at the first frame that reported the loss
       bool reacquired = false;
     };
     std::vector<Jump> jumps(jump_s.size());
@@ -584,8 +594,14 @@ void JumpsTable(const Config& config, std::ostringstream& md) {
       for (const LivePose& p : step.poses) {
         if (!straddles && p.result.status == TrackStatus::kOk && p.error_px > 2.0) ++jump.wrong;
       }
-      if (std::isnan(jump.lost_s) && (f.event == "lost" || f.event == "searching")) jump.lost_s = f.t_s;
+      if (std::isnan(jump.lost_s) && (f.event == "lost" || f.event == "searching")) {
+        jump.lost_s = f.t_s;
+        for (const LivePose& p : step.poses) {
+          if (p.result.status == TrackStatus::kLost) jump.lost_bodies += (jump.lost_bodies.empty() ? "" : "+") + std::to_string(p.body);
+        }
+      }
       jump.coarse += f.kind == LiveScanKind::kCoarse;
+      jump.ambiguous += f.kind == LiveScanKind::kCoarse && f.detail.find("ambiguous") != std::string::npos;
       jump.reacquired |= f.event == "reacquired";
       if (jump.reacquired && std::isnan(jump.ok_s) && AllOk(step)) jump.ok_s = f.t_s, jump.first_error = WorstError(step);
     });
@@ -595,8 +611,8 @@ void JumpsTable(const Config& config, std::ostringstream& md) {
       found += !std::isnan(jump.ok_s);
       wrong_total += jump.wrong;
       if (!std::isnan(jump.ok_s)) worst_time = std::max(worst_time, jump.ok_s - jump.lost_s);
-      md << "| " << seed << " | " << j + 1 << " | " << (std::isnan(jump.lost_s) ? "no" : "yes") << " | " << jump.coarse
-         << " | " << (std::isnan(jump.ok_s) ? "no" : "yes") << " | " << Fmt("%.3f", jump.lost_s - jump_s[j]) << " | "
+      md << "| " << seed << " | " << j + 1 << " | " << (std::isnan(jump.lost_s) ? "none" : jump.lost_bodies) << " | "
+         << jump.coarse << " (" << jump.ambiguous << ") | " << (std::isnan(jump.ok_s) ? "no" : "yes") << " | " << Fmt("%.3f", jump.lost_s - jump_s[j]) << " | "
          << Fmt("%.3f", jump.ok_s - jump.lost_s) << " | " << Fmt("%.2f", jump.first_error) << " | " << jump.wrong
          << " |\n" << std::flush;
     }
@@ -629,7 +645,9 @@ void FaultsSection(const Config& config, std::ostringstream& md) {
         "coarse scans | ended normally |\n|---|---|---|---|---|---|---|---|---|---|---|\n";
   std::vector<std::pair<std::string, int>> kinds = {{"none", -1}};
   for (int k = 0; k < kScanFaultKindCount; ++k) kinds.push_back({ScanFaultKindName(kAllScanFaultKinds[k]), k});
+  const char* only = std::getenv("SEMVIS_LIVE_EVAL_FAULT");  // diagnosis: one kind
   for (const auto& [name, k] : kinds) {
+    if (only && name != only) continue;
     int frames = 0, injected = 0, ok = 0, lost = 0, rescans = 0, recoveries = 0, coarse = 0, normal = 0;
     double worst = 0, error_sum = 0;
     for (int seed = 1; seed <= config.seeds; ++seed) {
