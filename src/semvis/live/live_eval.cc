@@ -564,11 +564,13 @@ void JumpsTable(const Config& config, std::ostringstream& md) {
      << config.seeds << " seeds, ROI at lambda 1.2, " << duration_s
      << " s per seed. Re-acquired: an all-ok frame after a \"reacquired\" event before the next jump; loss to ok: "
         "from the first frame that reported the loss to that frame; wrong ok: ok poses > 2 px (scans "
-        "straddling a jump excluded); lost bodies: 0 left arm, 1 right arm; ambiguous: coarse searches "
+        "straddling a jump excluded); lost bodies: 0 left arm, 1 right arm, at the "
+        "first frame that reported the loss; searched: those lost at the last tracked frame before the first "
+        "coarse scan (the bodies the coarse search looks for); ambiguous: coarse searches "
         "whose runner-up was above max_runner_up_ratio. A jump while the previous one is still searched for "
         "takes over that search.\n\n"
-     << "| seed | jump | lost bodies | coarse scans (ambiguous) | re-acquired | jump to loss s | loss to ok s | "
-        "first ok px | wrong ok |\n|---|---|---|---|---|---|---|---|---|\n";
+     << "| seed | jump | lost bodies | searched | coarse scans (ambiguous) | re-acquired | jump to loss s | "
+        "loss to ok s | first ok px | wrong ok |\n|---|---|---|---|---|---|---|---|---|---|\n";
   int found = 0, total = 0, wrong_total = 0;
   double worst_time = 0;
   for (int seed = 1; seed <= config.seeds; ++seed) {
@@ -581,9 +583,11 @@ void JumpsTable(const Config& config, std::ostringstream& md) {
       double lost_s = NAN, ok_s = NAN, first_error = NAN;
       int coarse = 0, wrong = 0, ambiguous = 0;
       std::string lost_bodies;  // at the first frame that reported the loss
+      std::string searched;     // the bodies lost at the last tracked frame before the first coarse scan
       bool reacquired = false;
     };
     std::vector<Jump> jumps(jump_s.size());
+    std::string lost_now;
     RunRig(*rig, [&](const LiveStep& step) {
       const LiveFrame& f = step.frame;
       int k = -1;
@@ -600,6 +604,13 @@ void JumpsTable(const Config& config, std::ostringstream& md) {
           if (p.result.status == TrackStatus::kLost) jump.lost_bodies += (jump.lost_bodies.empty() ? "" : "+") + std::to_string(p.body);
         }
       }
+      if (f.kind == LiveScanKind::kCoarse && jump.coarse == 0) jump.searched = lost_now;
+      if (!step.poses.empty()) {
+        lost_now.clear();
+        for (const LivePose& p : step.poses) {
+          if (p.result.status == TrackStatus::kLost) lost_now += (lost_now.empty() ? "" : "+") + std::to_string(p.body);
+        }
+      }
       jump.coarse += f.kind == LiveScanKind::kCoarse;
       jump.ambiguous += f.kind == LiveScanKind::kCoarse && f.detail.find("ambiguous") != std::string::npos;
       jump.reacquired |= f.event == "reacquired";
@@ -612,7 +623,7 @@ void JumpsTable(const Config& config, std::ostringstream& md) {
       wrong_total += jump.wrong;
       if (!std::isnan(jump.ok_s)) worst_time = std::max(worst_time, jump.ok_s - jump.lost_s);
       md << "| " << seed << " | " << j + 1 << " | " << (std::isnan(jump.lost_s) ? "none" : jump.lost_bodies) << " | "
-         << jump.coarse << " (" << jump.ambiguous << ") | " << (std::isnan(jump.ok_s) ? "no" : "yes") << " | " << Fmt("%.3f", jump.lost_s - jump_s[j]) << " | "
+         << (jump.coarse ? jump.searched : "-") << " | " << jump.coarse << " (" << jump.ambiguous << ") | " << (std::isnan(jump.ok_s) ? "no" : "yes") << " | " << Fmt("%.3f", jump.lost_s - jump_s[j]) << " | "
          << Fmt("%.3f", jump.ok_s - jump.lost_s) << " | " << Fmt("%.2f", jump.first_error) << " | " << jump.wrong
          << " |\n" << std::flush;
     }
