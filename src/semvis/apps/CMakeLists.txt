@@ -6,3 +6,9 @@ target_compile_options(semvis PRIVATE ${SEMVIS_WARNINGS})
 target_link_libraries(semvis PRIVATE semvis::semvis CLI11::CLI11 nlohmann_json::nlohmann_json ${OpenCV_LIBS})
 target_include_directories(semvis SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 install(TARGETS semvis RUNTIME DESTINATION bin)
+
+# `semvis live` at the command line: bad input (exit 2, one line, no output) and a short session.
+if(SEMVIS_BUILD_TESTS)
+  add_test(NAME apps/live_cli COMMAND bash ${PROJECT_SOURCE_DIR}/tests/cli/live_cli_test.sh $<TARGET_FILE:semvis>
+           ${PROJECT_SOURCE_DIR})
+endif()

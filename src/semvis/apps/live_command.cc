@@ -44,11 +44,20 @@ class LineFile {
   void Commit() {
     out_.close();
     std::filesystem::rename(partial_, path_);
+    committed_ = true;
+  }
+  // A session that fails leaves no partial file behind.
+  ~LineFile() {
+    if (committed_) return;
+    out_.close();
+    std::error_code ignored;
+    std::filesystem::remove(partial_, ignored);
   }
 
  private:
   std::filesystem::path path_, partial_;
   std::ofstream out_;
+  bool committed_ = false;
 };
 
 std::string PoseLine(const LiveStep& step, const LivePose& pose) {
@@ -88,7 +97,7 @@ int RunLive(int argc, char** argv) {
                "semvis live");
   std::string scenario_path, out_dir, options_path, constraints_path;
   std::vector<std::string> fault_args;
-  bool roi = false, no_compute_time = false;
+  bool roi = false, no_compute_time = false, independent = false;
   double target_hz = 0.0, duration_s = 1.0, full_frame_period_s = 0.0;
   std::optional<std::uint64_t> seed;
   std::optional<double> speed_um_s, motion_start_s;
@@ -108,6 +117,8 @@ int RunLive(int argc, char** argv) {
   app.add_option("--fault", fault_args,
                  "inject scan faults, KIND:PROBABILITY per scan (dropped_lines, region_timeout, partial_scan, "
                  "charging_burst, beam_blanked; repeatable; adds to the scenario's \"faults\")");
+  app.add_flag("--independent-bodies", independent,
+               "after a loss, search only the lost bodies (default: all, as one rigid group)");
   app.add_flag("--no-compute-time", no_compute_time,
                "do not charge the host's compute time to the simulated clock (deterministic runs)");
   if (const auto exit_code = Parse(app, argc, argv)) return *exit_code;
@@ -151,6 +162,7 @@ int RunLive(int argc, char** argv) {
   options.duration_s = duration_s;
   options.full_frame_period_s = full_frame_period_s;
   options.charge_compute = !no_compute_time;
+  options.search_together = !independent;
 
   // Output paths first: nothing is simulated for a folder we cannot write.
   const std::filesystem::path dir(out_dir);

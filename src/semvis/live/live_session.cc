@@ -80,7 +80,7 @@ std::string LiveOptions::Problem() const {
     s << "full_frame_period_s " << full_frame_period_s << " (need >= 0, finite)";
   else if (coarse_step < 1 || coarse_step > 64) s << "coarse_step " << coarse_step << " (need 1-64)";
   else if (!positive_finite(coarse_dwell_s)) s << "coarse_dwell_s " << coarse_dwell_s << " (need > 0)";
-  else if (retry_full_frames < 0 || retry_full_frames > 100) s << "retry_full_frames " << retry_full_frames << " (need 0-100)";
+  else if (retries < 0 || retries > 100) s << "retries " << retries << " (need 0-100)";
   else if (!(incomplete_sigma_ratio >= 1) || !std::isfinite(incomplete_sigma_ratio))
     s << "incomplete_sigma_ratio " << incomplete_sigma_ratio << " (need >= 1, finite)";
   else if (!tracker.Check()) s << "tracker options are invalid";
@@ -204,11 +204,16 @@ void LiveSession::TrackScan(const ScanResult& scan, LiveStep* step) {
   AddTruth(frame.t_s, step);
   force_full_ = false;
   if (any_lost) {
-    // A body the retry's regions missed (unscanned) is as lost as the others: search it too.
-    for (int b = 0; b < n; ++b) lost_[b] = step->poses[b].result.status != TrackStatus::kOk;
+    // A body the retry's regions missed (unscanned) is as lost as the others: search it too;
+    // with search_together every body is (the bodies move as one group). A lost body restarts
+    // from its last ok pose, not from where its failed iterations took it.
+    for (int b = 0; b < n; ++b) {
+      lost_[b] = options_.search_together || step->poses[b].result.status != TrackStatus::kOk;
+      if (step->poses[b].result.status == TrackStatus::kLost) tracker_.ResetPose(b, last_ok_pose_[b]);
+    }
     // One retry from the predicted pose first; then the coarse search.
     if (mode_ == Mode::kTracking) retries_ = 0;
-    if (retries_ < options_.retry_full_frames) {
+    if (retries_ < options_.retries) {
       ++retries_;
       mode_ = Mode::kRetrying;
       frame.event = "lost";

@@ -48,7 +48,12 @@ struct LiveOptions {
   double full_frame_period_s = 0.0; // ROI: > 0: a full frame at least this often
   int coarse_step = 4;              // re-acquisition: field addresses per pixel of the coarse scan
   double coarse_dwell_s = 100e-9;   // ... and its dwell (quantized by the controller)
-  int retry_full_frames = 1;        // full frames from the predicted pose before a coarse search
+  int retries = 1;        // retries from the predicted pose before a coarse search
+  // After a loss, search and reset every body as one rigid group, not only the lost ones: a
+  // stage jump moves them all, and a gripper arm searched alone matched elsewhere nearly as
+  // well as itself (runner-up ratios 0.92-0.99; docs/live_results.md). False for bodies that
+  // move independently (a probe and a cantilever).
+  bool search_together = true;
   bool charge_compute = false;      // add the host's compute time to a simulated clock
   // A scan the controller reports incomplete (lost lines, a region that timed out, an abort)
   // may leave a body's pose undetermined along some direction: its ok pose is then not
