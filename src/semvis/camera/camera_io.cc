@@ -1,9 +1,11 @@
 #include "semvis/camera/camera_io.h"
 
 #include <cmath>
+#include <initializer_list>
 #include <limits>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <string_view>
 
 #include "semvis/camera/camera_json.h"
 #include "semvis/core/check.h"
@@ -66,6 +68,16 @@ Eigen::Vector3d Vector3(const json& object, const char* key, const std::string& 
   return v;
 }
 
+// A typo ("u_0") would otherwise leave a field at its default without a word.
+void CheckKeys(const json& object, std::initializer_list<std::string_view> keys,
+               const std::string& where) {
+  for (const auto& [key, value] : object.items()) {
+    bool known = false;
+    for (std::string_view k : keys) known = known || key == k;
+    SEMVIS_CHECK(known, where << ": " << key << ": unknown key");
+  }
+}
+
 json Parse(std::string_view text, std::string_view source) {
   try {
     return json::parse(text);
@@ -99,6 +111,7 @@ Camera CameraFromJsonValue(const json& value, const std::string& where) {
                where << ": model: expected \"perspective\" or \"parallel\"");
   const std::string name = model.get<std::string>();
   if (name == "perspective") {
+    CheckKeys(value, {"model", "fu", "fv", "s", "u0", "v0", "width", "height"}, where);
     PerspectiveCamera cam;
     cam.fu = PositiveNumber(value, "fu", where);
     cam.fv = PositiveNumber(value, "fv", where);
@@ -111,6 +124,7 @@ Camera CameraFromJsonValue(const json& value, const std::string& where) {
   }
   SEMVIS_CHECK(name == "parallel", where << ": model: expected \"perspective\" or \"parallel\", got \""
                                          << name << "\"");
+  CheckKeys(value, {"model", "k", "s", "u0", "v0", "width", "height"}, where);
   ParallelCamera cam;
   cam.k = PositiveNumber(value, "k", where);
   cam.s = OptionalNumber(value, "s", where);
@@ -136,7 +150,14 @@ SE3 PoseFromJsonValue(const json& value, const std::string& where) {
   SEMVIS_CHECK(has_matrix != has_vector,
                where << ": expected exactly one of \"rotation\" and \"rotation_vector\"");
   const Eigen::Vector3d translation = Vector3(value, "translation", where);
-  if (has_vector) return SE3(SO3::Exp(Vector3(value, "rotation_vector", where)), translation);
+  if (has_vector) {
+    const Eigen::Vector3d w = Vector3(value, "rotation_vector", where);
+    const SO3 rotation = SO3::Exp(w);
+    // Above about 1e154 rad, angle^2 overflows inside Exp and the matrix is NaN.
+    SEMVIS_CHECK(rotation.matrix().allFinite(), where << ": rotation_vector: angle " << w.stableNorm()
+                                                      << " rad is too large");
+    return SE3(rotation, translation);
+  }
 
   const json& rows = value["rotation"];
   SEMVIS_CHECK(rows.is_array() && rows.size() == 3,

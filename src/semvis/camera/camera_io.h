@@ -7,7 +7,7 @@
 //           or {"rotation_vector": [wx,wy,wz], "translation": [...]}; camera_from_model,
 //           metres, radians.
 // Errors (InvalidArgument) name the source and the JSON path: "cam.json: fu: expected a
-// positive number". Unreadable/unwritable files throw IoError. Writes are atomic.
+// positive number"; a camera's unknown keys are errors ("cam.json: u_0: unknown key"). Unreadable/unwritable files throw IoError. Writes are atomic.
 #pragma once
 
 #include <filesystem>

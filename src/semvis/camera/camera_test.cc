@@ -371,6 +371,10 @@ TEST(CameraIo, BadJsonMessagesNameSourceAndPath) {
               HasSubstr("cam.json: not valid JSON: number overflow"));
   EXPECT_THAT(camera(R"({"model":"parallel","k":0,"u0":0,"v0":0,"width":2,"height":2})"),
               HasSubstr("cam.json: k: expected a positive number"));
+  EXPECT_THAT(camera(R"({"model":"parallel","k":1,"u_0":0,"u0":0,"v0":0,"width":2,"height":2})"),
+              HasSubstr("cam.json: u_0: unknown key"));
+  EXPECT_THAT(camera(R"({"model":"perspective","k":1,"fu":1,"fv":1,"u0":0,"v0":0,"width":2,"height":2})"),
+              HasSubstr("cam.json: k: unknown key"));
 
   const auto pose = [](const char* text) { return ErrorOf([&] { PoseFromJson(text, "pose.json"); }); };
   EXPECT_THAT(pose(R"({"rotation": [[1,0,0],[0,1,0],[0,0,1.01]], "translation": [0,0,0]})"),
@@ -382,6 +386,9 @@ TEST(CameraIo, BadJsonMessagesNameSourceAndPath) {
   EXPECT_THAT(pose(R"({"rotation_vector": [0,0], "translation": [0,0,0]})"),
               HasSubstr("pose.json: rotation_vector: expected an array of 3 numbers"));
   EXPECT_THAT(pose(R"({"rotation_vector": [0,0,0]})"), HasSubstr("pose.json: translation: missing"));
+  // Kept in fuzz/regressions/pose_json: the angle squared overflowed and the rotation was NaN.
+  EXPECT_THAT(pose(R"({"rotation_vector": [1e200,1e200,0], "translation": [0,0,1]})"),
+              HasSubstr("pose.json: rotation_vector: angle 1.41421e+200 rad is too large"));
   EXPECT_THAT(pose(R"({"translation": [0,0,0]})"),
               HasSubstr("pose.json: expected exactly one of \"rotation\" and \"rotation_vector\""));
 }

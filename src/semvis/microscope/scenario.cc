@@ -314,7 +314,25 @@ struct GeneratedBody {
   double opening_sign = 0;  // gripper arms: -1 left, +1 right
 };
 
-std::vector<GeneratedBody> Generate(const Node& body, const std::string& generator) {
+// Triangles and work of a generator before it runs (generators.h gives the triangle counts),
+// against what is left of the scenario's limits.
+void CheckGeneratorSize(const Node& options, double triangles, double work,
+                        const ScenarioLimits& limits, long used_triangles) {
+  const double left = static_cast<double>(limits.max_triangles - used_triangles);
+  if (triangles > left) {
+    options.Fail("would make about " + std::to_string(static_cast<long long>(triangles)) +
+                 " triangles, over the scenario limit of " + std::to_string(limits.max_triangles) +
+                 (used_triangles > 0 ? " for all bodies" : ""));
+  }
+  if (work > limits.max_generator_work) {
+    options.Fail("would take about " + std::to_string(static_cast<long long>(work)) +
+                 " steps, over the scenario limit of " +
+                 std::to_string(static_cast<long long>(limits.max_generator_work)));
+  }
+}
+
+std::vector<GeneratedBody> Generate(const Node& body, const std::string& generator,
+                                    const ScenarioLimits& limits, long used_triangles) {
   const json empty = json::object();
   const Node options =
       body.Has("options") ? body.At("options") : Node(empty, body.ChildPath("options"), body.source());
@@ -351,6 +369,8 @@ std::vector<GeneratedBody> Generate(const Node& body, const std::string& generat
                   {{"segments", &o.segments}, {"tip_rings", &o.tip_rings}});
       CheckOptions(options, o, "probe");
     }
+    const double triangles = 2.0 * o.segments * (o.tip_rings + 4);
+    CheckGeneratorSize(options, triangles, triangles, limits, used_triangles);
     out.push_back({"", MakeProbe(o), 0});
   } else if (generator == "sphere") {
     SphereOptions o;
@@ -358,6 +378,8 @@ std::vector<GeneratedBody> Generate(const Node& body, const std::string& generat
       ParseFields(options, {{"diameter_um", &o.diameter_m, kUm}}, {{"frequency", &o.frequency}});
       CheckOptions(options, o, "sphere");
     }
+    const double triangles = 20.0 * o.frequency * o.frequency;
+    CheckGeneratorSize(options, triangles, triangles, limits, used_triangles);
     out.push_back({"", MakeSphere(o), 0});
   } else if (generator == "pollen") {
     PollenOptions o;
@@ -367,6 +389,8 @@ std::vector<GeneratedBody> Generate(const Node& body, const std::string& generat
                   {{"cells", &o.cells}, {"frequency", &o.frequency}}, &o.seed);
       CheckOptions(options, o, "pollen");
     }
+    const double triangles = 20.0 * o.frequency * o.frequency;
+    CheckGeneratorSize(options, triangles, triangles / 2 * o.cells, limits, used_triangles);
     out.push_back({"", MakePollen(o), 0});
   } else if (generator == "specimen") {
     SpecimenOptions o;
@@ -381,6 +405,8 @@ std::vector<GeneratedBody> Generate(const Node& body, const std::string& generat
                   {{"bumps", &o.bumps}}, &o.seed);
       CheckOptions(options, o, "specimen");
     }
+    const double points = (std::ceil(o.size_x_m / o.spacing_m) + 1) * (std::ceil(o.size_y_m / o.spacing_m) + 1);
+    CheckGeneratorSize(options, 2 * points, points * std::max(o.bumps, 1), limits, used_triangles);
     out.push_back({"", MakeSpecimen(o), 0});
   } else {
     body.At("generator").Fail("expected one of gripper, cantilever, probe, sphere, pollen, "
@@ -405,6 +431,7 @@ void ParseBodies(const Node& root, const std::filesystem::path& base_dir,
   if (!root.Has("bodies")) root.Fail("missing \"bodies\" (an array, may be empty)");
   const Node list = root.At("bodies");
   const std::size_t count = list.ExpectArray();
+  long used_triangles = 0;
   for (std::size_t i = 0; i < count; ++i) {
     const Node b = list.Item(i);
     b.ExpectObject({"name", "stl", "stl_unit", "generator", "options", "yield", "texture", "pose",
@@ -448,7 +475,12 @@ void ParseBodies(const Node& root, const std::filesystem::path& base_dir,
       for (Eigen::Vector3d& p : stl.mesh.vertices) p *= scale;
       parts.push_back({"", std::move(stl.mesh), 0});
     } else {
-      parts = Generate(b, b.String("generator", ""));
+      parts = Generate(b, b.String("generator", ""), overrides.limits, used_triangles);
+    }
+    for (const GeneratedBody& part : parts) used_triangles += static_cast<long>(part.mesh.triangles.size());
+    if (used_triangles > overrides.limits.max_triangles) {
+      b.Fail("the bodies have " + std::to_string(used_triangles) + " triangles, over the scenario limit of " +
+             std::to_string(overrides.limits.max_triangles));
     }
     if (b.Has("opening") && parts.size() != 2) b.At("opening").Fail("only the gripper generator opens");
 
@@ -570,7 +602,7 @@ Scenario ParseScenario(std::string_view json_text, std::string_view source_name,
   json doc;
   try {
     doc = json::parse(json_text);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {  // parse_error, and out_of_range for a number like 1e999
     SEMVIS_CHECK(false, source << ": not valid JSON: " << e.what());
   }
   const Node root(doc, "", &source);

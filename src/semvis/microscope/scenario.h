@@ -71,8 +71,19 @@ struct Scenario {
   ScanRequest FrameRequest() const;
 };
 
+// Bounds on the meshes a scenario makes, checked on the generator options before a mesh is
+// generated (a 4 KB file asking for an icosphere of frequency 1000 would take 20 M triangles):
+// the triangles of all bodies together (generated and STL), and the generators' own work
+// (pollen: vertices x cells; specimen: grid points x bumps). Exceeding one is an
+// InvalidArgument naming the body's options.
+struct ScenarioLimits {
+  long max_triangles = 8'000'000;
+  double max_generator_work = 4e9;
+};
+
 // Command-line overrides applied while reading.
 struct ScenarioOverrides {
+  ScenarioLimits limits;
   std::optional<int> frames;
   std::optional<std::uint64_t> seed;
   std::optional<double> speed_m_per_s;  // replaces the speed of every rectangle/circle path

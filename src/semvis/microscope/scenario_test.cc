@@ -98,9 +98,36 @@ TEST(Scenario, ErrorsNameTheJsonPathAndTheExpectation) {
                 .find("sequence.regions[0]: region outside the 128x96 image"),
             std::string::npos);
   EXPECT_NE(ErrorOf<InvalidArgument>("{not json").find("test.json: not valid JSON"), std::string::npos);
+  // Found by fuzz/scenario_fuzzer (kept in fuzz/regressions/scenario): nlohmann throws
+  // out_of_range, not parse_error, for a number beyond a double, and it escaped.
+  EXPECT_NE(ErrorOf<InvalidArgument>(R"({"description": 1e999})").find("test.json: not valid JSON: "), std::string::npos);
   EXPECT_NE(ErrorOf<InvalidArgument>(Minimal(R"([{"generator": "sphere", "pose": {"translation_um": [1, 2]}}])"))
                 .find("bodies[0].pose.translation_um: expected an array of 3 numbers"),
             std::string::npos);
+}
+
+// A few bytes of options could ask the generators for tens of millions of triangles (or
+// steps) before any check (fuzz/scenario_fuzzer runs with 200 k triangles).
+TEST(Scenario, GeneratorSizesAreCheckedAgainstTheLimitsBeforeGenerating) {
+  EXPECT_NE(ErrorOf<InvalidArgument>(Minimal(R"([{"generator": "sphere", "options": {"frequency": 1000}}])"))
+                .find("bodies[0].options: would make about 20000000 triangles, over the scenario limit of 8000000"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf<InvalidArgument>(Minimal(R"([{"generator": "pollen", "options": {"frequency": 200, "cells": 100000}}])"))
+                .find("bodies[0].options: would take about 40000000000 steps, over the scenario limit of 4000000000"),
+            std::string::npos);
+  ScenarioOverrides small;
+  small.limits.max_triangles = 3000;
+  const std::string two = Minimal(R"([{"generator": "sphere"}, {"generator": "sphere"}])");  // 1280 each
+  EXPECT_EQ(ParseScenario(two, "test.json", ".", small).scene.bodies.size(), 2u);
+  small.limits.max_triangles = 2000;
+  try {
+    ParseScenario(two, "test.json", ".", small);
+    FAIL() << "no error";
+  } catch (const InvalidArgument& e) {
+    EXPECT_NE(std::string(e.what()).find("bodies[1].options: would make about 1280 triangles, over the scenario "
+                                         "limit of 2000 for all bodies"),
+              std::string::npos) << e.what();
+  }
 }
 
 TEST(Scenario, BodyTextureIsParsedAndChecked) {

@@ -1,6 +1,8 @@
 #include "semvis/microscope/sem_metadata.h"
 
 #include <charconv>
+#include <cstdint>
+#include <limits>
 #include <cmath>
 #include <nlohmann/json.hpp>
 #include <numbers>
@@ -20,19 +22,32 @@ std::string_view Trim(std::string_view s) {
   return s;
 }
 
+// RFC 3629, as nlohmann::json checks it when dumping: no overlong forms, no surrogates
+// (ED A0..BF), nothing above U+10FFFF (F4 90..). A looser test let "\xF4\xAC\x86\x8C" through,
+// and dumping the metadata then threw (found by fuzz/sem_metadata_fuzzer).
 bool IsValidUtf8(std::string_view s) {
   std::size_t i = 0;
   while (i < s.size()) {
     const unsigned char c = static_cast<unsigned char>(s[i]);
     int extra = 0;
-    if (c < 0x80) extra = 0;
-    else if ((c & 0xE0) == 0xC0 && c >= 0xC2) extra = 1;
-    else if ((c & 0xF0) == 0xE0) extra = 2;
-    else if ((c & 0xF8) == 0xF0 && c <= 0xF4) extra = 3;
-    else return false;
+    unsigned char low = 0x80, high = 0xBF;  // range of the byte after c
+    if (c >= 0xC2 && c <= 0xDF) {
+      extra = 1;
+    } else if (c >= 0xE0 && c <= 0xEF) {
+      extra = 2;
+      if (c == 0xE0) low = 0xA0;
+      if (c == 0xED) high = 0x9F;
+    } else if (c >= 0xF0 && c <= 0xF4) {
+      extra = 3;
+      if (c == 0xF0) low = 0x90;
+      if (c == 0xF4) high = 0x8F;
+    } else if (c >= 0x80) {
+      return false;
+    }
     if (i + extra >= s.size() && extra > 0) return false;
     for (int k = 1; k <= extra; ++k) {
-      if ((static_cast<unsigned char>(s[i + k]) & 0xC0) != 0x80) return false;
+      const unsigned char d = static_cast<unsigned char>(s[i + k]);
+      if (d < (k == 1 ? low : 0x80) || d > (k == 1 ? high : 0xBF)) return false;
     }
     i += extra + 1;
   }
@@ -140,7 +155,9 @@ std::optional<double> ParseQuantity(std::string_view text, Quantity quantity) {
       NormalizeUnit(ToUtf8(Trim(std::string_view(end, text.data() + text.size() - end))));
   const std::optional<Scale> scale = UnitScale(unit, quantity);
   if (!scale) return std::nullopt;
-  return value * scale->multiply / scale->divide;
+  const double si = value * scale->multiply / scale->divide;  // "1e308 MV" overflows
+  if (!std::isfinite(si)) return std::nullopt;
+  return si;
 }
 
 }  // namespace internal
@@ -196,12 +213,20 @@ const std::string* Find(const std::map<std::string, std::string>& raw, const std
   return it == raw.end() ? nullptr : &it->second;
 }
 
-// Sets `field` from the first key that parses; malformed values leave it unknown.
+// Every quantity but the stage tilt is a size, a time, an energy, a current or a
+// magnification: positive where it is known. A 0 or negative value is as unusable as a
+// malformed one (a pixel size of -5 nm would mirror the reconstruction).
+bool Usable(double value, Quantity quantity) {
+  return std::isfinite(value) && (quantity == Quantity::kAngle || value > 0);
+}
+
+// Sets `field` from the first key that parses to a usable value; others leave it unknown.
 void SetFrom(double& field, const std::map<std::string, std::string>& raw,
              std::initializer_list<const char*> keys, Quantity quantity) {
   for (const char* key : keys) {
     if (const std::string* text = Find(raw, key)) {
-      if (const std::optional<double> value = internal::ParseQuantity(*text, quantity)) {
+      const std::optional<double> value = internal::ParseQuantity(*text, quantity);
+      if (value && Usable(*value, quantity)) {
         field = *value;
         return;
       }
@@ -302,7 +327,8 @@ SemMetadata ParseFeiMetadata(std::string_view ini_text) {
   SetText(metadata.instrument, raw, {"System.SystemType"}, false);
   double canvas_width_m = SemMetadata::kUnknown;
   SetFrom(canvas_width_m, raw, {"Image.MagCanvasRealWidth"}, Quantity::kLength);
-  if (std::isfinite(canvas_width_m) && metadata.hfw_m > 0) {
+  if (std::isfinite(canvas_width_m) && metadata.hfw_m > 0 &&
+      Usable(canvas_width_m / metadata.hfw_m, Quantity::kMagnification)) {
     metadata.magnification = canvas_width_m / metadata.hfw_m;
   }
   return metadata;
@@ -314,9 +340,13 @@ nlohmann::json NumberOrNull(double value) {
   return std::isfinite(value) ? nlohmann::json(value) : nlohmann::json(nullptr);
 }
 
-void ReadNumber(const nlohmann::json& json, const char* key, double& field) {
+// Numbers that are not positive (the stage tilt: not finite) are skipped like wrong types.
+void ReadNumber(const nlohmann::json& json, const char* key, double& field,
+                Quantity quantity = Quantity::kLength) {
   const auto it = json.find(key);
-  if (it != json.end() && it->is_number()) field = it->get<double>();
+  if (it != json.end() && it->is_number() && Usable(it->get<double>(), quantity)) {
+    field = it->get<double>();
+  }
 }
 
 void ReadString(const nlohmann::json& json, const char* key, std::string& field) {
@@ -326,7 +356,10 @@ void ReadString(const nlohmann::json& json, const char* key, std::string& field)
 
 void ReadInt(const nlohmann::json& json, const char* key, int& field) {
   const auto it = json.find(key);
-  if (it != json.end() && it->is_number_integer()) field = it->get<int>();
+  if (it != json.end() && it->is_number_integer() && it->get<std::int64_t>() >= 0 &&
+      it->get<std::int64_t>() <= std::numeric_limits<int>::max()) {
+    field = it->get<int>();
+  }
 }
 
 }  // namespace
@@ -358,7 +391,7 @@ void from_json(const nlohmann::json& json, SemMetadata& m) {
   ReadNumber(json, "working_distance_m", m.working_distance_m);
   ReadNumber(json, "pixel_size_m", m.pixel_size_m);
   ReadNumber(json, "hfw_m", m.hfw_m);
-  ReadNumber(json, "stage_tilt_rad", m.stage_tilt_rad);
+  ReadNumber(json, "stage_tilt_rad", m.stage_tilt_rad, Quantity::kAngle);
   ReadNumber(json, "dwell_s", m.dwell_s);
   ReadNumber(json, "beam_energy_ev", m.beam_energy_ev);
   ReadNumber(json, "beam_current_a", m.beam_current_a);

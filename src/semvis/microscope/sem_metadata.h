@@ -1,7 +1,9 @@
 // Instrument metadata of one SEM image, as read from a vendor file or set by a back-end.
 //
 // All quantities in SI units (metres, seconds, radians, electron-volts for the beam energy,
-// amperes); NaN or an empty string means "unknown". `raw` keeps every vendor key/value exactly
+// amperes); NaN or an empty string means "unknown". A known value is finite, and positive for
+// every field but stage_tilt_rad: the parsers leave a field unknown for a value that is not
+// (a pixel size of 0 or -5 nm, 1e999 nm, "1e308 MV"). `raw` keeps every vendor key/value exactly
 // as read (for Zeiss: "AP_MAG" -> "Mag = 1.00 K X"), so nothing is lost when a value cannot be
 // parsed.
 #pragma once

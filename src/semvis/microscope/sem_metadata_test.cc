@@ -33,6 +33,12 @@ TEST(ParseQuantity, UnitsToSi) {
 
 TEST(ToUtf8, Latin1IsConvertedAndUtf8Kept) {
   EXPECT_EQ(internal::ToUtf8("5 \xb0"), "5 \xc2\xb0");
+  // Above U+10FFFF, a surrogate, an overlong form: not UTF-8, so read as Latin-1 (kept in
+  // fuzz/regressions/sem_metadata: the JSON dump of the metadata threw).
+  EXPECT_EQ(internal::ToUtf8("\xf4\xac\x86\x8c"), "\xc3\xb4\xc2\xac\xc2\x86\xc2\x8c");
+  EXPECT_EQ(internal::ToUtf8("\xed\xa0\x80"), "\xc3\xad\xc2\xa0\xc2\x80");
+  EXPECT_EQ(internal::ToUtf8("\xe0\x80\xaf"), "\xc3\xa0\xc2\x80\xc2\xaf");
+  EXPECT_EQ(internal::ToUtf8("\xf4\x8f\xbf\xbf \xe2\x82\xac"), "\xf4\x8f\xbf\xbf \xe2\x82\xac");
   EXPECT_EQ(internal::ToUtf8("5 \xc2\xb0"), "5 \xc2\xb0");
   EXPECT_EQ(internal::ToUtf8("plain"), "plain");
 }
@@ -90,6 +96,26 @@ TEST(ParseZeissMetadata, MalformedValuesAreSkippedWithRawKept) {
   const SemMetadata empty = ParseZeissMetadata("");
   EXPECT_TRUE(empty.raw.empty());
   EXPECT_TRUE(std::isnan(empty.pixel_size_m));
+}
+
+// "1e308 MV" overflowed to inf, and 0 or negative sizes were kept (issue 16: a pixel size of
+// -5 nm mirrors a reconstruction); fuzz/sem_metadata_fuzzer checks every known value.
+TEST(ParseZeissMetadata, NonPositiveAndOverflowingValuesStayUnknown) {
+  const SemMetadata m = ParseZeissMetadata(
+      "AP_IMAGE_PIXEL_SIZE\r\nImage Pixel Size = -5 nm\r\nAP_WD\r\nWD = 0 mm\r\n"
+      "AP_ACTUALKV\r\nEHT = 1e308 MV\r\nAP_STAGE_AT_T\r\nStage at T = -12.5 deg\r\n");
+  EXPECT_TRUE(std::isnan(m.pixel_size_m));
+  EXPECT_TRUE(std::isnan(m.working_distance_m));
+  EXPECT_TRUE(std::isnan(m.beam_energy_ev));
+  EXPECT_NEAR(m.stage_tilt_rad, -12.5 * std::numbers::pi / 180, 1e-12);  // a tilt may be negative
+  EXPECT_EQ(m.raw.at("AP_IMAGE_PIXEL_SIZE"), "Image Pixel Size = -5 nm");
+  EXPECT_FALSE(ParseQuantity("1e308 MV", Quantity::kEnergy));
+  nlohmann::json json = {{"pixel_size_m", -1e-9}, {"hfw_m", 0}, {"dwell_s", 1e-6}, {"width", 1e12}};
+  const SemMetadata j = json.get<SemMetadata>();
+  EXPECT_TRUE(std::isnan(j.pixel_size_m));
+  EXPECT_TRUE(std::isnan(j.hfw_m));
+  EXPECT_DOUBLE_EQ(j.dwell_s, 1e-6);
+  EXPECT_EQ(j.width, 0);
 }
 
 TEST(ParseFeiMetadata, IniFields) {

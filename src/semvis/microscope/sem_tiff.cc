@@ -4,6 +4,9 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <charconv>
+#include <cstdlib>
+#include <limits>
 #include <atomic>
 #include <cmath>
 #include <cstdarg>
@@ -51,14 +54,55 @@ struct TiffCloser {
 };
 using TiffHandle = std::unique_ptr<TIFF, TiffCloser>;
 
-TiffHandle OpenTiff(const std::filesystem::path& path, const char* mode, TiffMessages& messages) {
+// libtiff's own buffers (strips, tiles, tags) are capped too: a header claiming a huge strip
+// fails in libtiff instead of allocating it.
+TIFFOpenOptions* MakeOpenOptions(TiffMessages& messages, std::int64_t max_pixels) {
   TIFFOpenOptions* options = TIFFOpenOptionsAlloc();
   TIFFOpenOptionsSetErrorHandlerExtR(options, OnTiffError, &messages);
   TIFFOpenOptionsSetWarningHandlerExtR(options, OnTiffWarning, &messages);
+  TIFFOpenOptionsSetMaxSingleMemAlloc(options, static_cast<tmsize_t>(8 * max_pixels + (16 << 20)));
+  return options;
+}
+
+TiffHandle OpenTiff(const std::filesystem::path& path, const char* mode, TiffMessages& messages,
+                    std::int64_t max_pixels = DefaultMaxImagePixels()) {
+  TIFFOpenOptions* options = MakeOpenOptions(messages, max_pixels);
   TIFF* tif = TIFFOpenExt(path.string().c_str(), mode, options);
   TIFFOpenOptionsFree(options);
   return TiffHandle(tif);
 }
+
+// TIFF bytes in memory, read through libtiff's client callbacks (read-only).
+struct MemoryFile {
+  std::string_view bytes;
+  toff_t pos = 0;
+};
+
+tmsize_t MemoryRead(thandle_t handle, void* buffer, tmsize_t size) {
+  auto* file = static_cast<MemoryFile*>(handle);
+  if (size < 0 || file->pos >= file->bytes.size()) return 0;
+  const std::size_t n = std::min<std::size_t>(static_cast<std::size_t>(size),
+                                              file->bytes.size() - file->pos);
+  std::memcpy(buffer, file->bytes.data() + file->pos, n);
+  file->pos += n;
+  return static_cast<tmsize_t>(n);
+}
+
+tmsize_t MemoryWrite(thandle_t, void*, tmsize_t) { return 0; }
+
+toff_t MemorySeek(thandle_t handle, toff_t offset, int whence) {
+  auto* file = static_cast<MemoryFile*>(handle);
+  const toff_t base = whence == SEEK_CUR ? file->pos : whence == SEEK_END ? file->bytes.size() : 0;
+  if (whence != SEEK_SET && whence != SEEK_CUR && whence != SEEK_END) return static_cast<toff_t>(-1);
+  if (offset > std::numeric_limits<toff_t>::max() - base) return static_cast<toff_t>(-1);
+  file->pos = base + offset;
+  return file->pos;
+}
+
+int MemoryClose(thandle_t) { return 0; }
+toff_t MemorySize(thandle_t handle) { return static_cast<MemoryFile*>(handle)->bytes.size(); }
+int MemoryMap(thandle_t, void**, toff_t*) { return 0; }
+void MemoryUnmap(thandle_t, void*, toff_t) {}
 
 bool HasTiffMagic(const std::filesystem::path& path) {
   std::ifstream in(path, std::ios::binary);
@@ -85,13 +129,24 @@ std::string ReadTag(TIFF* tif, ttag_t tag) {
   return std::string(static_cast<const char*>(data), count);
 }
 
-std::string Context(const std::filesystem::path& path, const TiffMessages& messages) {
-  return messages.error.empty() ? path.string() : path.string() + " (" + messages.error + ")";
+std::string Context(const std::string& source, const TiffMessages& messages) {
+  return messages.error.empty() ? source : source + " (" + messages.error + ")";
+}
+
+// Width x height against the pixel limit, before any pixel buffer exists.
+void CheckImageSize(uint32_t width, uint32_t height, std::int64_t max_pixels,
+                    const std::string& source) {
+  SEMVIS_CHECK_IO(width > 0 && height > 0, source << ": bad image size " << width << "x" << height);
+  const std::int64_t pixels = static_cast<std::int64_t>(width) * height;
+  SEMVIS_CHECK_IO(width <= kMaxSemImageSide && height <= kMaxSemImageSide && pixels <= max_pixels,
+                  source << ": image of " << width << "x" << height << " px is over the limit of "
+                         << max_pixels << " px, " << kMaxSemImageSide
+                         << " px a side (SEMVIS_MAX_IMAGE_PIXELS raises it)");
 }
 
 // Pixels by scanline for the common layouts; nullopt-like false for anything else.
-bool ReadScanlines(TIFF* tif, const std::filesystem::path& path, TiffMessages& messages,
-                   SemImage& image) {
+bool ReadScanlines(TIFF* tif, const std::string& path, TiffMessages& messages,
+                   std::int64_t max_pixels, SemImage& image) {
   uint32_t width = 0, height = 0;
   uint16_t bits = 1, samples = 1, photometric = PHOTOMETRIC_MINISBLACK, planar = PLANARCONFIG_CONTIG;
   uint16_t format = SAMPLEFORMAT_UINT;
@@ -108,8 +163,7 @@ bool ReadScanlines(TIFF* tif, const std::filesystem::path& path, TiffMessages& m
   const bool palette = photometric == PHOTOMETRIC_PALETTE && samples == 1;
   const bool rgb = photometric == PHOTOMETRIC_RGB && samples >= 3;
   if (!(grey && samples <= 2) && !palette && !rgb) return false;
-  SEMVIS_CHECK_IO(width > 0 && height > 0 && width < (1u << 20) && height < (1u << 20),
-                  path.string() << ": bad image size " << width << "x" << height);
+  CheckImageSize(width, height, max_pixels, path);
 
   uint16_t *red = nullptr, *green = nullptr, *blue = nullptr;
   if (palette) {
@@ -164,16 +218,15 @@ bool ReadScanlines(TIFF* tif, const std::filesystem::path& path, TiffMessages& m
 }
 
 // Everything else (tiled, planar, 1-bit, YCbCr, ...) through libtiff's RGBA reader: 8-bit.
-void ReadRgba(TIFF* tif, const std::filesystem::path& path, TiffMessages& messages,
+void ReadRgba(TIFF* tif, const std::string& path, TiffMessages& messages, std::int64_t max_pixels,
               SemImage& image) {
   uint32_t width = 0, height = 0;
   TIFFGetField(tif, TIFFTAG_IMAGEWIDTH, &width);
   TIFFGetField(tif, TIFFTAG_IMAGELENGTH, &height);
-  SEMVIS_CHECK_IO(width > 0 && height > 0 && width < (1u << 16) && height < (1u << 16),
-                  path.string() << ": unsupported image size " << width << "x" << height);
+  CheckImageSize(width, height, max_pixels, path);
   char reason[1024] = {};
   SEMVIS_CHECK_IO(TIFFRGBAImageOK(tif, reason) == 1,
-                  path.string() << ": unsupported TIFF layout (" << reason << ")");
+                  path << ": unsupported TIFF layout (" << reason << ")");
   std::vector<uint32_t> raster(static_cast<std::size_t>(width) * height);
   SEMVIS_CHECK_IO(
       TIFFReadRGBAImageOriented(tif, width, height, raster.data(), ORIENTATION_TOPLEFT, 0) == 1,
@@ -225,6 +278,49 @@ std::filesystem::path TempPathFor(const std::filesystem::path& path) {
 
 }  // namespace
 
+std::int64_t DefaultMaxImagePixels() {
+  static const std::int64_t limit = [] {
+    const char* text = std::getenv("SEMVIS_MAX_IMAGE_PIXELS");
+    if (!text || !*text) return kDefaultMaxImagePixels;
+    std::int64_t value = 0;
+    const char* end = text + std::strlen(text);
+    const auto [ptr, ec] = std::from_chars(text, end, value);
+    SEMVIS_CHECK(ec == std::errc() && ptr == end && value > 0,
+                 "SEMVIS_MAX_IMAGE_PIXELS: expected a positive integer, got \"" << text << "\"");
+    return value;
+  }();
+  return limit;
+}
+
+namespace {
+
+SemImage ReadOpenTiff(TIFF* tif, const std::string& source, TiffMessages& messages,
+                      std::int64_t max_pixels) {
+  SemImage image;
+  if (!ReadScanlines(tif, source, messages, max_pixels, image)) {
+    ReadRgba(tif, source, messages, max_pixels, image);
+  }
+  image.metadata = ReadMetadata(tif);
+  image.metadata.width = image.pixels.width();
+  image.metadata.height = image.pixels.height();
+  return image;
+}
+
+}  // namespace
+
+SemImage ParseSemTiff(std::string_view bytes, std::string_view source, std::int64_t max_pixels) {
+  SEMVIS_CHECK(max_pixels > 0, "ParseSemTiff: max_pixels must be positive, got " << max_pixels);
+  const std::string name(source);
+  TiffMessages messages;
+  MemoryFile file{bytes, 0};
+  TIFFOpenOptions* options = MakeOpenOptions(messages, max_pixels);
+  TiffHandle tif(TIFFClientOpenExt(name.c_str(), "rm", &file, MemoryRead, MemoryWrite, MemorySeek,
+                                   MemoryClose, MemorySize, MemoryMap, MemoryUnmap, options));
+  TIFFOpenOptionsFree(options);
+  SEMVIS_CHECK_IO(tif != nullptr, "cannot read TIFF " << Context(name, messages));
+  return ReadOpenTiff(tif.get(), name, messages, max_pixels);
+}
+
 SemImage ReadSemImage(const std::filesystem::path& path) {
   std::error_code ec;
   SEMVIS_CHECK_IO(std::filesystem::is_regular_file(path, ec),
@@ -238,15 +334,11 @@ SemImage ReadSemImage(const std::filesystem::path& path) {
     image.metadata.height = image.pixels.height();
     return image;
   }
+  const std::int64_t max_pixels = DefaultMaxImagePixels();
   TiffMessages messages;
-  TiffHandle tif = OpenTiff(path, "r", messages);
-  SEMVIS_CHECK_IO(tif != nullptr, "cannot read TIFF " << Context(path, messages));
-  SemImage image;
-  if (!ReadScanlines(tif.get(), path, messages, image)) ReadRgba(tif.get(), path, messages, image);
-  image.metadata = ReadMetadata(tif.get());
-  image.metadata.width = image.pixels.width();
-  image.metadata.height = image.pixels.height();
-  return image;
+  TiffHandle tif = OpenTiff(path, "r", messages, max_pixels);
+  SEMVIS_CHECK_IO(tif != nullptr, "cannot read TIFF " << Context(path.string(), messages));
+  return ReadOpenTiff(tif.get(), path.string(), messages, max_pixels);
 }
 
 void WriteSemTiff(const std::filesystem::path& path, const ImageU16& image,

@@ -8,7 +8,9 @@
 // MinIsWhite files are inverted. 8-bit files keep their 0..255 range, 16-bit files 0..65535.
 #pragma once
 
+#include <cstdint>
 #include <filesystem>
+#include <string_view>
 
 #include "semvis/core/image.h"
 #include "semvis/microscope/sem_metadata.h"
@@ -21,9 +23,24 @@ struct SemImage {
   SemMetadata metadata;  // width/height are the stored image's
 };
 
-// Throws IoError naming the file when it is missing, not an image, or truncated / corrupt.
-// Malformed metadata values are skipped (the field stays unknown, the raw text is kept).
+// Size limits for reading, checked on the header before any pixel is decoded: at most
+// max_pixels pixels (default kDefaultMaxImagePixels = 16384 x 16384, 512 MB as 16-bit; the
+// environment variable SEMVIS_MAX_IMAGE_PIXELS sets another, read once) and kMaxSemImageSide
+// pixels a side; libtiff's own single allocations are capped at 8 bytes a pixel + 16 MB.
+inline constexpr std::int64_t kDefaultMaxImagePixels = std::int64_t{1} << 28;
+inline constexpr std::uint32_t kMaxSemImageSide = 1u << 16;
+// SEMVIS_MAX_IMAGE_PIXELS when set (InvalidArgument unless a positive integer), else the default.
+std::int64_t DefaultMaxImagePixels();
+
+// Throws IoError naming the file when it is missing, not an image, over the size limits, or
+// truncated / corrupt. Malformed metadata values are skipped (the field stays unknown, the
+// raw text is kept).
 SemImage ReadSemImage(const std::filesystem::path& path);
+
+// The TIFF part of ReadSemImage on bytes in memory (`source` names them in messages); the
+// same errors, IoError for bytes that are not a TIFF.
+SemImage ParseSemTiff(std::string_view bytes, std::string_view source,
+                      std::int64_t max_pixels = DefaultMaxImagePixels());
 
 // Writes a grey TIFF (deflate-compressed when libtiff has it) with `metadata` as our JSON in
 // ImageDescription, atomically (temp file in the same folder, then rename). An empty

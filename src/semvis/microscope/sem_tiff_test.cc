@@ -282,5 +282,41 @@ TEST(ReadSemImage, BadFilesThrowIoErrorNamingTheFile) {
   ExpectIoErrorNaming(dir / "short_strip.tif");
 }
 
+std::string FileBytes(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
+TEST(ParseSemTiff, ReadsFromMemoryAsFromTheFile) {
+  const fs::path dir = TestDir("memory");
+  SemMetadata metadata;
+  metadata.pixel_size_m = 40e-9;
+  WriteSemTiff(dir / "a.tif", Ramp(9, 5, 1000), metadata, 16);
+  const SemImage file = ReadSemImage(dir / "a.tif");
+  const SemImage memory = ParseSemTiff(FileBytes(dir / "a.tif"), "a.tif");
+  EXPECT_EQ(memory.bit_depth, 16);
+  ASSERT_EQ(memory.pixels.width(), 9);
+  EXPECT_EQ(memory.pixels(8, 4), file.pixels(8, 4));
+  EXPECT_EQ(memory.pixels(8, 4), (8 + 12) * 1000);
+  EXPECT_DOUBLE_EQ(memory.metadata.pixel_size_m, 40e-9);
+  EXPECT_THROW(ParseSemTiff("II*\0", "cut.tif"), IoError);
+}
+
+// A 240-byte file claiming 40000 x 40000 px: rejected on its header, before 3.2 GB are allocated.
+TEST(ParseSemTiff, SizeOverTheLimitIsRejectedBeforeDecoding) {
+  const fs::path dir = TestDir("bomb");
+  WriteTruncatedTiff(dir / "bomb.tif", 40000, 40000, 100);
+  try {
+    ReadSemImage(dir / "bomb.tif");
+    FAIL() << "no error";
+  } catch (const IoError& e) {
+    EXPECT_NE(std::string(e.what()).find("bomb.tif: image of 40000x40000 px is over the limit of 268435456 px"),
+              std::string::npos) << e.what();
+  }
+  WriteTruncatedTiff(dir / "small.tif", 20, 10, 200);
+  EXPECT_EQ(ParseSemTiff(FileBytes(dir / "small.tif"), "small.tif", 200).pixels.width(), 20);
+  EXPECT_THROW(ParseSemTiff(FileBytes(dir / "small.tif"), "small.tif", 199), IoError);
+}
+
 }  // namespace
 }  // namespace semvis

@@ -1,12 +1,17 @@
 #include "semvis/sfm/export.h"
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <bit>
+#include <cctype>
+#include <charconv>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
+#include <limits>
 #include <numbers>
+#include <optional>
 #include <sstream>
 
 #include <nlohmann/json.hpp>
@@ -137,8 +142,13 @@ std::string MeshPlyBytes(const TriangleMesh& mesh, PlyFormat format) {
     if (format == PlyFormat::kBinary) {
       for (int k = 0; k < 3; ++k) AppendLittleEndian(out, v[k]);
     } else {
-      std::snprintf(line, sizeof(line), "%.9g %.9g %.9g\n", v.x(), v.y(), v.z());
-      out += line;
+      // Shortest text that reads back to the same double (%.9g would not: 1.79769313e308
+      // overflows), so that ParseMeshPly returns the mesh bit for bit.
+      for (int k = 0; k < 3; ++k) {
+        const auto [end, ec] = std::to_chars(line, line + sizeof(line), v[k]);
+        out.append(line, end);
+        out += k < 2 ? ' ' : '\n';
+      }
     }
   }
   for (const Eigen::Vector3i& t : mesh.triangles) {
@@ -269,6 +279,310 @@ void WriteColmapModel(const std::filesystem::path& dir, const ColmapModel& model
   WriteFileAtomic(dir / "cameras.txt", model.cameras_txt);
   WriteFileAtomic(dir / "images.txt", model.images_txt);
   WriteFileAtomic(dir / "points3D.txt", model.points3d_txt);
+}
+
+
+// ---- PLY reader -------------------------------------------------------------------------
+
+std::string PlyReadOptions::Problem() const {
+  if (max_vertices < 1) return "max_vertices " + std::to_string(max_vertices) + " (expected >= 1)";
+  if (max_faces < 1) return "max_faces " + std::to_string(max_faces) + " (expected >= 1)";
+  return "";
+}
+
+void PlyReadOptions::Check() const {
+  const std::string problem = Problem();
+  SEMVIS_CHECK(problem.empty(), "PlyReadOptions: " << problem);
+}
+
+namespace {
+
+enum class PlyType { kInt8, kUint8, kInt16, kUint16, kInt32, kUint32, kFloat32, kFloat64 };
+
+std::optional<PlyType> ParsePlyType(std::string_view name) {
+  static const std::pair<const char*, PlyType> kTypes[] = {
+      {"char", PlyType::kInt8},     {"int8", PlyType::kInt8},       {"uchar", PlyType::kUint8},
+      {"uint8", PlyType::kUint8},   {"short", PlyType::kInt16},     {"int16", PlyType::kInt16},
+      {"ushort", PlyType::kUint16}, {"uint16", PlyType::kUint16},   {"int", PlyType::kInt32},
+      {"int32", PlyType::kInt32},   {"uint", PlyType::kUint32},     {"uint32", PlyType::kUint32},
+      {"float", PlyType::kFloat32}, {"float32", PlyType::kFloat32}, {"double", PlyType::kFloat64},
+      {"float64", PlyType::kFloat64}};
+  for (const auto& [spelling, type] : kTypes) {
+    if (name == spelling) return type;
+  }
+  return std::nullopt;
+}
+
+std::size_t PlyTypeBytes(PlyType type) {
+  switch (type) {
+    case PlyType::kInt8: case PlyType::kUint8: return 1;
+    case PlyType::kInt16: case PlyType::kUint16: return 2;
+    case PlyType::kInt32: case PlyType::kUint32: case PlyType::kFloat32: return 4;
+    case PlyType::kFloat64: return 8;
+  }
+  return 8;
+}
+
+bool IsIntegerType(PlyType type) { return type != PlyType::kFloat32 && type != PlyType::kFloat64; }
+
+struct PlyProperty {
+  std::string name;
+  PlyType type = PlyType::kFloat64;
+  std::optional<PlyType> list_count;  // set for "property list COUNT TYPE name"
+};
+
+struct PlyElement {
+  std::string name;
+  std::size_t count = 0;
+  std::vector<PlyProperty> properties;
+};
+
+struct PlyHeader {
+  bool binary = false;
+  std::vector<PlyElement> elements;
+  std::size_t body = 0;  // offset of the first byte after "end_header\n"
+};
+
+std::vector<std::string_view> Words(std::string_view line) {
+  std::vector<std::string_view> words;
+  std::size_t i = 0;
+  while (i < line.size()) {
+    while (i < line.size() && (line[i] == ' ' || line[i] == '\t' || line[i] == '\r')) ++i;
+    std::size_t j = i;
+    while (j < line.size() && line[j] != ' ' && line[j] != '\t' && line[j] != '\r') ++j;
+    if (j > i) words.push_back(line.substr(i, j - i));
+    i = j;
+  }
+  return words;
+}
+
+PlyHeader ParsePlyHeader(std::string_view bytes, std::string_view source,
+                         const PlyReadOptions& options) {
+  SEMVIS_CHECK(bytes.substr(0, 4) == "ply\n" || bytes.substr(0, 5) == "ply\r\n",
+               source << ": not a PLY file (no \"ply\" line)");
+  PlyHeader header;
+  bool format_seen = false;
+  std::size_t pos = bytes.find('\n') + 1;
+  for (int line_number = 2;; ++line_number) {
+    const std::size_t end = bytes.find('\n', pos);
+    SEMVIS_CHECK(end != std::string_view::npos, source << ": PLY header without end_header");
+    const std::vector<std::string_view> w = Words(bytes.substr(pos, end - pos));
+    pos = end + 1;
+    const auto bad = [&](const char* what) {
+      SEMVIS_CHECK(false, source << ":" << line_number << ": PLY header: " << what);
+    };
+    if (w.empty() || w[0] == "comment" || w[0] == "obj_info") continue;
+    if (w[0] == "end_header") break;
+    if (w[0] == "format") {
+      if (w.size() != 3 || w[2] != "1.0") bad("expected \"format ascii|binary_little_endian 1.0\"");
+      if (w[1] != "ascii" && w[1] != "binary_little_endian") {
+        bad("only ascii and binary_little_endian are read");
+      }
+      header.binary = w[1] == "binary_little_endian";
+      format_seen = true;
+    } else if (w[0] == "element") {
+      if (w.size() != 3) bad("expected \"element NAME COUNT\"");
+      PlyElement element;
+      element.name = std::string(w[1]);
+      const auto [ptr, ec] = std::from_chars(w[2].data(), w[2].data() + w[2].size(), element.count);
+      if (ec != std::errc() || ptr != w[2].data() + w[2].size()) bad("bad element count");
+      const std::size_t limit = element.name == "face" ? options.max_faces : options.max_vertices;
+      if (element.count > limit) {
+        SEMVIS_CHECK(false, source << ":" << line_number << ": " << element.count << " "
+                                   << element.name << " elements, more than the limit of " << limit);
+      }
+      header.elements.push_back(std::move(element));
+    } else if (w[0] == "property") {
+      if (header.elements.empty()) bad("property before any element");
+      PlyProperty property;
+      if (w.size() == 5 && w[1] == "list") {
+        property.list_count = ParsePlyType(w[2]);
+        const std::optional<PlyType> type = ParsePlyType(w[3]);
+        if (!property.list_count || !type || !IsIntegerType(*property.list_count)) {
+          bad("bad list property types");
+        }
+        property.type = *type;
+        property.name = std::string(w[4]);
+      } else if (w.size() == 3) {
+        const std::optional<PlyType> type = ParsePlyType(w[1]);
+        if (!type) bad("unknown property type");
+        property.type = *type;
+        property.name = std::string(w[2]);
+      } else {
+        bad("expected \"property TYPE NAME\" or \"property list COUNT TYPE NAME\"");
+      }
+      header.elements.back().properties.push_back(std::move(property));
+    } else {
+      bad("unknown keyword");
+    }
+  }
+  SEMVIS_CHECK(format_seen, source << ": PLY header without a format line");
+  header.body = pos;
+  return header;
+}
+
+// Reads values one after another from the body, ASCII or little-endian binary.
+class PlyValues {
+ public:
+  PlyValues(std::string_view body, bool binary, std::string_view source)
+      : body_(body), binary_(binary), source_(source) {}
+
+  double Next(PlyType type) {
+    return binary_ ? NextBinary(type) : NextAscii(type);
+  }
+  std::size_t Remaining() const { return body_.size() - pos_; }
+
+ private:
+  template <typename T>
+  double Load() {
+    SEMVIS_CHECK(Remaining() >= sizeof(T), source_ << ": PLY data truncated");
+    T value;
+    std::memcpy(&value, body_.data() + pos_, sizeof(T));
+    pos_ += sizeof(T);
+    return static_cast<double>(value);
+  }
+  double NextBinary(PlyType type) {
+    static_assert(std::endian::native == std::endian::little, "PLY reader assumes little endian");
+    switch (type) {
+      case PlyType::kInt8: return Load<std::int8_t>();
+      case PlyType::kUint8: return Load<std::uint8_t>();
+      case PlyType::kInt16: return Load<std::int16_t>();
+      case PlyType::kUint16: return Load<std::uint16_t>();
+      case PlyType::kInt32: return Load<std::int32_t>();
+      case PlyType::kUint32: return Load<std::uint32_t>();
+      case PlyType::kFloat32: return Load<float>();
+      case PlyType::kFloat64: return Load<double>();
+    }
+    return 0;
+  }
+  double NextAscii(PlyType type) {
+    while (pos_ < body_.size() && std::isspace(static_cast<unsigned char>(body_[pos_]))) ++pos_;
+    std::size_t end = pos_;
+    while (end < body_.size() && !std::isspace(static_cast<unsigned char>(body_[end]))) ++end;
+    SEMVIS_CHECK(end > pos_, source_ << ": PLY data truncated");
+    SEMVIS_CHECK(end - pos_ <= 64, source_ << ": PLY data: not a number");
+    const std::string token(body_.substr(pos_, end - pos_));
+    pos_ = end;
+    char* stop = nullptr;
+    const double value = std::strtod(token.c_str(), &stop);
+    SEMVIS_CHECK(stop == token.c_str() + token.size(), source_ << ": PLY data: not a number");
+    SEMVIS_CHECK(!IsIntegerType(type) || value == std::floor(value),
+                 source_ << ": PLY data: expected an integer");
+    return value;
+  }
+
+  std::string_view body_;
+  bool binary_;
+  std::string_view source_;
+  std::size_t pos_ = 0;
+};
+
+// The smallest number of body bytes `count` elements can take: a bound for allocations.
+std::size_t MinElementBytes(const PlyElement& element, bool binary) {
+  std::size_t bytes = 0;
+  for (const PlyProperty& p : element.properties) {
+    bytes += binary ? PlyTypeBytes(p.list_count.value_or(p.type)) : 2;
+  }
+  return std::max<std::size_t>(bytes, 1);
+}
+
+// A list property's values, read and dropped; each takes at least one byte, so a count
+// beyond the bytes left is an error before any loop.
+void SkipList(PlyValues& values, const PlyProperty& p, std::string_view where) {
+  const double n = values.Next(*p.list_count);
+  SEMVIS_CHECK(n >= 0 && n <= static_cast<double>(values.Remaining()),
+               where << ": list length " << n << " does not fit the data");
+  for (std::size_t k = 0; k < static_cast<std::size_t>(n); ++k) values.Next(p.type);
+}
+
+void SkipElement(PlyValues& values, const PlyElement& element, std::string_view source) {
+  for (const PlyProperty& p : element.properties) {
+    if (p.list_count) {
+      SkipList(values, p, std::string(source) + ": " + element.name);
+    } else {
+      values.Next(p.type);
+    }
+  }
+}
+
+Eigen::Vector3d ReadVertex(PlyValues& values, const PlyElement& element, std::size_t index,
+                           std::string_view source) {
+  Eigen::Vector3d v = Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
+  for (const PlyProperty& p : element.properties) {
+    if (p.list_count) {
+      SkipList(values, p, std::string(source) + ": vertex " + std::to_string(index));
+      continue;
+    }
+    const double x = values.Next(p.type);
+    const int axis = p.name == "x" ? 0 : p.name == "y" ? 1 : p.name == "z" ? 2 : -1;
+    if (axis >= 0) v[axis] = x;
+  }
+  SEMVIS_CHECK(v.allFinite(), source << ": vertex " << index << ": x, y, z must be finite numbers");
+  return v;
+}
+
+Eigen::Vector3i ReadFace(PlyValues& values, const PlyElement& element, std::size_t index,
+                         std::size_t vertices, std::string_view source) {
+  Eigen::Vector3i t(-1, -1, -1);
+  bool seen = false;
+  for (const PlyProperty& p : element.properties) {
+    const bool indices = p.name == "vertex_indices" || p.name == "vertex_index";
+    if (!p.list_count) {
+      values.Next(p.type);
+      continue;
+    }
+    const double n = values.Next(*p.list_count);
+    if (indices) {
+      SEMVIS_CHECK(n == 3, source << ": face " << index << ": " << n
+                                  << " vertices (only triangles are read)");
+      for (int k = 0; k < 3; ++k) {
+        const double i = values.Next(p.type);
+        SEMVIS_CHECK(i >= 0 && i < static_cast<double>(vertices) && i == std::floor(i),
+                     source << ": face " << index << ": vertex index " << i << " not in 0.."
+                            << vertices);
+        t[k] = static_cast<int>(i);
+      }
+      seen = true;
+    } else {
+      SEMVIS_CHECK(n >= 0 && n <= static_cast<double>(values.Remaining()),
+                   source << ": face " << index << ": list length " << n
+                          << " does not fit the data");
+      for (std::size_t k = 0; k < static_cast<std::size_t>(n); ++k) values.Next(p.type);
+    }
+  }
+  SEMVIS_CHECK(seen, source << ": face element without a vertex_indices list");
+  return t;
+}
+
+}  // namespace
+
+TriangleMesh ParseMeshPly(std::string_view bytes, std::string_view source,
+                          const PlyReadOptions& options) {
+  options.Check();
+  const PlyHeader header = ParsePlyHeader(bytes, source, options);
+  PlyValues values(bytes.substr(header.body), header.binary, source);
+  TriangleMesh mesh;
+  bool vertices_read = false;
+  for (const PlyElement& element : header.elements) {
+    SEMVIS_CHECK(element.count <= values.Remaining() / MinElementBytes(element, header.binary),
+                 source << ": " << element.count << " " << element.name
+                        << " elements do not fit the " << values.Remaining() << " bytes left");
+    const bool vertex = element.name == "vertex", face = element.name == "face";
+    SEMVIS_CHECK(!face || vertices_read, source << ": face element before the vertex element");
+    if (vertex) mesh.vertices.reserve(element.count);
+    if (face) mesh.triangles.reserve(element.count);
+    for (std::size_t i = 0; i < element.count; ++i) {
+      if (vertex) {
+        mesh.vertices.push_back(ReadVertex(values, element, i, source));
+      } else if (face) {
+        mesh.triangles.push_back(ReadFace(values, element, i, mesh.vertices.size(), source));
+      } else {
+        SkipElement(values, element, source);
+      }
+    }
+    vertices_read = vertices_read || vertex;
+  }
+  return mesh;
 }
 
 }  // namespace semvis

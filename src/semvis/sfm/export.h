@@ -29,8 +29,10 @@
 // and points3D.txt the matching tracks; without observations both lists are empty.
 #pragma once
 
+#include <cstddef>
 #include <filesystem>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "semvis/mesh/mesh.h"
@@ -51,6 +53,24 @@ void WriteCamerasJson(const std::filesystem::path& path, const Reconstruction& r
 enum class PlyFormat { kBinary, kAscii };
 std::string MeshPlyBytes(const TriangleMesh& mesh, PlyFormat format);
 void WriteMeshPly(const std::filesystem::path& path, const TriangleMesh& mesh, PlyFormat format);
+
+// Bounds for ParseMeshPly, checked against the header's counts before anything is allocated.
+struct PlyReadOptions {
+  std::size_t max_vertices = std::size_t{1} << 24;
+  std::size_t max_faces = std::size_t{1} << 25;
+  std::string Problem() const;  // empty when valid, else the field and its value
+  void Check() const;           // throws InvalidArgument with Problem()
+};
+
+// Reads a mesh.ply as MeshPlyBytes writes it, and PLY files of other tools in this subset:
+// format ascii or binary_little_endian 1.0; element vertex with scalar x, y, z (any PLY type;
+// other properties, such as points.ply's colours, are skipped); element face with a list
+// vertex_indices (or vertex_index) of 3 indices (other face properties skipped); other
+// elements skipped. Throws InvalidArgument naming `source` for a bad header, counts over the
+// limits or over what the remaining bytes can hold, truncated data, a non-finite coordinate,
+// a face that is not a triangle or an index out of range.
+TriangleMesh ParseMeshPly(std::string_view bytes, std::string_view source,
+                          const PlyReadOptions& options = {});
 
 struct ColmapExportOptions {
   int image_width = 0;   // pixels, > 0

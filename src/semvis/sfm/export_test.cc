@@ -121,6 +121,57 @@ TEST(Export, MeshPlyAsciiAndBinaryCarryTheSameMesh) {
   EXPECT_EQ(last[2], 3);
 }
 
+std::string PlyError(const std::string& bytes, const PlyReadOptions& options = {}) {
+  try {
+    ParseMeshPly(bytes, "m.ply", options);
+  } catch (const InvalidArgument& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(Export, MeshPlyReadsBackBitForBitInBothFormats) {
+  TriangleMesh mesh = Tetrahedron();
+  mesh.vertices[1] = {0.1 + 0.2, -1.7976931348623157e308, 4.9e-324};  // no 9-digit round trip
+  for (const PlyFormat format : {PlyFormat::kBinary, PlyFormat::kAscii}) {
+    const TriangleMesh back = ParseMeshPly(MeshPlyBytes(mesh, format), "m.ply");
+    EXPECT_EQ(back.vertices, mesh.vertices);
+    EXPECT_EQ(back.triangles, mesh.triangles);
+  }
+}
+
+TEST(Export, PointsPlyReadsAsVerticesWithoutFaces) {
+  const TriangleMesh points = ParseMeshPly(PointsPlyText(TwoPointReconstruction()), "points.ply");
+  ASSERT_EQ(points.vertices.size(), 2u);
+  EXPECT_NEAR(points.vertices[0].y(), -2e-6, 1e-15);
+  EXPECT_TRUE(points.triangles.empty());
+}
+
+// Counts are checked against the limits and the bytes left before anything is allocated
+// (fuzz/ply_fuzzer runs with 4096 vertices), and bad data is named.
+TEST(Export, MeshPlyErrorsNameTheProblem) {
+  const std::string head = "ply\nformat binary_little_endian 1.0\nelement vertex ";
+  const std::string props = "\nproperty float x\nproperty float y\nproperty float z\n";
+  EXPECT_THAT(PlyError(head + "4000000000" + props + "end_header\n"),
+              testing::HasSubstr("m.ply:3: 4000000000 vertex elements, more than the limit of 16777216"));
+  EXPECT_THAT(PlyError(head + "1000" + props + "end_header\n" + std::string(12, '\0')),
+              testing::HasSubstr("m.ply: 1000 vertex elements do not fit the 12 bytes left"));
+  EXPECT_THAT(PlyError("ply\nformat ascii 1.0\nelement vertex 1" + props + "end_header\n0 nan 0\n"),
+              testing::HasSubstr("m.ply: vertex 0: x, y, z must be finite numbers"));
+  EXPECT_THAT(PlyError("ply\nformat ascii 1.0\nelement vertex 1" + props +
+                       "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n4 0 0 0 0\n"),
+              testing::HasSubstr("m.ply: face 0: 4 vertices (only triangles are read)"));
+  EXPECT_THAT(PlyError("ply\nformat ascii 1.0\nelement vertex 1" + props +
+                       "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n3 0 0 1\n"),
+              testing::HasSubstr("m.ply: face 0: vertex index 1 not in 0..1"));
+  EXPECT_THAT(PlyError("ply\nformat binary_big_endian 1.0\nend_header\n"),
+              testing::HasSubstr("m.ply:2: PLY header: only ascii and binary_little_endian are read"));
+  EXPECT_THAT(PlyError("solid x\n"), testing::HasSubstr("m.ply: not a PLY file"));
+  PlyReadOptions bad;
+  bad.max_faces = 0;
+  EXPECT_THAT(PlyError("ply\n", bad), testing::HasSubstr("PlyReadOptions: max_faces 0 (expected >= 1)"));
+}
+
 // A parallel-projection series: rotations about a tilted axis, per-frame scales and
 // translations, points in a ball of radius 150 (world units = pixels) off the origin.
 struct Series {

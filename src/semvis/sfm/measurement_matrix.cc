@@ -8,6 +8,7 @@
 #include <cstdlib>
 #include <random>
 #include <string>
+#include <string_view>
 
 #include "semvis/core/check.h"
 #include "semvis/core/file.h"
@@ -57,8 +58,34 @@ void CheckMeasurementMatrix(const MeasurementMatrix& data, bool require_frame_pa
   }
 }
 
-Eigen::MatrixXd ReadMatrixText(const std::filesystem::path& path) {
-  const std::string text = ReadFile(path);
+namespace {
+
+// A token for a message: at most 24 characters, bytes outside printable ASCII as \xNN, so a
+// binary file is never echoed to the terminal.
+std::string Printable(std::string_view token) {
+  std::string out;
+  char hex[8];
+  for (std::size_t i = 0; i < token.size() && i < 24; ++i) {
+    const unsigned char c = static_cast<unsigned char>(token[i]);
+    if (c >= 0x20 && c < 0x7f) {
+      out += static_cast<char>(c);
+    } else {
+      std::snprintf(hex, sizeof(hex), "\\x%02x", c);
+      out += hex;
+    }
+  }
+  if (token.size() > 24) out += "...";
+  return out;
+}
+
+bool IsSeparator(char c) { return c == ' ' || c == '\t' || c == '\r' || c == ','; }
+
+}  // namespace
+
+Eigen::MatrixXd ParseMatrixText(std::string_view text, std::string_view source) {
+  SEMVIS_CHECK(text.size() <= kMaxMatrixTextBytes,
+               source << ": " << text.size() << " bytes, more than the limit of "
+                      << kMaxMatrixTextBytes << " for a matrix text file");
   std::vector<double> values;
   Eigen::Index cols = -1;
   Eigen::Index rows = 0;
@@ -67,44 +94,51 @@ Eigen::MatrixXd ReadMatrixText(const std::filesystem::path& path) {
   std::string line;
   while (pos < text.size()) {
     std::size_t end = text.find('\n', pos);
-    if (end == std::string::npos) end = text.size();
+    if (end == std::string_view::npos) end = text.size();
     line.assign(text, pos, end - pos);
     pos = end + 1;
     ++line_number;
+    // strtod stops at a NUL byte, which would silently cut the line short.
+    SEMVIS_CHECK(line.find('\0') == std::string::npos,
+                 source << ":" << line_number << ": not a text file (NUL byte)");
     const std::size_t first = line.find_first_not_of(" \t\r");
     if (first == std::string::npos || line[first] == '#') continue;
     const char* p = line.c_str();
     Eigen::Index count = 0;
     while (true) {
-      while (*p == ' ' || *p == '\t' || *p == '\r' || *p == ',') ++p;
+      while (IsSeparator(*p)) ++p;
       if (*p == '\0') break;
       char* next = nullptr;
       errno = 0;
       const double value = std::strtod(p, &next);
-      const bool delimited = next != p && (*next == '\0' || *next == ' ' || *next == '\t' ||
-                                           *next == '\r' || *next == ',');
+      const bool delimited = next != p && (*next == '\0' || IsSeparator(*next));
       if (!delimited || (errno == ERANGE && std::isinf(value))) {
         const char* stop = p;
-        while (*stop && *stop != ' ' && *stop != '\t' && *stop != '\r') ++stop;
-        SEMVIS_CHECK(false, path.string() << ":" << line_number << ": not a number: '"
-                                          << std::string(p, stop) << "'");
+        while (*stop && !IsSeparator(*stop)) ++stop;
+        SEMVIS_CHECK(false, source << ":" << line_number << ": not a number: '"
+                                   << Printable(std::string_view(p, stop - p)) << "'");
       }
       values.push_back(value);
       ++count;
       p = next;
     }
+    SEMVIS_CHECK(count > 0, source << ":" << line_number << ": a row without values");
     if (cols < 0) cols = count;
-    SEMVIS_CHECK(count == cols, path.string() << ":" << line_number << ": " << count
-                                              << " values, expected " << cols
-                                              << " as on the first row");
+    SEMVIS_CHECK(count == cols, source << ":" << line_number << ": " << count
+                                       << " values, expected " << cols
+                                       << " as on the first row");
     ++rows;
   }
-  SEMVIS_CHECK(rows > 0, path.string() << ": no matrix rows");
+  SEMVIS_CHECK(rows > 0, source << ": no matrix rows");
   Eigen::MatrixXd matrix(rows, cols);
   for (Eigen::Index i = 0; i < rows; ++i) {
     for (Eigen::Index j = 0; j < cols; ++j) matrix(i, j) = values[i * cols + j];
   }
   return matrix;
+}
+
+Eigen::MatrixXd ReadMatrixText(const std::filesystem::path& path) {
+  return ParseMatrixText(ReadFile(path, kMaxMatrixTextBytes), path.string());
 }
 
 void WriteMatrixText(const std::filesystem::path& path, const Eigen::MatrixXd& matrix) {

@@ -9,6 +9,7 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <filesystem>
+#include <string_view>
 #include <vector>
 
 #include "semvis/features/features.h"
@@ -39,7 +40,11 @@ void CheckMeasurementMatrix(const MeasurementMatrix& data, bool require_frame_pa
 // Whitespace-separated text, one matrix row per line; blank lines and lines starting with '#'
 // are skipped. Tokens are parsed with strtod ("nan" and "inf" are accepted; the mask check
 // rejects them where they matter). Throws IoError for an unreadable file and InvalidArgument
-// "path:line: problem" for a bad token or a ragged row.
+// "path:line: problem" for a bad token (shown with bytes outside printable ASCII as \xNN), a
+// row without values, a ragged row, a NUL byte, or a text over kMaxMatrixTextBytes (checked
+// before reading: at most 32 M values, 256 MB as doubles).
+inline constexpr std::size_t kMaxMatrixTextBytes = std::size_t{64} << 20;
+Eigen::MatrixXd ParseMatrixText(std::string_view text, std::string_view source);
 Eigen::MatrixXd ReadMatrixText(const std::filesystem::path& path);
 
 // Writes with 17 significant digits, atomically.

@@ -157,6 +157,22 @@ TEST(MatrixText, ErrorsNameFileAndLine) {
   EXPECT_THROW(ReadMatrixText(TempFile("missing.txt")), IoError);
 }
 
+// Issue 16's bad text inputs: a NUL byte cut the line short without a word, binary bytes were
+// echoed into the message, and a row of commas made a matrix of 0 columns.
+TEST(MatrixText, BinaryInputIsNamedWithoutEchoingIt) {
+  const std::string binary = ErrorOf([] { ParseMatrixText("1 2\n3 \x01\xff\x1b[2J\n", "m.txt"); });
+  EXPECT_NE(binary.find("m.txt:2: not a number: '\\x01\\xff\\x1b[2J'"), std::string::npos) << binary;
+  const std::string nul = ErrorOf([] { ParseMatrixText(std::string("1 2\n3 4\0 5\n", 11), "m.txt"); });
+  EXPECT_NE(nul.find("m.txt:2: not a text file (NUL byte)"), std::string::npos) << nul;
+  const std::string commas = ErrorOf([] { ParseMatrixText(",,\n", "m.txt"); });
+  EXPECT_NE(commas.find("m.txt:1: a row without values"), std::string::npos) << commas;
+  const std::string long_token = ErrorOf([] { ParseMatrixText(std::string(100, 'x'), "m.txt"); });
+  EXPECT_NE(long_token.find("'" + std::string(24, 'x') + "...'"), std::string::npos) << long_token;
+  const Eigen::MatrixXd m = ParseMatrixText("1,2\r\n3\t4\n", "m.txt");
+  ASSERT_EQ(m.rows(), 2);
+  EXPECT_EQ(m(1, 1), 4.0);
+}
+
 TEST(MatrixText, MeasurementFilesAreCheckedTogether) {
   const auto m_path = TempFile("m.txt");
   const auto w_path = TempFile("w.txt");

@@ -1,6 +1,7 @@
 #include "semvis/track/tracker_io.h"
 
 #include <cmath>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <span>
@@ -33,7 +34,12 @@ class Reader {
   }
   void Integer(const char* key, int* value) {
     if (const json* v = Get(key)) {
-      SEMVIS_CHECK(v->is_number_integer(), source_ << ": " << Where() << key << ": expected an integer");
+      // get<int> would wrap 4294967297 to 1: the range is checked on the 64-bit value.
+      constexpr long long kMin = std::numeric_limits<int>::min(), kMax = std::numeric_limits<int>::max();
+      const bool in_range = v->is_number_unsigned()
+                                ? v->get<unsigned long long>() <= static_cast<unsigned long long>(kMax)
+                                : v->is_number_integer() && v->get<long long>() >= kMin && v->get<long long>() <= kMax;
+      SEMVIS_CHECK(in_range, source_ << ": " << Where() << key << ": expected an integer");
       *value = v->get<int>();
     }
   }
@@ -184,10 +190,12 @@ Eigen::VectorXd Vector(const json& v, int size, const std::string& where) {
 
 int BodyIndex(const json& v, std::span<const std::string> bodies, const std::string& where) {
   if (v.is_number_integer()) {
-    const int b = v.get<int>();
-    SEMVIS_CHECK(b >= 0 && b < static_cast<int>(bodies.size()),
+    SEMVIS_CHECK(!v.is_number_unsigned() || v.get<unsigned long long>() < bodies.size(),
+                 where << ": no body " << v.dump() << " (" << bodies.size() << " bodies)");
+    const long long b = v.get<long long>();
+    SEMVIS_CHECK(b >= 0 && b < static_cast<long long>(bodies.size()),
                  where << ": no body " << b << " (" << bodies.size() << " bodies)");
-    return b;
+    return static_cast<int>(b);
   }
   SEMVIS_CHECK(v.is_string(), where << ": expected a body name or index");
   const std::string name = v.get<std::string>();

@@ -186,6 +186,14 @@ TEST(TrackerOptionsJson, NewOptionsAreReadAndValidated) {
   EXPECT_THROW(TrackerOptionsFromJson(R"({"coarse_half_length_px": 65})", "t.json"), InvalidArgument);
   EXPECT_THROW(TrackerOptionsFromJson(R"({"loss": {"found_contrast": 0}})", "t.json"), InvalidArgument);
   EXPECT_THROW(TrackerOptionsFromJson(R"({"motion_prediction": 1})", "t.json"), InvalidArgument);
+  // 4294967297 would wrap to 1 in an int and pass the range check.
+  try {
+    TrackerOptionsFromJson(R"({"max_iterations": 4294967297})", "t.json");
+    ADD_FAILURE() << "no error";
+  } catch (const InvalidArgument& e) {
+    EXPECT_NE(std::string(e.what()).find("t.json: max_iterations: expected an integer"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(TrackerOptionsFromJson(R"({"search": {"half_length_px": -4294967284}})", "t.json"), InvalidArgument);
   TrackerOptions off;
   off.coarse_half_length_px = 0;
   EXPECT_TRUE(off.Check());
