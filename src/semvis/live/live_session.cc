@@ -123,6 +123,7 @@ LiveSession::LiveSession(ScanController& controller, const ScanRequest& full_fra
   lost_.assign(n, 0);
   typical_sigma_px_.assign(n, 0.0);
   last_ok_pose_ = tracker_.poses();
+  last_all_ok_poses_ = tracker_.poses();
 }
 
 LiveSession::~LiveSession() = default;
@@ -202,6 +203,7 @@ void LiveSession::TrackScan(const ScanResult& scan, LiveStep* step) {
     good_s_[b] = frame.t_s;
   }
   AddTruth(frame.t_s, step);
+  if (AllOk(step->poses)) last_all_ok_poses_ = tracker_.poses();
   force_full_ = false;
   if (any_lost) {
     // A body the retry's regions missed (unscanned) is as lost as the others: search it too;
@@ -352,7 +354,10 @@ void LiveSession::SearchScan(const ScanResult& scan, LiveStep* step) {
     if (!lost_[b]) continue;
     lost.push_back(b);
     models.push_back(tracker_.models()[b]);
-    reference.push_back(tracker_.poses()[b]);
+    // As a group: the poses of the last frame in which every body was ok, so that the group's
+    // template keeps the bodies' true relative placement (one arm re-locked after a jump and
+    // the other at its pose before it match nothing).
+    reference.push_back(options_.search_together ? last_all_ok_poses_[b] : tracker_.poses()[b]);
   }
   if (lost.empty()) {  // nothing lost (e.g. after a rescan): back to tracking
     mode_ = Mode::kTracking;

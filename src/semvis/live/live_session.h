@@ -170,6 +170,7 @@ class LiveSession {
   std::vector<std::uint8_t> lost_;
   std::vector<double> typical_sigma_px_;  // per body, on complete scans (0: none yet)
   std::vector<SE3> last_ok_pose_;
+  std::vector<SE3> last_all_ok_poses_;  // of the last frame with every body ok (group search)
   std::vector<double> row_times_;
   ImageU8 search_mask_;  // the coarse scan's mask less the bodies still tracked
   std::vector<EdgeSample> plan_edges_;  // PlanAtPoses
