@@ -49,17 +49,14 @@
 #include "semvis/sfm/pipeline.h"
 #include "semvis/eval/sim_series.h"
 #include "semvis/sfm/surface_mesh.h"
+#include "semvis/eval/eval_util.h"
 
 namespace semvis {
 namespace {
 
 constexpr double kDeg = std::numbers::pi / 180.0;
 
-std::string Fmt(const char* format, double a) {
-  char buf[64];
-  std::snprintf(buf, sizeof(buf), format, a);
-  return buf;
-}
+using eval::Fmt;
 
 double Seconds(std::chrono::steady_clock::time_point since) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();

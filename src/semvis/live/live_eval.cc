@@ -37,6 +37,7 @@
 #include "semvis/microscope/scenario.h"
 #include "semvis/microscope/simulated_sem.h"
 #include "semvis/track/visible_edges.h"
+#include "semvis/eval/eval_util.h"
 
 namespace semvis {
 namespace {
@@ -56,11 +57,7 @@ struct Config {
   double path_start_s = 1.0;
 };
 
-std::string Fmt(const char* format, double a) {
-  char buf[64];
-  std::snprintf(buf, sizeof(buf), format, a);
-  return buf;
-}
+using eval::Fmt;
 
 // The simulated SEM [behind a fault injector] and a live session on it, started from the
 // true poses at the first frame's mid time (as `semvis live`).

@@ -43,6 +43,7 @@
 #include "semvis/track/track_test_util.h"
 #include "semvis/track/tracker.h"
 #include "semvis/track/tracker_io.h"
+#include "semvis/eval/eval_util.h"
 
 namespace semvis {
 namespace {
@@ -56,11 +57,7 @@ struct Config {
   int moving_seeds = 5;
 };
 
-std::string Fmt(const char* format, double a) {
-  char buf[64];
-  std::snprintf(buf, sizeof(buf), format, a);
-  return buf;
-}
+using eval::Fmt;
 
 struct Session {
   Scenario scenario;
