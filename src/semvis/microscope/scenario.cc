@@ -692,10 +692,11 @@ Scenario ParseScenario(std::string_view json_text, std::string_view source_name,
   }
   if (root.Has("drift")) {
     const Node n = root.At("drift");
-    n.ExpectObject({"velocity_nm_per_min", "vibration_amplitude_nm", "vibration_frequency_hz",
-                    "vibration_phase_deg", "line_jitter_px"});
+    n.ExpectObject({"velocity_nm_per_min", "rotation_deg_per_min", "vibration_amplitude_nm",
+                    "vibration_frequency_hz", "vibration_phase_deg", "line_jitter_px"});
     DriftModel& o = s.scene.drift;
     o.velocity_m_per_s = n.Vector<2>("velocity_nm_per_min", o.velocity_m_per_s * 60e9) / 60e9;
+    o.rotation_rad_per_s = n.Number("rotation_deg_per_min", o.rotation_rad_per_s * 60 / kDeg) * kDeg / 60;
     o.vibration_amplitude_m = n.Vector<2>("vibration_amplitude_nm", o.vibration_amplitude_m * 1e9) / 1e9;
     o.vibration_frequency_hz = n.NonNegative("vibration_frequency_hz", o.vibration_frequency_hz);
     o.vibration_phase_rad = n.Number("vibration_phase_deg", 0) * kDeg;

@@ -16,7 +16,8 @@
 //                sharp_edges, sharp_edge_angle_deg, detector_shading, detector_direction,
 //                blur_sigma_px, blur_sigma_nm, background_yield}
 //   substrate:  {enabled, offset_um, yield, texture, grain_um, seed}
-//   drift:      {velocity_nm_per_min [x, y], vibration_amplitude_nm [x, y],
+//   drift:      {velocity_nm_per_min [x, y], rotation_deg_per_min (about the optical axis),
+//                vibration_amplitude_nm [x, y],
 //                vibration_frequency_hz, vibration_phase_deg, line_jitter_px}
 //   charging:   {enabled, gain_amplitude, offset_amplitude, time_scale_s, seed}
 //   sequence:   {frames (1), frame_interval_s (0: back to back), regions [[u0, v0, w, h], ...]}

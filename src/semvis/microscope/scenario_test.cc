@@ -62,6 +62,29 @@ TEST(Scenario, ParsesMicroscopeBodiesAndUnits) {
   EXPECT_NEAR((r - l).x(), 0, 1e-12);
 }
 
+// A rotational drift of 6 deg/min turns a world point on the x axis, 100 um from the optical
+// axis, by 6 degrees in 1 min about camera z, towards +y, while the axis itself stays put.
+TEST(Scenario, RotationalDriftTurnsTheSpecimenAboutTheOpticalAxis) {
+  const Scenario s = ParseScenario(
+      Minimal(R"([{"name": "c", "generator": "cantilever"}])",
+              R"("drift": {"velocity_nm_per_min": [0, 0], "rotation_deg_per_min": 6}, )"),
+      "test.json", ".");
+  const double six_deg = 6 * std::acos(-1.0) / 180;
+  EXPECT_NEAR(s.scene.drift.rotation_rad_per_s, six_deg / 60, 1e-15);
+  EXPECT_FALSE(s.scene.drift.IsZero());
+  const Eigen::Vector3d on_axis = s.scene.camera_from_world * Eigen::Vector3d::Zero();
+  EXPECT_LT((s.scene.CameraFromWorld(60.0) * Eigen::Vector3d::Zero() - on_axis).norm(), 1e-15);
+  const Eigen::Vector3d p_in_world(100e-6, 0, 0);
+  const Eigen::Vector3d before = s.scene.CameraFromWorld(0.0) * p_in_world - on_axis;
+  const Eigen::Vector3d after = s.scene.CameraFromWorld(60.0) * p_in_world - on_axis;
+  EXPECT_NEAR(std::atan2(after.y(), after.x()) - std::atan2(before.y(), before.x()), six_deg, 1e-12);
+  EXPECT_NEAR(after.norm(), before.norm(), 1e-15);
+  EXPECT_THROW(ParseScenario(Minimal(R"([{"name": "c", "generator": "cantilever"}])",
+                                     R"("drift": {"rotation_deg_per_min": "x"}, )"),
+                             "test.json", "."),
+               InvalidArgument);
+}
+
 TEST(Scenario, OverridesReplaceFramesSeedSpeedAndDwell) {
   ScenarioOverrides o;
   o.frames = 3;

@@ -89,6 +89,7 @@ double BodyTexture::Factor(const Eigen::Vector3d& p_model) const {
 
 bool DriftModel::Check() const {
   return velocity_m_per_s.allFinite() && vibration_amplitude_m.allFinite() &&
+         Finite(rotation_rad_per_s) &&
          Finite(vibration_frequency_hz) && vibration_frequency_hz >= 0 &&
          Finite(vibration_phase_rad) && Finite(line_jitter_px) && line_jitter_px >= 0 &&
          line_jitter_px <= 16;
@@ -104,7 +105,7 @@ Eigen::Vector2d DriftModel::OffsetM(double t_s) const {
 }
 
 bool DriftModel::IsZero() const {
-  return velocity_m_per_s.isZero() &&
+  return velocity_m_per_s.isZero() && rotation_rad_per_s == 0 &&
          (vibration_amplitude_m.isZero() || vibration_frequency_hz == 0);
 }
 
@@ -145,7 +146,10 @@ void Scene::Check() const {
 
 SE3 Scene::CameraFromWorld(double t_s) const {
   const Eigen::Vector2d d = drift.OffsetM(t_s);
-  return SE3(SO3(), Eigen::Vector3d(d.x(), d.y(), 0.0)) * camera_from_world;
+  const SO3 rotation = drift.rotation_rad_per_s == 0
+                           ? SO3()
+                           : SO3::Exp(Eigen::Vector3d(0.0, 0.0, drift.rotation_rad_per_s * t_s));
+  return SE3(rotation, Eigen::Vector3d(d.x(), d.y(), 0.0)) * camera_from_world;
 }
 
 SE3 Scene::CameraFromModel(int body, double t_s) const {

@@ -6,7 +6,7 @@
 // sem_optics.h), x right and y down in the image, z along the beam. Bodies are posed by
 // world_from_model(t) (their Trajectory); the camera sees
 //   camera_from_model(t) = camera_from_world(t) * world_from_model(t),
-//   camera_from_world(t) = T(drift(t)) * camera_from_world,
+//   camera_from_world(t) = T(drift(t)) * Rz(rotation_rate t) * camera_from_world,
 // so drift moves bodies and substrate together, as stage/specimen drift does (thesis sec. 3.5:
 // linear, uniform over the image, ~10 nm/min on the DSM 962), and the ground-truth poses
 // include it. Units: metres, seconds, radians; drift offsets are in the camera's x-y plane.
@@ -71,8 +71,12 @@ struct Substrate {
 
 // drift(t) = velocity t + vibration_amplitude sin(2 pi f t + phase) (camera x-y, metres),
 // plus per-line horizontal jitter of the beam (pixels, Gaussian, seeded per scan and line).
+// A rotational drift turns the specimen about the optical axis (camera z, through the
+// principal point) by rotation_rate t: a field that is not uniform, each point moving at
+// rotation_rate times its distance from the axis (Scene::CameraFromWorld).
 struct DriftModel {
   Eigen::Vector2d velocity_m_per_s = Eigen::Vector2d(10e-9 / 60.0, 0.0);  // 10 nm/min along x
+  double rotation_rad_per_s = 0.0;  // about camera +z (x towards y in the image)
   Eigen::Vector2d vibration_amplitude_m = Eigen::Vector2d::Zero();
   double vibration_frequency_hz = 0.0;
   double vibration_phase_rad = 0.0;
