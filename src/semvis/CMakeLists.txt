@@ -1,5 +1,5 @@
 # Layers, bottom to top (docs/architecture.md). A layer uses only those above it in this list.
-foreach(module core lie camera mesh render microscope features track live calib sfm eval apps)
+foreach(module core lie camera mesh render microscope features calib track live sfm eval apps)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
     add_subdirectory(${module})
   endif()

@@ -1,0 +1,8 @@
+# Target-free SEM calibration (thesis ch. 3): a tilt series -> f, principal point, regime,
+# distortion (sec. 3.4); OpenCV and Ceres stay private.
+semvis_add_library(NAME calib
+  SRCS calibration.cc
+  DEPS semvis::core semvis::lie semvis::camera Eigen3::Eigen
+  PRIVATE_DEPS nlohmann_json::nlohmann_json)
+
+semvis_add_test(MODULE calib NAME calibration SRCS calibration_test.cc DEPS semvis::calib)
