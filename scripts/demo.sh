@@ -32,7 +32,7 @@ echo "== tracking the gripper arms (SE(3), perspective, from the first frame's t
   --ground-truth "$seq/ground_truth.jsonl" --overlay "$out.tmp/track_overlay" \
   --summary "$out.tmp/track_summary.txt" --compensate-scan-motion \
   -o "$out.tmp/track_poses.jsonl" "$seq"/frame_*.tif > "$out.tmp/track_summary.json"
-"$semvis" plot "$out.tmp/track_poses.jsonl" -o "$out.tmp/track_poses.png"
+"$semvis" plot "$out.tmp/track_poses.jsonl" --ground-truth "$seq/ground_truth.jsonl" -o "$out.tmp/track_poses.png"
 cat "$out.tmp/track_summary.txt"
 
 echo "== live closed loop (sec. 4.6): scan, track, plan the next regions, scan; rectangle path at 135 um/s =="

@@ -1,10 +1,12 @@
 # The `semvis` command line: one table from subcommand to RunX (main.cc).
 add_executable(semvis main.cc cli.cc camera_command.cc scan_time_command.cc info_command.cc
   model_command.cc mesh_info_command.cc simulate_command.cc
-  track_command.cc live_command.cc plot_command.cc plot_util.cc force_command.cc factorize_command.cc reconstruct_command.cc)
+  track_command.cc live_command.cc plot_command.cc plot_util.cc python_plots.cc force_command.cc factorize_command.cc reconstruct_command.cc)
 target_compile_options(semvis PRIVATE ${SEMVIS_WARNINGS})
 target_link_libraries(semvis PRIVATE semvis::semvis CLI11::CLI11 nlohmann_json::nlohmann_json ${OpenCV_LIBS})
 target_include_directories(semvis SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+# The figures' matplotlib script in the source tree (python_plots.h; SEMVIS_PLOTS_PY overrides it).
+target_compile_definitions(semvis PRIVATE SEMVIS_PLOTS_PY="${PROJECT_SOURCE_DIR}/python/semvis/plots.py")
 install(TARGETS semvis RUNTIME DESTINATION bin)
 
 # `semvis live` at the command line: bad input (exit 2, one line, no output) and a short session.

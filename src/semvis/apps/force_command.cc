@@ -1,10 +1,14 @@
 // `semvis force POSES.jsonl --stiffness K -o DIR`: vision-based force sensing (thesis sec. 4.9.1,
 // Fig. 4.17) from the tracked probe and cantilever (track/force_sensing.h). Writes
 // DIR/force.json: {"stiffness_n_per_m", "ci90": [lo, hi], "cantilever_stiffness_n_per_m",
-// "frames_used", "frames_skipped", "offset_n", "residual_rms_n", ..., "samples": one per used
-// frame} and DIR/force.png (force against elongation with 1-sigma error bars, the fitted line
-// and its 90% confidence band), and prints force.json without its samples as one line. DIR is
-// built as a temporary sibling and renamed into place, so it is complete or absent.
+// "frames_used", "frames_skipped", "offset_n", "residual_rms_n", ..., "line": what the 90% band
+// needs (York's unscaled "slope_sigma_n_per_m", "intercept_sigma_n", "slope_intercept_covariance"
+// (N^2/m), "t_quantile", "error_scale": half width t sqrt(scale (var a + 2 e cov + e^2 var b))),
+// "samples": one per used frame, with "force_elongation_covariance_n_m"} and DIR/force.png (force
+// against elongation with 1-sigma error bars, the fitted line and its 90% confidence band, and
+// the residuals; matplotlib through python/semvis/plots.py, the OpenCV figure below without
+// Python), and prints force.json without "line" and "samples" as one line. DIR is built as a
+// temporary sibling and renamed into place, so it is complete or absent.
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
@@ -21,6 +25,7 @@
 #include "semvis/apps/cli.h"
 #include "semvis/apps/commands.h"
 #include "semvis/apps/plot_util.h"
+#include "semvis/apps/python_plots.h"
 #include "semvis/core/check.h"
 #include "semvis/core/file.h"
 #include "semvis/track/force_sensing.h"
@@ -162,7 +167,8 @@ nlohmann::json SamplesJson(const ForceSensingResult& r) {
                        {"elongation_m", s.elongation_m},
                        {"elongation_sigma_m", s.elongation_sigma_m},
                        {"force_n", s.force_n},
-                       {"force_sigma_n", s.force_sigma_n}});
+                       {"force_sigma_n", s.force_sigma_n},
+                       {"force_elongation_covariance_n_m", s.force_elongation_covariance}});
   }
   return samples;
 }
@@ -241,11 +247,17 @@ int RunForce(int argc, char** argv) {
   nlohmann::json summary = ToJson(result, options);
   nlohmann::json document = summary;
   document["poses"] = input;
+  const LineFit& fit = result.fit;
+  document["line"] = {{"slope_sigma_n_per_m", fit.slope_sigma},
+                      {"intercept_sigma_n", fit.intercept_sigma},
+                      {"slope_intercept_covariance", fit.slope_intercept_covariance},
+                      {"t_quantile", fit.t_quantile},
+                      {"error_scale", fit.ErrorScale()}};
   document["samples"] = SamplesJson(result);
   const cv::Mat plot = DrawLoadCurve(result, options.cantilever_stiffness_n_per_m);
   WriteFolderAtomic(output, [&](const fs::path& dir) {
     WriteFileAtomic(dir / "force.json", document.dump(2) + "\n");
-    WritePng(dir / "force.png", plot);
+    if (!DrawWithPython({"force", {dir / "force.json"}, {}, dir / "force.png"})) WritePng(dir / "force.png", plot);
   });
   std::cout << summary.dump() << std::endl;
   SEMVIS_CHECK_RUNTIME(result.fit.status == FitStatus::kOk,

@@ -1,7 +1,8 @@
 // `semvis live SCENARIO [--roi] [--target-hz H] [--duration S] [--seed N] -o DIR`: the closed
 // loop scan -> track -> plan -> scan (live/live_session.h) on the simulated SEM, from the true
 // poses at the start. DIR/poses.jsonl (one line per tracked frame and body, as `semvis track`
-// writes, plus "t_s", "error_px" and "error_m" against the simulator's truth) and
+// writes, plus "t_s", "error_px" and "error_m" against the simulator's truth, and "truth", the
+// simulator's camera_from_model at t_s as {"rotation", "translation"}) and
 // DIR/frames.jsonl (one line per scan) stream line by line into *.partial files that are
 // renamed when the session ends, so a file under its final name is always complete. A summary
 // JSON line goes to stdout.
@@ -17,6 +18,7 @@
 
 #include "semvis/apps/cli.h"
 #include "semvis/apps/commands.h"
+#include "semvis/camera/camera_json.h"
 #include "semvis/core/check.h"
 #include "semvis/core/file.h"
 #include "semvis/core/log.h"
@@ -60,12 +62,16 @@ class LineFile {
   bool committed_ = false;
 };
 
-std::string PoseLine(const LiveStep& step, const LivePose& pose) {
+// `truth`: camera_from_model of every body at the frame's time (the simulator's).
+std::string PoseLine(const LiveStep& step, const LivePose& pose, const std::vector<SE3>& truth) {
   std::string line = TrackLineJson(step.frame.index, pose.body, pose.result);
   nlohmann::json extra = {{"t_s", step.frame.t_s}};
   if (pose.has_truth) {
     extra["error_px"] = pose.error_px;
     extra["error_m"] = pose.error_m;
+  }
+  if (pose.body >= 0 && pose.body < static_cast<int>(truth.size())) {
+    extra["truth"] = PoseToJsonValue(truth[pose.body]);
   }
   // TrackLineJson is one JSON object; append the fields before its closing brace.
   const std::string e = extra.dump();
@@ -207,7 +213,8 @@ int RunLive(int argc, char** argv) {
       frame_line += ",\"injected\":" + kinds.dump() + "}";
     }
     frames_file.Write(frame_line);
-    for (const LivePose& pose : step.poses) poses_file.Write(PoseLine(step, pose));
+    const std::vector<SE3> true_poses = step.poses.empty() ? std::vector<SE3>{} : truth(step.frame.t_s);
+    for (const LivePose& pose : step.poses) poses_file.Write(PoseLine(step, pose, true_poses));
     if (!warned && !session.target_reachable()) {
       std::ostringstream message;
       message.precision(3);

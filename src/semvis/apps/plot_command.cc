@@ -1,9 +1,11 @@
-// `semvis plot POSES.jsonl -o FILE.png`: position (um) and rotation (rad, rotation vector)
-// of every body against frame number, one panel per quantity, drawn with OpenCV.
-// `--kind rates FRAMES.jsonl` (of `semvis live`): estimated, measured and target frame rate
-// against time (thesis Fig. 4.12). `--kind trajectory POSES.jsonl...` (of `semvis live`, e.g. a
-// full-frame and an ROI run): the x-y path of every body's model origin, one colour per file
-// (Fig. 4.11), ok poses only.
+// `semvis plot POSES.jsonl [--ground-truth GT.jsonl] -o FILE.png`: position (um) and rotation
+// of every body against frame number, one panel per quantity. `--kind rates FRAMES.jsonl` (of
+// `semvis live`): estimated, measured and target frame rate against time (thesis Fig. 4.12).
+// `--kind trajectory POSES.jsonl...` (of `semvis live`, e.g. a full-frame and an ROI run): the
+// x-y path of every body's model origin, one colour per file (Fig. 4.11), ok poses only.
+// The inputs are read and checked here (bad input: exit 2); the figure is drawn by matplotlib
+// through python/semvis/plots.py (python_plots.h), with the truth and the covariance's +-2 sigma
+// bands; without Python, or when it fails, by the plain OpenCV figures below (no truth, no bands).
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
@@ -18,6 +20,7 @@
 #include "semvis/apps/cli.h"
 #include "semvis/apps/commands.h"
 #include "semvis/apps/plot_util.h"
+#include "semvis/apps/python_plots.h"
 #include "semvis/camera/camera_json.h"
 #include "semvis/core/check.h"
 
@@ -133,7 +136,7 @@ void DrawCurves(cv::Mat& canvas, const std::vector<Curve>& curves, const std::st
 }
 
 // Fig. 4.12: the rates of every scan against time.
-void PlotRates(const std::string& input, const std::string& output) {
+cv::Mat PlotRates(const std::string& input) {
   Curve estimated{"estimated", {200, 60, 0}, {}, true}, measured{"measured", {0, 0, 200}, {}, true},
       target{"target", {150, 150, 150}, {}, false};
   ForEachJsonLine(input, [&](const nlohmann::json& j, const std::string& where) {
@@ -148,11 +151,11 @@ void PlotRates(const std::string& input, const std::string& output) {
   if (!target.points.empty()) curves.push_back(target);
   cv::Mat canvas(480, 800, CV_8UC3, cv::Scalar(255, 255, 255));
   DrawCurves(canvas, curves, "frame rate per scan (Fig. 4.12)", "time (s)", "rate (Hz)", false);
-  WritePng(output, canvas);
+  return canvas;
 }
 
 // Fig. 4.11: the x-y path of each body's model origin, per file.
-void PlotTrajectories(const std::vector<std::string>& inputs, const std::string& output) {
+cv::Mat PlotTrajectories(const std::vector<std::string>& inputs) {
   const cv::Scalar colours[] = {{200, 60, 0}, {0, 0, 200}, {40, 160, 40}, {160, 0, 160}};
   std::vector<Curve> curves;
   for (std::size_t f = 0; f < inputs.size(); ++f) {
@@ -172,33 +175,11 @@ void PlotTrajectories(const std::vector<std::string>& inputs, const std::string&
   }
   cv::Mat canvas(640, 800, CV_8UC3, cv::Scalar(255, 255, 255));
   DrawCurves(canvas, curves, "tracked trajectories (Fig. 4.11)", "x (um, camera)", "-y (um; camera y points down)", true);
-  WritePng(output, canvas);
+  return canvas;
 }
 
-}  // namespace
-
-int RunPlot(int argc, char** argv) {
-  CLI::App app("Plot tracked position and rotation of every body against frame number.", "semvis plot");
-  std::vector<std::string> inputs;
-  std::string output, kind = "poses";
-  app.add_option("input", inputs, "POSES.jsonl (semvis track, semvis live) or FRAMES.jsonl (semvis live)")->required();
-  app.add_option("-o,--output", output, "PNG file to write")->required();
-  app.add_option("--kind", kind, "poses: pose against frame; rates: FRAMES.jsonl rates against time (Fig. 4.12); "
-                                 "trajectory: x-y paths of one or more POSES.jsonl (Fig. 4.11)")
-      ->check(CLI::IsMember({"poses", "rates", "trajectory"}))
-      ->capture_default_str();
-  if (auto code = Parse(app, argc, argv)) return *code;
-  SEMVIS_CHECK(kind == "trajectory" || inputs.size() == 1, "--kind " << kind << " takes one input file, got " << inputs.size());
-  if (kind == "rates") {
-    PlotRates(inputs[0], output);
-    return kExitOk;
-  }
-  if (kind == "trajectory") {
-    PlotTrajectories(inputs, output);
-    return kExitOk;
-  }
-  const std::string& input = inputs[0];
-
+// Pose against frame, one panel per quantity.
+cv::Mat PlotPoses(const std::string& input) {
   std::map<int, Series> series;
   ForEachJsonLine(input, [&](const nlohmann::json& j, const std::string& where) {
     SEMVIS_CHECK(j.contains("frame") && j["frame"].is_number() && j.contains("body") && j["body"].is_number_integer(),
@@ -219,7 +200,48 @@ int RunPlot(int argc, char** argv) {
   for (int c = 0; c < 6; ++c) {
     DrawPanel(canvas, cv::Rect((c / 3) * panel_w, (c % 3) * panel_h, panel_w, panel_h), titles[c], series, c);
   }
-  WritePng(output, canvas);
+  return canvas;
+}
+
+// The ground truth is read by plots.py; here only that it opens and has a line.
+void CheckGroundTruth(const std::string& path) {
+  int lines = 0;
+  ForEachJsonLine(path, [&](const nlohmann::json& j, const std::string& where) {
+    SEMVIS_CHECK(j.contains("frame") && j.contains("body") && j.contains("pose"),
+                 where << ": expected \"frame\", \"body\" and \"pose\" (ground_truth.jsonl of semvis simulate)");
+    ++lines;
+  });
+  SEMVIS_CHECK(lines > 0, path << ": no poses");
+}
+
+}  // namespace
+
+int RunPlot(int argc, char** argv) {
+  CLI::App app("Plot tracked poses against frame number, the live loop's rates (Fig. 4.12) or paths (Fig. 4.11).",
+               "semvis plot");
+  std::vector<std::string> inputs;
+  std::string output, kind = "poses", ground_truth;
+  app.add_option("input", inputs, "POSES.jsonl (semvis track, semvis live) or FRAMES.jsonl (semvis live)")->required();
+  app.add_option("-o,--output", output, "PNG file to write")->required();
+  app.add_option("--kind", kind, "poses: pose against frame; rates: FRAMES.jsonl rates against time (Fig. 4.12); "
+                                 "trajectory: x-y paths of one or more POSES.jsonl (Fig. 4.11)")
+      ->check(CLI::IsMember({"poses", "rates", "trajectory"}))
+      ->capture_default_str();
+  app.add_option("--ground-truth", ground_truth,
+                 "poses: ground_truth.jsonl of semvis simulate, drawn with the estimate and as the error");
+  if (auto code = Parse(app, argc, argv)) return *code;
+  SEMVIS_CHECK(kind == "trajectory" || inputs.size() == 1, "--kind " << kind << " takes one input file, got " << inputs.size());
+  SEMVIS_CHECK(ground_truth.empty() || kind == "poses", "--ground-truth is for --kind poses, not " << kind);
+  // The raster figure is drawn first: it checks the input (one line, exit 2) and is the fallback.
+  const cv::Mat fallback = kind == "rates"        ? PlotRates(inputs[0])
+                           : kind == "trajectory" ? PlotTrajectories(inputs)
+                                                  : PlotPoses(inputs[0]);
+  PythonPlotRequest request{kind, {inputs.begin(), inputs.end()}, {}, output};
+  if (!ground_truth.empty()) {
+    CheckGroundTruth(ground_truth);
+    request.extra_args = {"--truth", ground_truth};
+  }
+  if (!DrawWithPython(request)) WritePng(output, fallback);
   return kExitOk;
 }
 

@@ -22,6 +22,7 @@
 
 #include "semvis/apps/cli.h"
 #include "semvis/apps/commands.h"
+#include "semvis/apps/python_plots.h"
 #include "semvis/core/check.h"
 #include "semvis/core/file.h"
 #include "semvis/core/log.h"
@@ -94,6 +95,11 @@ void WriteOutputs(const std::filesystem::path& dir, const Reconstruction& rec,
     ReportExtras extras;
     extras.observations = &rec.observations;
     extras.image_names = paths;
+    // Figs. 5.14 and 5.15 by matplotlib (python_plots.h); the raster figures without Python.
+    extras.draw_figure = [](const std::string& kind, const std::filesystem::path& data,
+                            const std::filesystem::path& png) {
+      return DrawWithPython({kind, {data}, {}, png});
+    };
     if (outputs.mesh) {
       extras.mesh = &mesh;
       extras.depth_order = &depth_order;

@@ -29,7 +29,7 @@ semvis_add_test(MODULE sfm NAME track_completion SRCS track_completion_test.cc D
 semvis_add_test(MODULE sfm NAME observation_refinement SRCS observation_refinement_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME bundle_adjustment SRCS bundle_adjustment_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME surface_mesh SRCS surface_mesh_test.cc DEPS semvis::sfm)
-semvis_add_test(MODULE sfm NAME report SRCS report_test.cc DEPS semvis::sfm)
+semvis_add_test(MODULE sfm NAME report SRCS report_test.cc DEPS semvis::sfm nlohmann_json::nlohmann_json)
 semvis_add_test(MODULE sfm NAME depth_order SRCS depth_order_test.cc DEPS semvis::sfm)
 semvis_add_test(MODULE sfm NAME export SRCS export_test.cc DEPS semvis::sfm nlohmann_json::nlohmann_json)
 if(TARGET semvis_microscope)

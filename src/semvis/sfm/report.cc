@@ -5,6 +5,7 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <nlohmann/json.hpp>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -524,6 +525,29 @@ ReportResult WriteReport(const std::filesystem::path& dir, const Reconstruction&
     WriteImage(dir / name, image);
     result.files.push_back(dir / name);
   };
+  // A plot's data file, then the plot: by extras.draw_figure where it draws it, else the raster.
+  const auto plot = [&](const std::string& kind, const std::string& stem, const nlohmann::json& data,
+                        const std::function<ImageRgb8()>& raster) {
+    WriteFileAtomic(dir / (stem + ".json"), data.dump() + "\n");
+    result.files.push_back(dir / (stem + ".json"));
+    const std::filesystem::path png = dir / (stem + ".png");
+    if (extras.draw_figure && extras.draw_figure(kind, dir / (stem + ".json"), png)) {
+      result.files.push_back(png);
+    } else {
+      write(stem + ".png", raster());
+    }
+  };
+  const auto histogram = [&](const std::string& title) {
+    double sum_sq = 0;
+    for (double e : result.errors_px) sum_sq += e * e;
+    const nlohmann::json data = {
+        {"errors_px", result.errors_px}, {"per_observation", result.per_observation},
+        {"bins", options.histogram_bins},
+        {"rms_px", result.errors_px.empty() ? 0.0 : std::sqrt(sum_sq / result.errors_px.size())},
+        {"title", title}};
+    plot("reprojection", "reprojection_errors", data,
+         [&] { return DrawErrorHistogram(result.errors_px, title, options); });
+  };
 
   std::vector<int> per_frame, per_pair;
   for (const ReconstructedFrame& frame : rec.frames) per_frame.push_back(frame.observations);
@@ -531,8 +555,7 @@ ReportResult WriteReport(const std::filesystem::path& dir, const Reconstruction&
     const MeasurementMatrix& obs = *extras.observations;
     result.errors_px = ReprojectionErrors(rec, obs);
     result.per_observation = true;
-    write("reprojection_errors.png",
-          DrawErrorHistogram(result.errors_px, "reprojection error of every observation", options));
+    histogram("reprojection error of every observation");
     write("visibility.png", DrawVisibility(obs.w, options));
     for (long f = 0; f + 1 < static_cast<long>(rec.frames.size()); ++f) {
       per_pair.push_back(static_cast<int>(
@@ -540,8 +563,7 @@ ReportResult WriteReport(const std::filesystem::path& dir, const Reconstruction&
     }
   } else {
     for (const ReconstructedPoint& p : rec.points) result.errors_px.push_back(p.reprojection_error_px);
-    write("reprojection_errors.png",
-          DrawErrorHistogram(result.errors_px, "per-point RMS reprojection error", options));
+    histogram("per-point RMS reprojection error");
     for (std::size_t f = 0; f + 1 < rec.frames.size(); ++f) {
       int shared = 0;
       for (const PairMatches& p : rec.pairs) {
@@ -551,7 +573,10 @@ ReportResult WriteReport(const std::filesystem::path& dir, const Reconstruction&
       per_pair.push_back(shared);
     }
   }
-  write("matches.png", DrawMatchCounts(per_frame, per_pair, options));
+  plot("matches", "matches",
+       {{"per_frame", per_frame}, {"per_pair", per_pair},
+        {"title", std::to_string(rec.frames.size()) + " frames, " + std::to_string(rec.points.size()) + " points"}},
+       [&] { return DrawMatchCounts(per_frame, per_pair, options); });
 
   std::vector<Eigen::Vector3d> positions;
   std::vector<std::uint8_t> grey;

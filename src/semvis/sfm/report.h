@@ -1,9 +1,13 @@
-// The reconstruction report: PNG figures drawn with OpenCV and a markdown summary.
+// The reconstruction report: PNG figures drawn with OpenCV (or, for the two plots, by
+// ReportExtras::draw_figure: the CLI's matplotlib) and a markdown summary.
 //
+// DIR/reprojection_errors.json {"errors_px": [...], "per_observation": bool, "bins": n,
+//                              "rms_px": r, "title": "..."}: the histogram's data
 // DIR/reprojection_errors.png  histogram of the reprojection error of every kept observation
 //                              (thesis Fig. 5.15), pixels; per-point RMS when no observations
 // DIR/visibility.png           the visibility mask W, frames (rows) x points (columns, sorted by
 //                              first frame, then last), blue = observed (Fig. 5.1)
+// DIR/matches.json            {"per_frame": [...], "per_pair": [...], "title": "..."}
 // DIR/matches.png              points per frame and points shared by consecutive frames (Fig. 5.14)
 // DIR/view_<angle>.png         the point cloud seen orthographically by a camera turned by
 //                              <angle> degrees about the fitted axis from the first frame:
@@ -17,6 +21,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -50,6 +55,12 @@ struct ReportExtras {
   std::vector<std::string> image_names;  // indexed by ReconstructedFrame::image_index
   const SurfaceMeshResult* mesh = nullptr;
   const DepthOrder* depth_order = nullptr;  // CheckDepthOrder of the mesh
+  // Draws a plot from its data file: kind "reprojection" (reprojection_errors.json) or
+  // "matches" (matches.json), to `png`. Returns false to have the raster figure drawn instead;
+  // empty: the raster figures. (The library draws no plots itself beyond the raster ones.)
+  std::function<bool(const std::string& kind, const std::filesystem::path& data,
+                     const std::filesystem::path& png)>
+      draw_figure;
 };
 
 struct ReportResult {

@@ -9,6 +9,7 @@
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include "semvis/core/check.h"
 #include "semvis/core/file.h"
@@ -294,9 +295,9 @@ TEST(Report, WritesEveryFigureAndTheSummary) {
     EXPECT_TRUE(std::filesystem::exists(f)) << f;
     names.push_back(f.filename().string());
   }
-  EXPECT_THAT(names, ::testing::ElementsAre("reprojection_errors.png", "visibility.png",
-                                            "matches.png", "view_0.png", "view_90.png",
-                                            "report.md"));
+  EXPECT_THAT(names, ::testing::ElementsAre("reprojection_errors.json", "reprojection_errors.png",
+                                            "visibility.png", "matches.json", "matches.png",
+                                            "view_0.png", "view_90.png", "report.md"));
   const GrayImage view = ReadGrayImage(dir / "view_90.png");
   EXPECT_EQ(view.pixels.width(), ReportOptions{}.render_size);
   const std::string md = ReadFile(dir / "report.md");
@@ -305,6 +306,37 @@ TEST(Report, WritesEveryFigureAndTheSummary) {
   EXPECT_THAT(md, HasSubstr("| 3 | d.tif | 34.377 |"));      // 0.6 rad
   EXPECT_THAT(md, HasSubstr("| 0 | 1 | 11.459 | 11.459 | 0.00 |"));  // 0.2 rad about y
   EXPECT_THAT(md, HasSubstr("![matches.png](matches.png)"));
+  std::filesystem::remove_all(dir);
+}
+
+// The plots go to extras.draw_figure with their data files; where it declines, the raster.
+TEST(Report, DrawFigureGetsThePlotsDataAndCanDecline) {
+  MeasurementMatrix observations;
+  const Reconstruction rec = SmallReconstruction(&observations);
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() / "semvis_report_test3";
+  std::filesystem::remove_all(dir);
+  ReportExtras extras;
+  extras.observations = &observations;
+  std::vector<std::string> kinds;
+  extras.draw_figure = [&](const std::string& kind, const std::filesystem::path& data,
+                           const std::filesystem::path& png) {
+    kinds.push_back(kind);
+    if (kind == "matches") return false;  // declined: the raster figure is drawn
+    WriteFileAtomic(png, "drawn from " + data.filename().string());
+    return true;
+  };
+  const ReportResult result = WriteReport(dir, rec, ReportOptions{}, extras);
+  EXPECT_THAT(kinds, ::testing::ElementsAre("reprojection", "matches"));
+  EXPECT_EQ(ReadFile(dir / "reprojection_errors.png"), "drawn from reprojection_errors.json");
+  EXPECT_EQ(ReadGrayImage(dir / "matches.png").pixels.width(), ReportOptions{}.plot_width);
+  const nlohmann::json errors = nlohmann::json::parse(ReadFile(dir / "reprojection_errors.json"));
+  ASSERT_EQ(errors["errors_px"].size(), result.errors_px.size());
+  EXPECT_DOUBLE_EQ(errors["errors_px"][7].get<double>(), result.errors_px[7]);
+  EXPECT_TRUE(errors["per_observation"].get<bool>());
+  const nlohmann::json matches = nlohmann::json::parse(ReadFile(dir / "matches.json"));
+  ASSERT_EQ(matches["per_frame"].size(), rec.frames.size());
+  EXPECT_EQ(matches["per_frame"][0].get<int>(), rec.frames[0].observations);
+  EXPECT_EQ(matches["per_pair"].size(), rec.frames.size() - 1);
   std::filesystem::remove_all(dir);
 }
 
