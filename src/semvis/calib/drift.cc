@@ -116,10 +116,14 @@ ShiftEstimate Refine(const Prepared& reference, const Prepared& moving, Region r
   return e;
 }
 
+// A weak tile's phase correlation can peak on noise far from the prior (17 px off, response
+// 0.06, where its neighbours' frames gave 0.3); a peak farther than search_radius_px from the
+// prior is not trusted, and the refinement starts from the prior instead.
 ShiftEstimate MeasureShift(const Prepared& reference, const Prepared& moving, Region region,
                            const Eigen::Vector2d& prior, const DriftOptions& options) {
-  const ShiftEstimate coarse = PhaseCorrelate(reference, moving, region, prior);
+  ShiftEstimate coarse = PhaseCorrelate(reference, moving, region, prior);
   if (!coarse.ok || coarse.response < options.min_response) return coarse;
+  if ((coarse.shift_px - prior).norm() > options.search_radius_px) coarse.shift_px = prior;
   ShiftEstimate fine = Refine(reference, moving, region, coarse, options);
   fine.response = coarse.response;
   return fine;
@@ -261,11 +265,9 @@ void MeasureFrames(const std::vector<Prepared>& frames, const std::vector<double
   }
 }
 
-// Per tile, the shifts against frame 0 from the whole frame's, and each frame's affine field.
+// Per tile, the shifts against frame 0.
 void MeasureTiles(const std::vector<Prepared>& frames, const DriftOptions& options, DriftResult* result) {
   const int width = frames[0].intensity.cols, height = frames[0].intensity.rows;
-  const Eigen::Vector2d centre(0.5 * (width - 1), 0.5 * (height - 1));
-  std::vector<Eigen::Vector2d> offsets;
   for (const Region& r : TileRegions(width, height, options)) {
     DriftTile tile;
     tile.origin_px = Eigen::Vector2i(r.u0, r.v0);
@@ -282,12 +284,20 @@ void MeasureTiles(const std::vector<Prepared>& frames, const DriftOptions& optio
       tile.shifts_px.push_back(e.shift_px);
       tile.min_response = std::min(tile.min_response, e.response);
     }
-    offsets.push_back(tile.centre_px - centre);
     result->tiles.push_back(tile);
   }
-  for (std::size_t k = 1; k < frames.size(); ++k) {
-    std::vector<Eigen::Vector2d> shifts;
-    for (const DriftTile& t : result->tiles) shifts.push_back(t.shifts_px[k]);
+}
+
+// Each frame's affine field from the shifts of the tiles that are not outliers.
+void FitFrameFields(int width, int height, DriftResult* result) {
+  const Eigen::Vector2d centre(0.5 * (width - 1), 0.5 * (height - 1));
+  for (std::size_t k = 1; k < result->frames.size(); ++k) {
+    std::vector<Eigen::Vector2d> offsets, shifts;
+    for (const DriftTile& t : result->tiles) {
+      if (t.outlier) continue;
+      offsets.push_back(t.centre_px - centre);
+      shifts.push_back(t.shifts_px[k]);
+    }
     const AffineField f = FitAffineField(offsets, shifts);
     result->frames[k].field_translation_px = f.translation;
     result->frames[k].field_gradient = f.gradient;
@@ -325,16 +335,29 @@ void FitUniformity(const DriftOptions& options, int width, int height, DriftResu
   const Eigen::Vector2d centre(0.5 * (width - 1), 0.5 * (height - 1));
   std::vector<double> t_min;
   for (const DriftFrame& f : result->frames) t_min.push_back((f.time_s - result->frames[0].time_s) / kSecondsPerMinute);
-  std::vector<Eigen::Vector2d> offsets, rates;
-  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  std::vector<double> residuals;
   for (DriftTile& tile : result->tiles) {
     const LineFit line = FitLine(t_min, tile.shifts_px);
     tile.rate_px_per_min = line.slope;
     tile.residual_rms_px = line.residual_rms;
-    offsets.push_back(tile.centre_px - centre);
-    rates.push_back(line.slope);
-    mean += line.slope / static_cast<double>(result->tiles.size());
+    residuals.push_back(line.residual_rms);
   }
+  // A tile whose shifts leave its line by far more than the others' (a mismatch in one frame)
+  // would tilt the field; it is flagged and left out of the fit.
+  std::nth_element(residuals.begin(), residuals.begin() + residuals.size() / 2, residuals.end());
+  const double limit = std::max(options.tile_outlier_factor * residuals[residuals.size() / 2],
+                                options.linearity_tolerance_px);
+  std::vector<Eigen::Vector2d> offsets, rates;
+  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  for (DriftTile& tile : result->tiles) {
+    tile.outlier = tile.residual_rms_px > limit;
+    if (tile.outlier) continue;
+    offsets.push_back(tile.centre_px - centre);
+    rates.push_back(tile.rate_px_per_min);
+  }
+  SEMVIS_CHECK_RUNTIME(rates.size() >= 3, "only " << rates.size() << " of " << result->tiles.size()
+                                                  << " tiles follow a line: too little texture for the uniformity test");
+  for (const Eigen::Vector2d& r : rates) mean += r / static_cast<double>(rates.size());
   double ss = 0;
   for (const Eigen::Vector2d& r : rates) ss += (r - mean).squaredNorm();
   result->translation_only_rms_px_per_min = std::sqrt(ss / rates.size());
@@ -345,7 +368,7 @@ void FitUniformity(const DriftOptions& options, int width, int height, DriftResu
   result->rotation_rad_per_min = 0.5 * (field.gradient(1, 0) - field.gradient(0, 1));
   result->scale_per_min = 0.5 * field.gradient.trace();
   result->max_deviation_px_per_min = 0;
-  for (const Eigen::Vector2d& x : offsets) {
+  for (const Eigen::Vector2d& x : offsets) {  // inlier tiles only
     result->max_deviation_px_per_min = std::max(result->max_deviation_px_per_min, (field.gradient * x).norm());
   }
   const double duration_min = result->duration_s / kSecondsPerMinute;
@@ -368,6 +391,8 @@ std::string DriftOptions::Problem() const {
   else if (max_iterations < 1) p << "max_iterations must be >= 1, got " << max_iterations;
   else if (!(std::isfinite(convergence_px) && convergence_px > 0)) p << "convergence_px must be > 0, got " << convergence_px;
   else if (!(finite_nonneg(min_response) && min_response < 1)) p << "min_response must be in [0, 1), got " << min_response;
+  else if (!(std::isfinite(search_radius_px) && search_radius_px > 0)) p << "search_radius_px must be > 0, got " << search_radius_px;
+  else if (!(std::isfinite(tile_outlier_factor) && tile_outlier_factor >= 1)) p << "tile_outlier_factor must be >= 1, got " << tile_outlier_factor;
   else if (!finite_nonneg(linearity_tolerance_px)) p << "linearity_tolerance_px must be >= 0, got " << linearity_tolerance_px;
   else if (!finite_nonneg(uniformity_fraction)) p << "uniformity_fraction must be >= 0, got " << uniformity_fraction;
   else if (!finite_nonneg(uniformity_floor_px)) p << "uniformity_floor_px must be >= 0, got " << uniformity_floor_px;
@@ -386,6 +411,7 @@ DriftResult MeasureDrift(const std::vector<ImageU16>& images, const std::vector<
   MeasureTiles(frames, options, &result);
   FitRates(options, &result);
   FitUniformity(options, images[0].width(), images[0].height(), &result);
+  FitFrameFields(images[0].width(), images[0].height(), &result);
   return result;
 }
 
@@ -435,6 +461,7 @@ std::string DriftResultToJson(const DriftResult& r) {
                      {"rate_px_per_min", Vec(t.rate_px_per_min)},
                      {"residual_rms_px", t.residual_rms_px},
                      {"min_response", t.min_response},
+                     {"outlier", t.outlier},
                      {"shifts_px", shifts}});
   }
   nlohmann::json j = {

@@ -7,13 +7,16 @@
 // over the region (bilinear I_k, Hann weights w, both images smoothed alike), whose gain a and
 // offset b absorb slow brightness changes (charging). It is measured over the whole frame
 // (the drift), against the first frame and against the previous one, and over each tile of a
-// grid (the uniformity).
+// grid (the uniformity). The shift against the first frame is predicted from the previous
+// frame's plus the step (a tile's from its own previous shift plus the frame's step), so the
+// drift may exceed half a tile; a phase-correlation peak farther than search_radius_px from
+// the prediction is not trusted and the refinement starts from the prediction.
 //
 // Rate: the least-squares line s_k = s_0 + v t_k per axis (px/min; nm/min when the pixel size
 // is known), with its standard error from the residual. Linear: the line's residual RMS is at
 // most linearity_tolerance_px; the quadratic term of a second fit is reported beside it.
 // Uniform: an affine rate field v(x) = v_c + G (x - c) fitted to the tiles' rates (c the image
-// centre); the drift is uniform when |G (x_i - c)| at every tile centre x_i stays within the
+// centre; tiles whose line residual is an outlier left out); the drift is uniform when |G (x_i - c)| at every tile centre x_i stays within the
 // tolerance max(uniformity_fraction |v_c|, uniformity_floor_px / series duration), i.e. the
 // field differs from one translation by less than a fraction of the rate and by less than
 // uniformity_floor_px over the whole series. G's antisymmetric part is the rotation rate
@@ -41,6 +44,8 @@ struct DriftOptions {
   int max_iterations = 30;               // Gauss-Newton, per shift
   double convergence_px = 1e-4;          // ... stops when a step is shorter than this
   double min_response = 0.02;            // phase-correlation peak below this: no match
+  double search_radius_px = 2.0;         // a peak this far from the prediction is not trusted
+  double tile_outlier_factor = 4.0;      // tile line residual over this x the median: outlier
   double linearity_tolerance_px = 0.25;  // line residual RMS for "linear"
   double uniformity_fraction = 0.1;      // of the mean rate
   double uniformity_floor_px = 0.25;     // over the whole series
@@ -69,6 +74,7 @@ struct DriftTile {
   Eigen::Vector2d rate_px_per_min = Eigen::Vector2d::Zero();
   double residual_rms_px = 0;                           // of the tile's line fit
   double min_response = 1;                              // over the frames
+  bool outlier = false;  // line residual above tile_outlier_factor x the median: not in the field fit
 };
 
 struct DriftResult {
