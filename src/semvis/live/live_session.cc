@@ -116,10 +116,7 @@ LiveSession::LiveSession(ScanController& controller, const ScanRequest& full_fra
   coarse_ = CoarseRequest(full_frame_, options_.coarse_step, controller_.QuantizeDwell(options_.coarse_dwell_s));
   controller_.CheckRequest(coarse_);
   const std::size_t n = tracker_.models().size();
-  centre_px_.resize(n);
-  centre_before_px_.resize(n);
   good_s_.assign(n, std::numeric_limits<double>::quiet_NaN());
-  good_before_s_.assign(n, std::numeric_limits<double>::quiet_NaN());
   lost_.assign(n, 0);
   typical_sigma_px_.assign(n, 0.0);
   last_ok_pose_ = tracker_.poses();
@@ -178,11 +175,22 @@ void LiveSession::TrackScan(const ScanResult& scan, LiveStep* step) {
   RowTimes(scan, &row_times_);
   const TrackResult result = tracker_.Track(scan.image.view(), frame.t_s, row_times_, scan.mask.view());
   const int n = static_cast<int>(result.bodies.size());
+  // The bodies move as one group (search_together): while one is lost, the others' ok poses are
+  // not trusted either. After a 50 um jump a retry found one arm lost and reported the other ok
+  // 39 px off, on edges that happened to lie where it had been.
+  const bool group_lost = options_.search_together &&
+                          std::any_of(result.bodies.begin(), result.bodies.end(),
+                                      [](const BodyTrackResult& r) { return r.status == TrackStatus::kLost; });
   bool any_lost = false, any_unscanned = false;
   for (int b = 0; b < n; ++b) {
     LivePose pose;
     pose.body = b;
     pose.result = result.bodies[b];
+    if (group_lost && pose.result.status == TrackStatus::kOk) {
+      pose.result.status = TrackStatus::kLost;
+      pose.result.reason = "a body of its group is lost (search_together)";
+      pose.result.camera_from_model = last_ok_pose_[b];
+    }
     step->poses.push_back(pose);
     const TrackStatus status = pose.result.status;
     any_lost |= status == TrackStatus::kLost;
@@ -196,10 +204,6 @@ void LiveSession::TrackScan(const ScanResult& scan, LiveStep* step) {
       continue;
     }
     last_ok_pose_[b] = pose.result.camera_from_model;
-    const Eigen::Vector2d c = Project(camera_, pose.result.camera_from_model * tracker_.models()[b].centre_in_model);
-    centre_before_px_[b] = centre_px_[b];
-    good_before_s_[b] = good_s_[b];
-    centre_px_[b] = c;
     good_s_[b] = frame.t_s;
   }
   AddTruth(frame.t_s, step);
@@ -263,13 +267,13 @@ bool LiveSession::Undetermined(int body, const ScanResult& scan, LivePose* pose)
   return true;
 }
 
+// The tracker's own constant velocity (significance-gated, TrackerOptions::velocity_gate_sigma),
+// so that a static body's regions do not wander with the noise of two poses.
 std::vector<Eigen::Vector2d> LiveSession::PredictedMotionPx(double until_s) const {
-  std::vector<Eigen::Vector2d> motion(centre_px_.size(), Eigen::Vector2d::Zero());
+  std::vector<Eigen::Vector2d> motion(good_s_.size(), Eigen::Vector2d::Zero());
   for (std::size_t b = 0; b < motion.size(); ++b) {
-    const double dt = good_s_[b] - good_before_s_[b];
-    if (!(dt > 0)) continue;  // NaN: fewer than two good poses
-    const Eigen::Vector2d velocity = (centre_px_[b] - centre_before_px_[b]) / dt;
-    motion[b] = velocity * std::max(0.0, until_s - good_s_[b]);
+    if (!std::isfinite(good_s_[b])) continue;  // no good pose since the last reset
+    motion[b] = tracker_.PredictedCentreMotionPx(static_cast<int>(b), std::max(0.0, until_s - good_s_[b]));
   }
   return motion;
 }
@@ -376,7 +380,7 @@ void LiveSession::SearchScan(const ScanResult& scan, LiveStep* step) {
   }
   for (std::size_t k = 0; k < lost.size(); ++k) {
     tracker_.ResetPose(lost[k], found.camera_from_model[k]);
-    good_s_[lost[k]] = good_before_s_[lost[k]] = std::numeric_limits<double>::quiet_NaN();  // velocity unknown
+    good_s_[lost[k]] = std::numeric_limits<double>::quiet_NaN();  // velocity unknown
   }
   // The next scan refines from here (the fine search holds about a coarse pixel): regions at
   // the re-acquired poses, or a full frame.

@@ -164,9 +164,7 @@ class LiveSession {
   bool target_reachable_ = true;
   double best_reachable_hz_ = 0.0;
   int frames_ = 0;
-  // Per body: the centre pixel at the last two good poses and their times (planner motion).
-  std::vector<Eigen::Vector2d> centre_px_, centre_before_px_;
-  std::vector<double> good_s_, good_before_s_;
+  std::vector<double> good_s_;  // per body: the time of its last good pose (NaN: none since a reset)
   std::vector<std::uint8_t> lost_;
   std::vector<double> typical_sigma_px_;  // per body, on complete scans (0: none yet)
   std::vector<SE3> last_ok_pose_;

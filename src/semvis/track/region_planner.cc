@@ -85,6 +85,12 @@ struct Build {
   double duration_s = kInf;
 };
 
+struct GuardGain {
+  double per_second = 0;  // information along the weakest direction per second of scan time
+  double info = 0;        // (row . v)^2
+  int index = 0;          // sample
+};
+
 class Planner {
  public:
   Planner(std::span<const PlannerSample> samples, std::span<const PlannerBody> bodies,
@@ -99,6 +105,7 @@ class Planner {
   void Prepare();
   Build Make(std::size_t k) const;
   void Guard(int body, Build* build) const;
+  double MarginalCost(int i, const std::vector<char>& selected) const;
   double Condition(int body, const std::vector<char>& selected) const;
   void Fill(double budget_s, Build* build) const;
   std::vector<Rect> Cluster(const std::vector<char>& selected) const;
@@ -224,6 +231,18 @@ void Planner::Prepare() {
   std::sort(order_.begin(), order_.end(), by_score);
 }
 
+// Scan time that sample i's box adds to a selection: the growth of the cheapest selected
+// sample's box it overlaps, else a region of its own. A first-order estimate for ordering the
+// guard's candidates; the clustering decides the real regions.
+double Planner::MarginalCost(int i, const std::vector<char>& selected) const {
+  double best = cost_(box_[i]);
+  for (std::size_t j = 0; j < box_.size(); ++j) {
+    if (!selected[j] || !Overlap(box_[i], box_[j])) continue;
+    best = std::min(best, cost_(Union(box_[i], box_[j])) - cost_(box_[j]));
+  }
+  return std::max(best, cost_.dwell_s);  // a sample already covered still costs its search
+}
+
 // Adds to body `body`'s selection the samples its weakest determined direction needs.
 void Planner::Guard(int body, Build* build) const {
   const BodyData& data = body_data_[body];
@@ -238,7 +257,7 @@ void Planner::Guard(int body, Build* build) const {
   for (int i : data.order) {
     if (selected[i]) info.noalias() += info_row_[i] * info_row_[i].transpose();
   }
-  std::vector<std::pair<double, int>> gain;
+  std::vector<GuardGain> gain;
   SmallSolver solver;
   double condition = kInf;
   for (int round = 0; round <= kMaxGuardRounds; ++round) {
@@ -255,20 +274,27 @@ void Planner::Guard(int body, Build* build) const {
     Vector6 v = Vector6::Zero();
     for (int c = 0; c < q; ++c) v(c) = solver.eigenvectors()(c, 0);
     const double need = kGuardOvershoot * std::max(0.0, e_max / options_.max_condition - e_min);
+    // Best information per unit of scan time first: a sample inside or beside a region
+    // already planned costs only the region's growth, a lone one a region of its own (settle
+    // and flyback). By information alone the smallest observable plan of a static gripper
+    // took an extra far region and missed a 5x target by 2% (32.4 against 33.1 Hz).
     gain.clear();
     for (int i : data.order) {
       if (selected[i]) continue;
       const double g = info_row_[i].dot(v);
-      if (g * g > 0.0) gain.emplace_back(g * g, i);
+      if (g * g > 0.0) gain.push_back({g * g / MarginalCost(i, selected), g * g, i});
     }
     if (gain.empty()) break;
-    std::sort(gain.begin(), gain.end(), [](const auto& a, const auto& c) { return a.first > c.first; });
+    std::sort(gain.begin(), gain.end(), [](const GuardGain& a, const GuardGain& c) {
+      return a.per_second != c.per_second ? a.per_second > c.per_second : a.index < c.index;
+    });
     double added = 0.0;
-    for (const auto& [g, i] : gain) {
+    for (const GuardGain& candidate : gain) {
+      const int i = candidate.index;
       selected[i] = 1;
       ++build->guard_added[body];
       info.noalias() += info_row_[i] * info_row_[i].transpose();
-      added += g;
+      added += candidate.info;
       if (added >= need) break;
     }
   }

@@ -92,6 +92,7 @@ bool LossOptions::Check() const {
 bool TrackerOptions::Check() const {
   return max_iterations >= 1 && min_iterations >= 1 && min_iterations <= max_iterations &&
          convergence_px > 0 && std::isfinite(convergence_sigma) && convergence_sigma >= 0 &&
+         std::isfinite(velocity_gate_sigma) && velocity_gate_sigma >= 0 &&
          std::isfinite(weak_direction_sigma_px) && weak_direction_sigma_px >= 0 &&
          std::isfinite(weak_direction_relative_info) && weak_direction_relative_info > 0 &&
          weak_direction_relative_info <= 1 &&
@@ -235,14 +236,61 @@ void Tracker::Predict(double time_s) {
     BodyState& s = state_[b];
     if (!s.consecutive_good || !s.last_image_good) continue;
     if (options_.se2) {
-      const Eigen::Vector3d step = (s.planar_before.Inverse() * s.planar_good).Log();
-      s.planar = s.planar_good * SE2::Exp(ratio * step);
+      s.planar = s.planar_good * SE2::Exp(ratio * s.step.head<3>());
       poses_[b] = PoseFromPlanar(static_cast<int>(b));
     } else {
-      const SE3::Tangent step = (s.good_before.Inverse() * s.last_good).Log();
-      poses_[b] = s.last_good * SE3::Exp(ratio * step);
+      poses_[b] = s.last_good * SE3::Exp(ratio * s.step);
     }
   }
+}
+
+// The step between the last two good poses, less its components that its own noise explains
+// (TrackerOptions::velocity_gate_sigma). The metric is pixels of motion on the body, as for the
+// weak-direction prior, so that translations and rotations compare.
+Eigen::Matrix<double, 6, 1> Tracker::GatedStep(int body) const {
+  using Vector6 = Eigen::Matrix<double, 6, 1>;
+  using Matrix6 = Eigen::Matrix<double, 6, 6>;
+  const BodyState& s = state_[body];
+  Vector6 raw = Vector6::Zero();
+  if (options_.se2) {
+    raw.head<3>() = (s.planar_before.Inverse() * s.planar_good).Log();
+  } else {
+    raw = (s.good_before.Inverse() * s.last_good).Log();
+  }
+  if (options_.velocity_gate_sigma <= 0 || !raw.allFinite()) return raw;
+  const double pixel = std::max(PixelSizeAt(body), 1e-15);
+  const double radius_px = std::max(models_[body].radius_m, 1e-12) / pixel;
+  Vector6 metric = Vector6::Constant(1.0 / pixel);  // u = metric .* twist, px on the body
+  if (options_.se2) {
+    metric(2) = radius_px;
+  } else {
+    metric.tail<3>().setConstant(radius_px);
+  }
+  const Matrix6 cov = metric.asDiagonal() * (s.cov_good + s.cov_before) * metric.asDiagonal();
+  if (!cov.allFinite()) return raw;
+  const Eigen::SelfAdjointEigenSolver<Matrix6> eigen(cov);  // fixed size: no allocation
+  Vector6 c = eigen.eigenvectors().transpose() * metric.cwiseProduct(raw);
+  for (int k = 0; k < 6; ++k) {
+    const double sigma = std::sqrt(std::max(eigen.eigenvalues()(k), 0.0));
+    if (std::abs(c(k)) <= options_.velocity_gate_sigma * sigma) c(k) = 0.0;
+  }
+  return (eigen.eigenvectors() * c).cwiseQuotient(metric);
+}
+
+Eigen::Vector2d Tracker::PredictedCentreMotionPx(int body, double dt_s) const {
+  SEMVIS_CHECK(body >= 0 && body < static_cast<int>(models_.size()), "no body " << body);
+  const BodyState& s = state_[body];
+  if (!s.consecutive_good || !s.last_image_good || !(s.step_dt_s > 0) || !std::isfinite(dt_s)) {
+    return Eigen::Vector2d::Zero();
+  }
+  const double ratio = dt_s / s.step_dt_s;
+  SE3 moved;
+  if (options_.se2) {
+    moved = Embed(s.planar_good * SE2::Exp(ratio * s.step.head<3>()), s.plane_z) * s.tilt;
+  } else {
+    moved = s.last_good * SE3::Exp(ratio * s.step);
+  }
+  return ProjectCentre(body, moved) - ProjectCentre(body, s.last_good);
 }
 
 void Tracker::Smooth(const ImageView<std::uint16_t>& image) {
@@ -625,6 +673,12 @@ void Tracker::Finish(std::vector<BodyTrackResult>* results) {
       s.planar_before = s.planar_good;
       s.last_good = poses_[b];
       s.planar_good = s.planar;
+      s.cov_before = s.cov_good;
+      s.cov_good.setZero();
+      const int dof = static_cast<int>(r.covariance.rows());
+      if (dof <= 6 && r.covariance.cols() == dof) s.cov_good.topLeftCorner(dof, dof) = r.covariance;
+      s.step_dt_s = last_time_s_ != kNoTime && time_before_s_ != kNoTime ? last_time_s_ - time_before_s_ : 0.0;
+      if (s.consecutive_good) s.step = GatedStep(b);
       s.last_image_good = true;
       const double a = s.good_frames == 0 ? 1.0 : 0.3;  // exponential memory of good frames
       s.recent_found_fraction = (1 - a) * s.recent_found_fraction + a * r.found_fraction;
@@ -643,14 +697,7 @@ void Tracker::EstimateVelocities(double time_s, std::span<const double> row_time
                      last_time_s_ != kNoTime && time_before_s_ != kNoTime && last_time_s_ > time_before_s_;
   for (BodyState& s : state_) {
     s.velocity_known = timed && s.consecutive_good && s.last_image_good;
-    if (!s.velocity_known) continue;
-    const double dt = last_time_s_ - time_before_s_;
-    s.velocity.setZero();
-    if (options_.se2) {
-      s.velocity.head<3>() = (s.planar_before.Inverse() * s.planar_good).Log() / dt;
-    } else {
-      s.velocity = (s.good_before.Inverse() * s.last_good).Log() / dt;
-    }
+    if (s.velocity_known) s.velocity = s.step / (last_time_s_ - time_before_s_);
   }
   row_times_ = row_times_s;
   pose_time_s_ = time_s;

@@ -102,6 +102,13 @@ struct TrackerOptions {
   // keeps moving while the frame is scanned, which a stage that steps and settles between
   // frames does not (the force demo's probe: +7% on the spring stiffness with it on).
   bool scan_compensation = false;
+  // The velocity both use is the step between the last two good poses with its insignificant
+  // directions removed: in the eigenbasis of the step's covariance (the sum of the two poses'
+  // covariances, in pixels of motion on the body), a component below this many of its standard
+  // deviations is set to 0. A static body then predicts no motion instead of the difference of
+  // two noisy poses (which raised the live loop's static scatter 2.4x at 33 Hz), and a weakly
+  // determined direction is not extrapolated. 0: the raw difference.
+  double velocity_gate_sigma = 3.0;
   int max_iterations = 10;           // per image
   int min_iterations = 1;
   double convergence_px = 0.02;      // stop when the update moves no sample further than this
@@ -183,6 +190,10 @@ class Tracker {
   struct GroupWorkspace;  // tracker.cc
   // Re-initialises a body (e.g. after a loss, from another localiser).
   void ResetPose(int body, const SE3& camera_from_model);
+  // Image motion (px) of the body's centre over dt_s from its current pose at the constant
+  // velocity the tracker predicts with (velocity_gate_sigma); zero unless its last two images
+  // were good and timed.
+  Eigen::Vector2d PredictedCentreMotionPx(int body, double dt_s) const;
 
  private:
   struct BodyState {
@@ -202,11 +213,18 @@ class Tracker {
     int good_frames = 0;
     bool velocity_known = false;            // scan-time compensation
     Eigen::Matrix<double, 6, 1> velocity = Eigen::Matrix<double, 6, 1>::Zero();  // body, per s
+    // Covariances of last_good and good_before (body twist; SE(2): the top-left 3x3), and the
+    // gated step between them (GatedStep) with its time interval (0: untimed).
+    Eigen::Matrix<double, 6, 6> cov_good = Eigen::Matrix<double, 6, 6>::Zero();
+    Eigen::Matrix<double, 6, 6> cov_before = Eigen::Matrix<double, 6, 6>::Zero();
+    Eigen::Matrix<double, 6, 1> step = Eigen::Matrix<double, 6, 1>::Zero();
+    double step_dt_s = 0.0;
   };
 
   void Smooth(const ImageView<std::uint16_t>& image);
   void Predict(double time_s);
   void EstimateVelocities(double time_s, std::span<const double> row_times_s);
+  Eigen::Matrix<double, 6, 1> GatedStep(int body) const;
   int InitialHalfLength() const;
   void Restore(int body, const SE3& camera_from_model);
   double Iterate(BodyTrackResult* results, bool last);

@@ -92,6 +92,7 @@ TrackerOptions TrackerOptionsFromJson(std::string_view text, std::string_view so
   r.Integer("coarse_half_length_px", &o.coarse_half_length_px);
   r.Bool("motion_prediction", &o.motion_prediction);
   r.Bool("scan_compensation", &o.scan_compensation);
+  r.Number("velocity_gate_sigma", &o.velocity_gate_sigma);
   r.Integer("max_iterations", &o.max_iterations);
   r.Integer("min_iterations", &o.min_iterations);
   r.Number("convergence_px", &o.convergence_px);
