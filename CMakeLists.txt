@@ -39,6 +39,11 @@ list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(SemvisHelpers)
 
 add_subdirectory(src/semvis)
+# The Python module `semvis` (python/README in README.md): pybind11 and /usr/bin/python3 from Debian.
+option(SEMVIS_BUILD_PYTHON "Build the Python module (pybind11)" ON)
+if(SEMVIS_BUILD_PYTHON)
+  add_subdirectory(python)
+endif()
 if(SEMVIS_BUILD_FUZZERS)
   add_subdirectory(fuzz)
 endif()
