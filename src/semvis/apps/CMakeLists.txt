@@ -1,7 +1,8 @@
 # The `semvis` command line: one table from subcommand to RunX (main.cc).
 add_executable(semvis main.cc cli.cc camera_command.cc scan_time_command.cc info_command.cc
   model_command.cc mesh_info_command.cc simulate_command.cc
-  track_command.cc live_command.cc plot_command.cc plot_util.cc python_plots.cc force_command.cc factorize_command.cc reconstruct_command.cc)
+  track_command.cc live_command.cc plot_command.cc plot_util.cc python_plots.cc force_command.cc factorize_command.cc reconstruct_command.cc
+  drift_command.cc optics_fit_command.cc)
 target_compile_options(semvis PRIVATE ${SEMVIS_WARNINGS})
 target_link_libraries(semvis PRIVATE semvis::semvis CLI11::CLI11 nlohmann_json::nlohmann_json ${OpenCV_LIBS})
 target_include_directories(semvis SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
@@ -13,4 +14,18 @@ install(TARGETS semvis RUNTIME DESTINATION bin)
 if(SEMVIS_BUILD_TESTS)
   add_test(NAME apps/live_cli COMMAND bash ${PROJECT_SOURCE_DIR}/tests/cli/live_cli_test.sh $<TARGET_FILE:semvis>
            ${PROJECT_SOURCE_DIR})
+  # `semvis plot`: matplotlib's figure, the raster fallback without Python, bad input.
+  add_test(NAME apps/plot_cli COMMAND bash ${PROJECT_SOURCE_DIR}/tests/cli/plot_cli_test.sh $<TARGET_FILE:semvis>
+           ${PROJECT_SOURCE_DIR})
+  # python/semvis/plots.py (every figure kind, its numbers and bad input) with Debian's matplotlib.
+  set(SEMVIS_PLOTS_PYTHON /usr/bin/python3 CACHE FILEPATH "Python with matplotlib, numpy and pytest for python/plots")
+  execute_process(COMMAND ${SEMVIS_PLOTS_PYTHON} -c "import matplotlib, numpy, pytest"
+                  RESULT_VARIABLE semvis_plots_python_missing OUTPUT_QUIET ERROR_QUIET)
+  if(semvis_plots_python_missing EQUAL 0)
+    add_test(NAME python/plots COMMAND ${SEMVIS_PLOTS_PYTHON} -m pytest -q -p no:cacheprovider
+             ${PROJECT_SOURCE_DIR}/python/tests_plots)
+    set_tests_properties(python/plots PROPERTIES ENVIRONMENT PYTHONDONTWRITEBYTECODE=1 TIMEOUT 300)
+  else()
+    message(STATUS "python/plots left out: ${SEMVIS_PLOTS_PYTHON} lacks matplotlib, numpy or pytest")
+  endif()
 endif()
