@@ -19,7 +19,9 @@ pybind11_add_module(semvis_python MODULE NO_EXTRAS
 set_target_properties(semvis_python PROPERTIES OUTPUT_NAME _semvis
   LIBRARY_OUTPUT_DIRECTORY ${SEMVIS_PYTHON_DIR})
 target_compile_options(semvis_python PRIVATE ${SEMVIS_WARNINGS})
-target_link_libraries(semvis_python PRIVATE semvis::semvis nlohmann_json::nlohmann_json)
+# Only the layers bound here (calib: once its bindings exist).
+target_link_libraries(semvis_python PRIVATE semvis::core semvis::lie semvis::camera semvis::mesh
+  semvis::microscope semvis::features semvis::track semvis::live semvis::sfm nlohmann_json::nlohmann_json)
 
 # The .py files are copied at build time (a changed file is copied again; a new one is picked up
 # by the glob's re-check at build time).
