@@ -42,6 +42,7 @@
 #include <string_view>
 #include <vector>
 
+#include "semvis/core/stats.h"  // StudentTQuantile, used by the line fit
 #include "semvis/lie/se3.h"
 #include "semvis/track/tracker.h"
 
@@ -115,10 +116,6 @@ struct LineFit {
 // residual variance at every point (var_y + b^2 var_x - 2 b cov_xy > 0), and spread in x;
 // throws InvalidArgument otherwise.
 LineFit FitLineWithErrors(const std::vector<ErrorPoint>& points, const LineFitOptions& options = {});
-
-// Two-sided quantile of Student's t with `dof` >= 1 degrees of freedom: P(|T| <= q) = level,
-// level in (0, 1). Exact closed-form CDF for integer dof, inverted by bisection.
-double StudentTQuantile(double level, int dof);
 
 enum class PullAxis { kX, kY, kAuto };
 
