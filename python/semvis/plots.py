@@ -302,7 +302,7 @@ def poses_figure(inputs, truth_path=None):
     title = "tracked pose of every body (camera_from_model)"
     if truth:
         title += "; left: estimate and truth, right: error with the estimate's ±2σ"
-    figure.suptitle(f"{title}\n{os.path.basename(path)}")
+    figure.suptitle(f"{title}\n{short_name(path)}")
     panel_lines = [[[] for _ in range(columns)] for _ in range(6)]
     panel_sigmas = [[] for _ in range(6)]
     for body in sorted(tracks):
@@ -327,7 +327,7 @@ def poses_figure(inputs, truth_path=None):
                                 lw=0, label=f"{name} ±2σ (pose covariance)")
             if np.any(has_gt):
                 ax.plot(x[has_gt], gt_values[has_gt, k], "--", color="black", lw=1.0,
-                        dashes=(4, 3), label=f"{name} truth" if body == min(truth) else None)
+                        dashes=(4, 3), label="truth (every body)" if body == min(truth) else None)
                 error = values[:, k] - gt_values[:, k]
                 panel_lines[k][0].append(gt_values[has_gt, k])
                 panel_lines[k][1].append(error[ok & has_gt])
@@ -378,6 +378,12 @@ def focus_on_data(ax, lines, sigmas):
     ax.set_ylim(lo - pad, hi + pad)
 
 
+def short_name(path):
+    """The last two parts of a path ("live_roi/frames.jsonl"): what names a run in a title."""
+    parts = os.path.normpath(path).split(os.sep)
+    return os.path.join(*parts[-2:]) if len(parts) >= 2 and parts[-2] else parts[-1]
+
+
 def only_input(kind, what, inputs):
     if len(inputs) != 1:
         raise InputError(f"--kind {kind} takes one {what}, got {len(inputs)} inputs")
@@ -413,7 +419,7 @@ def rates_figure(inputs, truth_path=None):
     kinds = np.array([str(r.get("kind", "")) for _, r in rows])
     figure = new_figure(10.0, 5.5)
     ax = figure.subplots()
-    figure.suptitle(f"frame rate of every scan of the live loop (thesis Fig. 4.12)\n{path}")
+    figure.suptitle(f"frame rate of every scan of the live loop (thesis Fig. 4.12)\n{short_name(path)}")
     ax.plot(t, measured, "-o", color=COLOURS[0], ms=3, lw=1.2,
             label="measured: 1 / cycle (scan start to the next scan's start)")
     ax.plot(t, estimated, "-", color=COLOURS[4], lw=1.0, alpha=0.9,
@@ -581,7 +587,7 @@ def reprojection_figure(inputs, truth_path=None):
     what = "observation" if per_observation else "point (its rms over its observations)"
     figure = new_figure(9.0, 5.5)
     ax = figure.subplots()
-    figure.suptitle(f"reprojection error of every {what} (thesis Fig. 5.15)\n{os.path.dirname(path) or path}")
+    figure.suptitle(f"reprojection error of every {what} (thesis Fig. 5.15)\n{short_name(os.path.dirname(os.path.abspath(path)))}")
     # The last bin holds everything beyond the 99.5th percentile.
     ax.hist(np.minimum(errors, top), bins=bins, range=(0.0, top), color=COLOURS[0],
             label=f"{errors.size} {'observations' if per_observation else 'points'} "
@@ -605,7 +611,7 @@ def matches_figure(inputs, truth_path=None):
     figure = new_figure(9.0, 7.0)
     top, bottom = figure.subplots(2, 1)
     figure.suptitle("matched points of the series (thesis Fig. 5.14)\n"
-                    f"{doc.get('title', '')}  {os.path.dirname(path) or path}")
+                    f"{doc.get('title', '')}, {short_name(os.path.dirname(os.path.abspath(path)))}")
     top.bar(np.arange(per_frame.size), per_frame, color=COLOURS[0],
             label=f"points observed in the frame (mean {per_frame.mean():.0f})")
     top.set_xlabel("frame")

@@ -99,12 +99,12 @@ def test_poses_with_truth_plots_the_files_numbers(poses_files):
     assert [ax.get_ylabel() for ax in value_axes] == list(plots.POSE_LABELS)
     assert value_axes[-1].get_xlabel() == "frame" and error_axes[-1].get_xlabel() == "frame"
     texts = legend_texts(figure)
-    for expected in ("body 0 (left) estimate", "body 0 (left) truth", "body 1 (right) lost",
+    for expected in ("body 0 (left) estimate", "truth (every body)", "body 1 (right) lost",
                      "body 0 (left) ±2σ (pose covariance)", "body 1 (right) estimate - truth"):
         assert expected in texts, texts
 
     x_ax, rz_ax = value_axes[0], value_axes[5]
-    truth_x = line_with_label(x_ax, "body 0 (left) truth").get_ydata()
+    truth_x = line_with_label(x_ax, "truth (every body)").get_ydata()
     np.testing.assert_allclose(truth_x, [10 * f + 0.5 for f in range(4)], atol=1e-9)  # um
     estimate = line_with_label(x_ax, "body 0 (left) estimate")
     np.testing.assert_allclose(estimate.get_xdata(), [0, 1, 2, 3])
