@@ -105,7 +105,7 @@ class Planner {
   void Prepare();
   Build Make(std::size_t k) const;
   void Guard(int body, Build* build) const;
-  double MarginalCost(int i, const std::vector<char>& selected) const;
+  double MarginalCost(int i, std::span<const int> selected) const;
   double Condition(int body, const std::vector<char>& selected) const;
   void Fill(double budget_s, Build* build) const;
   std::vector<Rect> Cluster(const std::vector<char>& selected) const;
@@ -234,10 +234,10 @@ void Planner::Prepare() {
 // Scan time that sample i's box adds to a selection: the growth of the cheapest selected
 // sample's box it overlaps, else a region of its own. A first-order estimate for ordering the
 // guard's candidates; the clustering decides the real regions.
-double Planner::MarginalCost(int i, const std::vector<char>& selected) const {
+double Planner::MarginalCost(int i, std::span<const int> selected) const {
   double best = cost_(box_[i]);
-  for (std::size_t j = 0; j < box_.size(); ++j) {
-    if (!selected[j] || !Overlap(box_[i], box_[j])) continue;
+  for (int j : selected) {
+    if (!Overlap(box_[i], box_[j])) continue;
     best = std::min(best, cost_(Union(box_[i], box_[j])) - cost_(box_[j]));
   }
   return std::max(best, cost_.dwell_s);  // a sample already covered still costs its search
@@ -258,6 +258,7 @@ void Planner::Guard(int body, Build* build) const {
     if (selected[i]) info.noalias() += info_row_[i] * info_row_[i].transpose();
   }
   std::vector<GuardGain> gain;
+  std::vector<int> chosen;  // the selected samples (all bodies), for MarginalCost
   SmallSolver solver;
   double condition = kInf;
   for (int round = 0; round <= kMaxGuardRounds; ++round) {
@@ -279,10 +280,14 @@ void Planner::Guard(int body, Build* build) const {
     // and flyback). By information alone the smallest observable plan of a static gripper
     // took an extra far region and missed a 5x target by 2% (32.4 against 33.1 Hz).
     gain.clear();
+    chosen.clear();
+    for (std::size_t j = 0; j < selected.size(); ++j) {
+      if (selected[j]) chosen.push_back(static_cast<int>(j));
+    }
     for (int i : data.order) {
       if (selected[i]) continue;
       const double g = info_row_[i].dot(v);
-      if (g * g > 0.0) gain.push_back({g * g / MarginalCost(i, selected), g * g, i});
+      if (g * g > 0.0) gain.push_back({g * g / MarginalCost(i, chosen), g * g, i});
     }
     if (gain.empty()) break;
     std::sort(gain.begin(), gain.end(), [](const GuardGain& a, const GuardGain& c) {
