@@ -238,6 +238,12 @@ void BindSimulatedSem(py::module_& m) {
              return out;
            },
            py::arg("t_s"), "[(body name, camera_from_model SE3)] of every body at time t_s (drift included).")
+      .def_property_readonly("busy",
+                             [](PySimulatedSem& s) {
+                               std::unique_lock lock(s.busy, std::try_to_lock);
+                               return !lock.owns_lock();
+                             },
+                             "True while scan() runs in another thread (without the GIL).")
       .def_property_readonly("now_s", [](const PySimulatedSem& s) { return s.sem->now_s(); }, "The clock, seconds.")
       .def("advance_to", [](PySimulatedSem& s, double t_s) { s.sem->AdvanceTo(t_s); }, py::arg("t_s"),
            "Moves the clock to t_s (s); no-op when t_s <= now_s.")

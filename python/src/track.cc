@@ -258,6 +258,12 @@ void BindTracker(py::module_& m) {
       .def_property_readonly("options", [](const PyTracker& t) { return FromJson(OptionsJson(t.options)); },
                              "The options as a dict (track/tracker_io.h keys; angles in degrees as there).")
       .def_property_readonly("camera", [](const PyTracker& t) { return t.tracker->camera(); }, "The camera.")
+      .def_property_readonly("busy",
+                             [](PyTracker& t) {
+                               std::unique_lock lock(t.busy, std::try_to_lock);
+                               return !lock.owns_lock();
+                             },
+                             "True while track() runs in another thread (without the GIL).")
       .def_property_readonly("body_names", [](const PyTracker& t) { return t.names; }, "Names of the bodies.")
       .def_property_readonly("last_sample_count", [](const PyTracker& t) { return t.tracker->last_samples().size(); },
                              "Edge samples of the last iteration, all bodies.")
