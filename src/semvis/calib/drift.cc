@@ -278,11 +278,13 @@ void MeasureTiles(const std::vector<Prepared>& frames, const DriftOptions& optio
       // The tile's own previous shift plus the frame's step follows a non-uniform field.
       const Eigen::Vector2d prior = tile.shifts_px.back() + result->frames[k].step_px;
       const ShiftEstimate e = MeasureShift(frames[0], frames[k], r, prior, options);
-      SEMVIS_CHECK_RUNTIME(e.ok && e.response >= options.min_response,
-                           "frame " << k << ": the tile at (" << r.u0 << ", " << r.v0 << ") does not correlate "
-                                    << "with frame 0 (response " << e.response << "): too little texture there");
-      tile.shifts_px.push_back(e.shift_px);
       tile.min_response = std::min(tile.min_response, e.response);
+      if (!e.ok || e.response < options.min_response) {  // too little texture there
+        tile.matched = false;
+        tile.outlier = true;
+        break;
+      }
+      tile.shifts_px.push_back(e.shift_px);
     }
     result->tiles.push_back(tile);
   }
@@ -337,6 +339,7 @@ void FitUniformity(const DriftOptions& options, int width, int height, DriftResu
   for (const DriftFrame& f : result->frames) t_min.push_back((f.time_s - result->frames[0].time_s) / kSecondsPerMinute);
   std::vector<double> residuals;
   for (DriftTile& tile : result->tiles) {
+    if (!tile.matched) continue;
     const LineFit line = FitLine(t_min, tile.shifts_px);
     tile.rate_px_per_min = line.slope;
     tile.residual_rms_px = line.residual_rms;
@@ -345,12 +348,14 @@ void FitUniformity(const DriftOptions& options, int width, int height, DriftResu
   // A tile whose shifts leave its line by far more than the others' (a mismatch in one frame)
   // would tilt the field; it is flagged and left out of the fit.
   std::nth_element(residuals.begin(), residuals.begin() + residuals.size() / 2, residuals.end());
+  SEMVIS_CHECK_RUNTIME(residuals.size() >= 3, "only " << residuals.size() << " of " << result->tiles.size()
+                                                      << " tiles match in every frame: too little texture for the uniformity test");
   const double limit = std::max(options.tile_outlier_factor * residuals[residuals.size() / 2],
                                 options.linearity_tolerance_px);
   std::vector<Eigen::Vector2d> offsets, rates;
   Eigen::Vector2d mean = Eigen::Vector2d::Zero();
   for (DriftTile& tile : result->tiles) {
-    tile.outlier = tile.residual_rms_px > limit;
+    tile.outlier = !tile.matched || tile.residual_rms_px > limit;
     if (tile.outlier) continue;
     offsets.push_back(tile.centre_px - centre);
     rates.push_back(tile.rate_px_per_min);
@@ -461,6 +466,7 @@ std::string DriftResultToJson(const DriftResult& r) {
                      {"rate_px_per_min", Vec(t.rate_px_per_min)},
                      {"residual_rms_px", t.residual_rms_px},
                      {"min_response", t.min_response},
+                     {"matched", t.matched},
                      {"outlier", t.outlier},
                      {"shifts_px", shifts}});
   }

@@ -74,7 +74,11 @@ struct DriftTile {
   Eigen::Vector2d rate_px_per_min = Eigen::Vector2d::Zero();
   double residual_rms_px = 0;                           // of the tile's line fit
   double min_response = 1;                              // over the frames
-  bool outlier = false;  // line residual above tile_outlier_factor x the median: not in the field fit
+  // matched: every frame's phase-correlation peak reached min_response (else shifts_px stops
+  // at the last frame that did). outlier: not matched, or a line residual above
+  // tile_outlier_factor x the matched tiles' median; outliers are not in the field fit.
+  bool matched = true;
+  bool outlier = false;
 };
 
 struct DriftResult {
@@ -108,7 +112,7 @@ struct DriftResult {
 // Throws InvalidArgument for bad options, too few images, different sizes, images too small for
 // the grid, bad times, or an image without texture (constant); RuntimeError when a frame does
 // not correlate with the first (response below min_response: the field changed or has no
-// texture), naming the frame.
+// texture), naming the frame, or when fewer than 3 tiles match in every frame.
 DriftResult MeasureDrift(const std::vector<ImageU16>& images, const std::vector<double>& times_s,
                          const DriftOptions& options = {});
 
