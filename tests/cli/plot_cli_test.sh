@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # `semvis plot` and its figures: with /usr/bin/python3 and matplotlib the PNG is plots.py's
 # (1400 px wide with the truth's error column, 700 without) and nothing is warned; without Python
-# (SEMVIS_PYTHON, SEMVIS_PLOTS_PY pointing nowhere, a plots.py that fails) one warning line and
-# the raster figure (960 px wide); bad input exits 2 with one line and writes nothing.
+# (SEMVIS_PYTHON, SEMVIS_PLOTS_PY pointing nowhere, a plots.py that fails or hangs past
+# SEMVIS_PLOTS_TIMEOUT_S) one warning line and the raster figure (960 px wide); bad input exits 2
+# with one line and writes nothing.
 # Usage: plot_cli_test.sh SEMVIS SOURCE_DIR
 set -uo pipefail
 semvis=$1
@@ -60,6 +61,13 @@ expect_figure "plots.py without matplotlib" 960 1 SEMVIS_PLOTS_PY="$work/fails.p
 if ! grep -q "needs numpy and matplotlib: none here" "$work/err"; then
   fail "the warning does not carry plots.py's own line: $(cat "$work/err")"
 fi
+
+printf 'import time\ntime.sleep(60)\n' > "$work/hangs.py"
+start=$SECONDS
+expect_figure "plots.py that hangs, killed" 960 1 SEMVIS_PLOTS_PY="$work/hangs.py" SEMVIS_PLOTS_TIMEOUT_S=0.5 -- "$work/poses.jsonl"
+grep -q "killed after 0.5 s" "$work/err" || fail "the warning does not say the script was killed: $(cat "$work/err")"
+[[ $((SECONDS - start)) -lt 30 ]] || fail "the hanging plots.py was not killed"
+expect_figure "bad timeout" 960 1 SEMVIS_PLOTS_TIMEOUT_S=soon -- "$work/poses.jsonl"
 
 expect_usage() {  # NAME ARGS...: exit 2, one stderr line, no PNG
   local name=$1

@@ -257,7 +257,12 @@ int RunForce(int argc, char** argv) {
   const cv::Mat plot = DrawLoadCurve(result, options.cantilever_stiffness_n_per_m);
   WriteFolderAtomic(output, [&](const fs::path& dir) {
     WriteFileAtomic(dir / "force.json", document.dump(2) + "\n");
-    if (!DrawWithPython({"force", {dir / "force.json"}, {}, dir / "force.png"})) WritePng(dir / "force.png", plot);
+    PythonPlotRequest figure;
+    figure.kind = "force";
+    figure.inputs = {dir / "force.json"};
+    figure.output = dir / "force.png";
+    figure.name = (fs::path(output) / "force.png").string();  // not the temporary folder's
+    if (!DrawWithPython(figure)) WritePng(dir / "force.png", plot);
   });
   std::cout << summary.dump() << std::endl;
   SEMVIS_CHECK_RUNTIME(result.fit.status == FitStatus::kOk,

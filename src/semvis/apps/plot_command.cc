@@ -236,7 +236,10 @@ int RunPlot(int argc, char** argv) {
   const cv::Mat fallback = kind == "rates"        ? PlotRates(inputs[0])
                            : kind == "trajectory" ? PlotTrajectories(inputs)
                                                   : PlotPoses(inputs[0]);
-  PythonPlotRequest request{kind, {inputs.begin(), inputs.end()}, {}, output};
+  PythonPlotRequest request;
+  request.kind = kind;
+  request.inputs.assign(inputs.begin(), inputs.end());
+  request.output = output;
   if (!ground_truth.empty()) {
     CheckGroundTruth(ground_truth);
     request.extra_args = {"--truth", ground_truth};

@@ -9,6 +9,8 @@
 
 #include <cerrno>
 #include <chrono>
+#include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <algorithm>
@@ -95,7 +97,9 @@ ProcessResult RunProcess(const std::vector<std::string>& argv, double timeout_s)
   ::close(pipe_fds[0]);
   if (!finished) {
     ::kill(pid, SIGKILL);
-    result.problem = argv[0] + ": killed after " + std::to_string(static_cast<int>(timeout_s)) + " s";
+    char seconds[32];
+    std::snprintf(seconds, sizeof(seconds), "%g", timeout_s);
+    result.problem = argv[0] + ": killed after " + seconds + " s";
   }
   int status = 0;
   while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
@@ -108,7 +112,18 @@ ProcessResult RunProcess(const std::vector<std::string>& argv, double timeout_s)
 bool DrawWithPython(const PythonPlotRequest& request) {
   const std::string python = EnvOr("SEMVIS_PYTHON", "/usr/bin/python3");
   const std::string script = EnvOr("SEMVIS_PLOTS_PY", SEMVIS_PLOTS_PY);
-  const std::string fallback = request.output.string() + ": drawn without matplotlib (plain raster figure): ";
+  const std::string fallback = (request.name.empty() ? request.output.string() : request.name) +
+                               ": drawn without matplotlib (plain raster figure): ";
+  double timeout_s = request.timeout_s;
+  if (const char* text = std::getenv("SEMVIS_PLOTS_TIMEOUT_S"); text != nullptr && *text != '\0') {
+    char* end = nullptr;
+    const double value = std::strtod(text, &end);
+    if (*end != '\0' || !(value > 0) || !std::isfinite(value)) {
+      LogWarning(fallback + "SEMVIS_PLOTS_TIMEOUT_S must be a positive number of seconds, got \"" + text + "\"");
+      return false;
+    }
+    timeout_s = value;
+  }
   if (::access(python.c_str(), X_OK) != 0) {
     LogWarning(fallback + python + " not found (set SEMVIS_PYTHON)");
     return false;
@@ -123,7 +138,7 @@ bool DrawWithPython(const PythonPlotRequest& request) {
   argv.insert(argv.end(), request.extra_args.begin(), request.extra_args.end());
   argv.push_back("-o");
   argv.push_back(request.output.string());
-  const ProcessResult run = RunProcess(argv, request.timeout_s);
+  const ProcessResult run = RunProcess(argv, timeout_s);
   if (run.exit_code == 0) return true;
   std::string why = !run.problem.empty() ? run.problem : Reason(run.stderr_text);
   if (why.empty()) why = script + " exited with " + std::to_string(run.exit_code);

@@ -7,7 +7,7 @@
 // tree's python/semvis/plots.py (SEMVIS_PLOTS_PY, set by CMake). When either is missing, matplotlib
 // or numpy is not installed (plots.py exits 3), the script rejects the input or fails, or it
 // runs over `timeout_s`, the caller gets false and one warning line is logged (the script's own
-// first line of stderr where it gave one): the caller then draws its plain raster figure, so
+// line of stderr where it gave one): the caller then draws its plain raster figure, so
 // the command line works without Python. The output is written atomically by plots.py.
 #pragma once
 
@@ -22,7 +22,8 @@ struct PythonPlotRequest {
   std::vector<std::filesystem::path> inputs;
   std::vector<std::string> extra_args;       // e.g. {"--truth", "ground_truth.jsonl"}
   std::filesystem::path output;              // PNG
-  double timeout_s = 120.0;                  // the child is killed after this
+  std::string name;                          // the figure in the warning; empty: `output`
+  double timeout_s = 120.0;                  // the child is killed after this ($SEMVIS_PLOTS_TIMEOUT_S)
 };
 
 // True when plots.py drew `output`; false (with a warning logged) when the caller should fall back.
