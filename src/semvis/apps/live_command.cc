@@ -18,6 +18,7 @@
 
 #include "semvis/apps/cli.h"
 #include "semvis/apps/commands.h"
+#include "semvis/calib/calibration_source.h"
 #include "semvis/camera/camera_json.h"
 #include "semvis/core/check.h"
 #include "semvis/core/file.h"
@@ -115,6 +116,10 @@ int RunLive(int argc, char** argv) {
   app.add_option("--full-frame-period", full_frame_period_s, "ROI: a full frame at least this often (s; 0: never)")
       ->capture_default_str();
   app.add_option("--seed", seed, "noise seed (overrides the scenario)");
+  std::string calibration_file;
+  app.add_option("--calibration", calibration_file,
+                 "optics.json (semvis optics-fit: lambda, d_o) or calib.json (semvis calibrate: the camera, "
+                 "at the scenario's image size) in place of the scenario's optics or camera");
   app.add_option("--speed-um-s", speed_um_s, "speed of every rectangle/circle path (um/s)");
   app.add_option("--motion-start", motion_start_s,
                  "start time of every rectangle/circle path (s; at rest before): start tracking at rest");
@@ -143,6 +148,7 @@ int RunLive(int argc, char** argv) {
                "--motion-start " << *motion_start_s << ": need >= 0, finite");
   overrides.path_start_s = motion_start_s;
   Scenario scenario = ReadScenario(scenario_path, overrides);
+  if (!calibration_file.empty()) ApplyCalibration(ReadCalibrationSource(calibration_file), &scenario);
   SEMVIS_CHECK(!scenario.scene.bodies.empty(), scenario_path << ": no bodies to track");
   for (const std::string& arg : fault_args) {
     const std::size_t colon = arg.find(':');

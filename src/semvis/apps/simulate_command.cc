@@ -17,6 +17,7 @@
 
 #include "semvis/apps/cli.h"
 #include "semvis/apps/commands.h"
+#include "semvis/calib/calibration_source.h"
 #include "semvis/camera/camera_io.h"
 #include "semvis/camera/camera_json.h"
 #include "semvis/core/check.h"
@@ -62,6 +63,10 @@ int RunSimulate(int argc, char** argv) {
   app.add_option("-o,--output", out_dir, "output folder (created)")->required();
   app.add_option("--frames", frames, "number of frames (overrides the scenario)")->check(CLI::PositiveNumber);
   app.add_option("--seed", seed, "noise seed (overrides the scenario)");
+  std::string calibration_file;
+  app.add_option("--calibration", calibration_file,
+                 "optics.json (semvis optics-fit: lambda, d_o) or calib.json (semvis calibrate: the camera, "
+                 "at the scenario's image size) in place of the scenario's optics or camera");
   app.add_option("--speed-um-s", speed_um_s, "speed of every rectangle/circle path (um/s)")
       ->check(CLI::NonNegativeNumber);
   app.add_option("--dwell-ns", dwell_ns, "pixel dwell time (ns, overrides the scenario)")
@@ -80,7 +85,8 @@ int RunSimulate(int argc, char** argv) {
   overrides.seed = seed;
   if (speed_um_s) overrides.speed_m_per_s = *speed_um_s / 1e6;
   if (dwell_ns) overrides.dwell_s = *dwell_ns / 1e9;
-  const Scenario scenario = ReadScenario(scenario_path, overrides);
+  Scenario scenario = ReadScenario(scenario_path, overrides);
+  if (!calibration_file.empty()) ApplyCalibration(ReadCalibrationSource(calibration_file), &scenario);
 
   const std::filesystem::path dir(out_dir);
   CreateDirectories(dir);

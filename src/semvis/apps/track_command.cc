@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
@@ -13,6 +14,7 @@
 
 #include "semvis/apps/cli.h"
 #include "semvis/apps/commands.h"
+#include "semvis/calib/calibration_source.h"
 #include "semvis/camera/camera_io.h"
 #include "semvis/camera/camera_json.h"
 #include "semvis/camera/sem_optics.h"
@@ -223,6 +225,10 @@ int RunTrack(int argc, char** argv) {
                  "it from the images' SEM metadata and the calibration (--lambda, --offset)");
   app.add_option("--lambda", optics.lambda_per_m, "calibrated scale lambda of eq. 3.7, 1/m")->capture_default_str();
   app.add_option("--offset", optics.offset_m, "calibrated offset d_o of eq. 3.7, m")->capture_default_str();
+  std::string calibration_file;
+  app.add_option("--calibration", calibration_file,
+                 "optics.json (semvis optics-fit: lambda, d_o, camera from the metadata) or calib.json "
+                 "(semvis calibrate: its camera, at its image size); instead of --camera, --lambda, --offset");
   app.add_option("--model", models, "STL model of a body (repeat for several bodies)")->required();
   app.add_option("--init", inits, "pose JSON (camera_from_model) of each body at the first image");
   app.add_option("--ground-truth", ground_truth_file,
@@ -291,8 +297,15 @@ int RunTrack(int argc, char** argv) {
   }
   SemImage first = ReadSemImage(images[0]);
   Camera camera;
+  SEMVIS_CHECK(camera_file.empty() || calibration_file.empty(), "give --camera or --calibration, not both");
   if (!camera_file.empty()) {
     camera = ReadCameraFile(camera_file);
+  } else if (!calibration_file.empty()) {
+    const SemMetadata& m = first.metadata;
+    auto known = [](double x) { return std::isfinite(x) ? std::optional<double>(x) : std::nullopt; };
+    camera = ReadCalibrationSource(calibration_file)
+                 .CameraFor(first.pixels.width(), first.pixels.height(), known(m.magnification),
+                            known(m.working_distance_m), options.se2);
   } else {
     SEMVIS_CHECK(optics.Check(), "--lambda and --offset must be finite and positive");
     camera = CameraFromMetadata(first, images[0], options.se2, optics);
