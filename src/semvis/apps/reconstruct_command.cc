@@ -17,12 +17,14 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <numbers>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "semvis/apps/cli.h"
 #include "semvis/apps/commands.h"
 #include "semvis/apps/python_plots.h"
+#include "semvis/calib/calibration_source.h"
 #include "semvis/core/check.h"
 #include "semvis/core/file.h"
 #include "semvis/core/log.h"
@@ -202,6 +204,10 @@ int RunReconstruct(int argc, char** argv) {
       ->capture_default_str();
   app.add_flag("--no-report", no_report, "do not write DIR/report/");
   app.add_flag("--ascii-mesh", ascii_mesh, "write mesh.ply as ASCII (default: binary)");
+  std::string calibration_file;
+  app.add_option("--calibration", calibration_file,
+                 "optics.json (semvis optics-fit) or calib.json (semvis calibrate): the focal length "
+                 "for --camera perspective and the pixel size, instead of --focal-length / the metadata");
   app.add_option("-o,--output", out_dir, "output folder")->required();
   app.add_option("images", paths, "image files of the series, in order")->required();
   if (const auto exit_code = Parse(app, argc, argv)) return *exit_code;
@@ -239,7 +245,7 @@ int RunReconstruct(int argc, char** argv) {
     SEMVIS_CHECK(focal_length_px >= 0 && std::isfinite(focal_length_px),
                  "--focal-length must be a positive number of pixels, got " << focal_length_px);
     options.focal_length_px = focal_length_px;
-    SEMVIS_CHECK(focal_length_px > 0 || (std::isfinite(first_metadata.magnification) &&
+    SEMVIS_CHECK(focal_length_px > 0 || !calibration_file.empty() || (std::isfinite(first_metadata.magnification) &&
                                          std::isfinite(first_metadata.working_distance_m)),
                  "--camera perspective needs --focal-length, or SEM metadata with the "
                  "magnification and working distance in " << paths[0]);
@@ -249,6 +255,19 @@ int RunReconstruct(int argc, char** argv) {
       options.working_distance_m = first_metadata.working_distance_m;
   }
   options.matching.window = window;
+  if (!calibration_file.empty()) {
+    SEMVIS_CHECK(focal_length_px == 0, "give --focal-length or --calibration, not both");
+    auto known = [](double x) { return std::isfinite(x) ? std::optional<double>(x) : std::nullopt; };
+    const SeriesCalibration c =
+        CalibrationForSeries(ReadCalibrationSource(calibration_file), images[0].width(), images[0].height(),
+                             known(first_metadata.magnification), known(first_metadata.working_distance_m));
+    if (options.camera == CameraChoice::kPerspective) {
+      SEMVIS_CHECK(c.focal_length_px, calibration_file << ": a parallel-regime calibration has no focal "
+                                                       << "length for --camera perspective");
+      options.focal_length_px = *c.focal_length_px;
+    }
+    if (pixel_size_m == 0 && c.pixel_size_m) pixel_size_m = *c.pixel_size_m;
+  }
   if (pixel_size_m > 0) {
     options.pixel_size_m = pixel_size_m;
   } else if (std::isfinite(metadata_pixel_size_m) && metadata_pixel_size_m > 0) {
