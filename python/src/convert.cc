@@ -160,13 +160,23 @@ template Image<std::uint16_t> ImageCopy(py::handle, const std::string&);
 template py::array ImageViewArray(Image<std::uint8_t>&, py::handle);
 template py::array ImageViewArray(Image<std::uint16_t>&, py::handle);
 
-nlohmann::json ToJson(py::handle object, const std::string& path) {
+namespace {
+
+// `path` is the JSON path inside the object ("bodies[0].pose"), empty at its root.
+nlohmann::json ToJsonAt(py::handle object, const std::string& source, const std::string& path) {
+  const auto where = [&] { return path.empty() ? source : source + ": " + path; };
   if (object.is_none()) return nullptr;
   if (py::isinstance<py::bool_>(object)) return object.cast<bool>();
-  if (py::isinstance<py::int_>(object)) return object.cast<long long>();
+  if (py::isinstance<py::int_>(object)) {
+    try {
+      return object.cast<long long>();
+    } catch (const py::cast_error&) {
+      ThrowValueError(where() + ": integer out of range");
+    }
+  }
   if (py::isinstance<py::float_>(object)) {
     const double x = object.cast<double>();
-    if (!std::isfinite(x)) ThrowValueError(path + ": expected a finite number, got " + std::to_string(x));
+    if (!std::isfinite(x)) ThrowValueError(where() + ": expected a finite number, got " + std::string(py::repr(object)));
     return x;
   }
   if (py::isinstance<py::str>(object)) return object.cast<std::string>();
@@ -174,28 +184,30 @@ nlohmann::json ToJson(py::handle object, const std::string& path) {
     nlohmann::json out = nlohmann::json::object();
     for (auto item : py::reinterpret_borrow<py::dict>(object)) {
       if (!py::isinstance<py::str>(item.first)) {
-        ThrowTypeError(path + ": keys must be strings, got " + std::string(py::repr(item.first)));
+        ThrowTypeError(where() + ": keys must be strings, got " + std::string(py::repr(item.first)));
       }
       const std::string key = item.first.cast<std::string>();
-      out[key] = ToJson(item.second, path + "." + key);
+      out[key] = ToJsonAt(item.second, source, path.empty() ? key : path + "." + key);
     }
     return out;
   }
-  if (py::isinstance<py::array>(object)) {
-    return ToJson(object.attr("tolist")(), path);  // numpy arrays and scalars
-  }
+  if (py::isinstance<py::array>(object)) return ToJsonAt(object.attr("tolist")(), source, path);
   if (py::hasattr(object, "dtype") && py::hasattr(object, "item")) {
-    return ToJson(object.attr("item")(), path);  // numpy scalar types
+    return ToJsonAt(object.attr("item")(), source, path);  // numpy scalar types
   }
   if (py::isinstance<py::list>(object) || py::isinstance<py::tuple>(object)) {
     nlohmann::json out = nlohmann::json::array();
     int i = 0;
-    for (auto item : object) out.push_back(ToJson(item, path + "[" + std::to_string(i++) + "]"));
+    for (auto item : object) out.push_back(ToJsonAt(item, source, path + "[" + std::to_string(i++) + "]"));
     return out;
   }
-  ThrowTypeError(path + ": expected a dict, list, number, string, bool or None, got " +
+  ThrowTypeError(where() + ": expected a dict, list, number, string, bool or None, got " +
                  std::string(py::str(py::type::handle_of(object).attr("__name__"))));
 }
+
+}  // namespace
+
+nlohmann::json ToJson(py::handle object, const std::string& source) { return ToJsonAt(object, source, ""); }
 
 py::object FromJson(const nlohmann::json& value) {
   switch (value.type()) {

@@ -63,9 +63,10 @@ template <typename T>
 py::array ImageViewArray(Image<T>& image, py::handle owner);
 
 // Python object -> JSON, walking dicts (string keys), lists, tuples, numpy arrays and scalars,
-// numbers, strings, bools and None. TypeError names the JSON path of an unsupported value,
-// ValueError that of a NaN or infinite number ("scenario.bodies[0].pose.translation_um[1]").
-nlohmann::json ToJson(py::handle object, const std::string& path);
+// numbers, strings, bools and None. `source` names the object in messages, as the library's
+// JSON readers name a file: TypeError names the JSON path of an unsupported value, ValueError
+// that of a NaN or infinite number ("scenario: bodies[0].pose.translation_um[1]: ...").
+nlohmann::json ToJson(py::handle object, const std::string& source);
 py::object FromJson(const nlohmann::json& value);
 
 // One bound layer each (module.cc calls them in layer order).

@@ -21,21 +21,21 @@ LiveOptions LiveOptionsArg(py::handle options) {
   if (!py::isinstance<py::dict>(options)) ThrowTypeError("options: expected a dict or None");
   nlohmann::json j = ToJson(options, "options");
   if (j.contains("tracker")) {
-    o.tracker = TrackerOptionsFromJson(j["tracker"].dump(), "options.tracker", o.tracker);
+    o.tracker = TrackerOptionsFromJson(j["tracker"].dump(), "options: tracker", o.tracker);
     j.erase("tracker");
   }
   for (auto it = j.begin(); it != j.end(); ++it) {
     const std::string& key = it.key();
     const auto number = [&](double* v) {
-      if (!it->is_number()) ThrowValueError("options." + key + ": expected a number");
+      if (!it->is_number()) ThrowValueError("options: " + key + ": expected a number");
       *v = it->get<double>();
     };
     const auto flag = [&](bool* v) {
-      if (!it->is_boolean()) ThrowValueError("options." + key + ": expected a bool");
+      if (!it->is_boolean()) ThrowValueError("options: " + key + ": expected a bool");
       *v = it->get<bool>();
     };
     const auto integer = [&](int* v) {
-      if (!it->is_number_integer()) ThrowValueError("options." + key + ": expected an integer");
+      if (!it->is_number_integer()) ThrowValueError("options: " + key + ": expected an integer");
       *v = it->get<int>();
     };
     if (key == "roi") flag(&o.roi);
@@ -48,7 +48,7 @@ LiveOptions LiveOptionsArg(py::handle options) {
     else if (key == "search_together") flag(&o.search_together);
     else if (key == "charge_compute") flag(&o.charge_compute);
     else if (key == "incomplete_sigma_ratio") number(&o.incomplete_sigma_ratio);
-    else ThrowValueError("options." + key + ": unknown key");
+    else ThrowValueError("options: " + key + ": unknown key");
   }
   o.planner = RegionPlannerOptions::FromTracker(o.tracker);
   if (const std::string problem = o.Problem(); !problem.empty()) ThrowValueError("options: " + problem);

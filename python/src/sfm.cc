@@ -20,7 +20,7 @@ namespace {
 class OptionReader {
  public:
   OptionReader(const nlohmann::json& object, std::string path) : object_(object), path_(std::move(path)) {
-    if (!object_.is_object()) ThrowValueError(path_ + ": expected a dict");
+    if (!object_.is_object()) ThrowValueError(path_ + "expected a dict");
   }
   template <typename T>
   void Get(const char* key, T* value) {
@@ -30,7 +30,7 @@ class OptionReader {
     const bool ok = std::is_same_v<T, bool> ? it->is_boolean()
                     : std::is_integral_v<T> ? it->is_number_integer()
                                             : it->is_number();
-    if (!ok) ThrowValueError(path_ + "." + key + ": expected " + (std::is_same_v<T, bool> ? "a bool" : "a number"));
+    if (!ok) ThrowValueError(path_ + key + ": expected " + (std::is_same_v<T, bool> ? "a bool" : "a number"));
     *value = it->get<T>();
   }
   std::string String(const char* key, std::string fallback, std::initializer_list<const char*> allowed) {
@@ -42,7 +42,7 @@ class OptionReader {
       if (it->is_string() && it->get<std::string>() == a) return a;
       names += (names.empty() ? "" : ", ") + std::string(a);
     }
-    ThrowValueError(path_ + "." + key + ": expected one of " + names);
+    ThrowValueError(path_ + key + ": expected one of " + names);
   }
   const nlohmann::json* Object(const char* key) {
     seen_.insert(key);
@@ -51,7 +51,7 @@ class OptionReader {
   }
   void CheckNoUnknownKeys() const {
     for (const auto& item : object_.items()) {
-      if (!seen_.count(item.key())) ThrowValueError(path_ + "." + item.key() + ": unknown key");
+      if (!seen_.count(item.key())) ThrowValueError(path_ + item.key() + ": unknown key");
     }
   }
 
@@ -75,7 +75,7 @@ PyOptions ReconstructOptionsArg(py::handle options) {
   if (options.is_none()) return o;
   if (!py::isinstance<py::dict>(options)) ThrowTypeError("options: expected a dict or None");
   const nlohmann::json j = ToJson(options, "options");
-  OptionReader r(j, "options");
+  OptionReader r(j, "options: ");
   const std::string camera = r.String("camera", "parallel", {"parallel", "auto", "perspective"});
   o.reconstruction.camera = camera == "auto"          ? CameraChoice::kAuto
                             : camera == "perspective" ? CameraChoice::kPerspective
@@ -90,7 +90,7 @@ PyOptions ReconstructOptionsArg(py::handle options) {
   r.Get("mesh", &o.mesh);
   r.Get("mesh_points", &o.mesh_options.max_points);
   if (const nlohmann::json* f = r.Object("features")) {
-    OptionReader fr(*f, "options.features");
+    OptionReader fr(*f, "options: features.");
     FeatureOptions& features = o.reconstruction.features;
     fr.Get("sift_contrast_threshold", &features.sift_contrast_threshold);
     fr.Get("akaze_threshold", &features.akaze_threshold);
@@ -101,10 +101,10 @@ PyOptions ReconstructOptionsArg(py::handle options) {
     fr.CheckNoUnknownKeys();
   }
   r.CheckNoUnknownKeys();
-  if (o.reconstruction.matching.window < 1) ThrowValueError("options.window: expected >= 1");
-  if (!(o.reconstruction.pixel_size_m >= 0)) ThrowValueError("options.pixel_size_m: expected >= 0 (metres; 0: pixels)");
+  if (o.reconstruction.matching.window < 1) ThrowValueError("options: window: expected >= 1");
+  if (!(o.reconstruction.pixel_size_m >= 0)) ThrowValueError("options: pixel_size_m: expected >= 0 (metres; 0: pixels)");
   if (!o.mesh_options.Check()) {
-    ThrowValueError("options.mesh_points: expected 0 or at least " + std::to_string(o.mesh_options.min_points));
+    ThrowValueError("options: mesh_points: expected 0 or at least " + std::to_string(o.mesh_options.min_points));
   }
   return o;
 }
