@@ -132,7 +132,7 @@ void BindTriangleMesh(py::module_& m) {
              const BoundingBox b = ComputeBoundingBox(mesh);
              return py::make_tuple(ToNumpyVector(b.min), ToNumpyVector(b.max));
            },
-           "(min (3,), max (3,)) over the used vertices, metres; ValueError for an empty mesh.")
+           "The bounding box (min (3,), max (3,)) over the used vertices, metres; ValueError for an empty mesh.")
       .def("signed_volume", &SignedVolume, "Signed volume, m^3 (positive for a closed outward mesh).")
       .def("surface_area", &SurfaceArea, "Surface area, m^2.")
       .def("is_watertight", &IsWatertight, "Closed, manifold and consistently wound.")

@@ -41,7 +41,7 @@ void BindSemImage(py::module_& m) {
   py::class_<SemImage>(m, "SemImage", "An SEM image file: grey pixels and the instrument metadata.")
       .def_property_readonly(
           "image", [](py::object self) { return ImageViewArray(self.cast<SemImage&>().pixels, self); },
-          "(height, width) uint16 view of the pixels (no copy; 8-bit files keep 0..255).")
+          "The pixels, a (height, width) uint16 view (no copy; 8-bit files keep 0..255).")
       .def_readonly("bit_depth", &SemImage::bit_depth, "8 or 16: the file's own depth.")
       .def_property_readonly("metadata", [](const SemImage& s) { return MetadataDict(s.metadata); },
                              "SEM metadata, SI units (magnification, working_distance_m, pixel_size_m, "
@@ -116,10 +116,10 @@ void BindScanTypes(py::module_& m) {
                          "(seconds on the controller's clock) and metadata.")
       .def_property_readonly(
           "image", [](py::object self) { return ImageViewArray(self.cast<ScanResult&>().image, self); },
-          "(height, width) uint16 counts: a view of the C++ buffer (no copy) that keeps this result alive.")
+          "The image, (height, width) uint16 counts: a view of the C++ buffer (no copy) that keeps this result alive.")
       .def_property_readonly(
           "mask", [](py::object self) { return ImageViewArray(self.cast<ScanResult&>().mask, self); },
-          "(height, width) uint8, 1 where scanned: a view of the C++ buffer (no copy).")
+          "The scan mask, (height, width) uint8, 1 where scanned: a view of the C++ buffer (no copy).")
       .def_property_readonly(
           "image_buffer_address", [](const ScanResult& r) { return reinterpret_cast<std::uintptr_t>(r.image.data()); },
           "Address of the C++ image buffer (equals image.ctypes.data: the array is not a copy).")

@@ -264,7 +264,8 @@ void BindReconstruction(py::module_& m) {
                              "RMS of the relative rotations off the axis, rad.")
       .def_property_readonly("left_out_frames", [](const PyReconstruction& r) { return r.rec.left_out_frames; },
                              "Input images not connected to the largest part.")
-      .def_property_readonly("message", [](const PyReconstruction& r) { return r.rec.message; }, "Notes.")
+      .def_property_readonly("message", [](const PyReconstruction& r) { return r.rec.message; },
+                             "Notes of the pipeline (frames left out, units).")
       .def_property_readonly("camera_model", [](const PyReconstruction& r) { return r.rec.camera_model; },
                              "'scaled orthographic' or 'perspective'.")
       .def_property_readonly("mesh", [](const PyReconstruction& r) -> py::object {

@@ -23,10 +23,11 @@ def public_callables():
 def test_every_binding_has_a_docstring():
     missing = []
     for name, obj in public_callables():
-        doc = obj.__doc__ if not isinstance(obj, property) else obj.fget.__doc__ if obj.fget else None
-        text = (doc or "").strip()
-        # pybind11 puts the signature first; a documented binding has text after it.
-        body = "\n".join(line for line in text.splitlines() if not line.startswith(name.split(".")[-1] + "("))
+        text = (obj.__doc__ or "").strip()  # a property's own doc, a function's with its signature
+        # pybind11 puts the signatures first; a documented binding has text besides them.
+        short = name.split(".")[-1]
+        body = "\n".join(line for line in text.splitlines()
+                         if not line.startswith((short + "(", "(", "Overloaded function", "1. ", "2. ")))
         if len(body.strip()) < 8:
             missing.append(name)
     assert not missing, f"without docstrings: {missing}"
