@@ -3,7 +3,8 @@
 # (1400 px wide with the truth's error column, 700 without) and nothing is warned; without Python
 # (SEMVIS_PYTHON, SEMVIS_PLOTS_PY pointing nowhere, a plots.py that fails or hangs past
 # SEMVIS_PLOTS_TIMEOUT_S) one warning line and the raster figure (960 px wide); bad input exits 2
-# with one line and writes nothing.
+# with one line and writes nothing; a short `semvis live` session writes each pose's truth and its
+# rates and trajectory figures draw.
 # Usage: plot_cli_test.sh SEMVIS SOURCE_DIR
 set -uo pipefail
 semvis=$1
@@ -68,6 +69,18 @@ expect_figure "plots.py that hangs, killed" 960 1 SEMVIS_PLOTS_PY="$work/hangs.p
 grep -q "killed after 0.5 s" "$work/err" || fail "the warning does not say the script was killed: $(cat "$work/err")"
 [[ $((SECONDS - start)) -lt 30 ]] || fail "the hanging plots.py was not killed"
 expect_figure "bad timeout" 960 1 SEMVIS_PLOTS_TIMEOUT_S=soon -- "$work/poses.jsonl"
+
+# A short live session: its poses carry the simulator's truth, and both live figures draw.
+if "$semvis" live "$src/scenarios/gripper_rectangle.json" --roi --duration 0.3 -o "$work/live" > /dev/null 2> "$work/err"; then
+  /usr/bin/python3 -c 'import json, sys
+rows = [json.loads(l) for l in open(sys.argv[1]) if l.strip()]
+assert rows and all(set(r["truth"]) == {"rotation", "translation"} for r in rows), rows[0]' "$work/live/poses.jsonl" \
+    || fail "live poses.jsonl lines without \"truth\""
+  expect_figure "live rates (Fig. 4.12)" 1000 0 SEMVIS_UNUSED=1 -- --kind rates "$work/live/frames.jsonl"
+  expect_figure "live trajectory (Fig. 4.11)" 1000 0 SEMVIS_UNUSED=1 -- --kind trajectory "$work/live/poses.jsonl"
+else
+  fail "semvis live: $(head -c 300 "$work/err")"
+fi
 
 expect_usage() {  # NAME ARGS...: exit 2, one stderr line, no PNG
   local name=$1
