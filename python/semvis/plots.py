@@ -11,8 +11,9 @@ writes; field names as there):
   poses        POSES.jsonl of `semvis track` / `semvis live`: x, y, z (um) and the rotation
                vector (deg) of every body against frame (or time "t_s" when every line has
                it), +-2 sigma bands from the body-frame "covariance" (6x6 [v w] for SE(3),
-               3x3 [v1 v2 w] for SE(2)); with --truth (ground_truth.jsonl of `semvis simulate`)
-               the truth and a second column with the error estimate - truth.
+               3x3 [v1 v2 w] for SE(2)); with --truth (ground_truth.jsonl of `semvis simulate`),
+               or the "truth" of each line (`semvis live`), the truth and a second column with
+               the error estimate - truth.
   rates        FRAMES.jsonl of `semvis live` (thesis Fig. 4.12): measured, estimated and
                target rate (Hz) against time (s); full-frame and coarse scans, faults and
                events (lost, searching, reacquired, ...) marked.
@@ -224,8 +225,9 @@ def pose_values(R, t):
 
 
 def read_poses(path):
-    """{body: Track} of POSES.jsonl (TrackLineJson of tracker_io.h, plus "t_s" from live)."""
-    tracks = {}
+    """({body: Track}, embedded truth) of POSES.jsonl (TrackLineJson of tracker_io.h, plus "t_s"
+    and the simulator's "truth" pose from `semvis live`); the truth as read_ground_truth's."""
+    tracks, embedded = {}, {}
     for where, row in read_json_lines(path):
         body = body_index(row, where)
         frame = number(row, "frame", where)
@@ -244,7 +246,10 @@ def read_poses(path):
         track.values.append(values)
         track.sigmas.append(sigmas)
         track.ok.append(status == "ok")
-    return tracks
+        if isinstance(row.get("truth"), dict):
+            true_values = pose_values(*pose(row["truth"], f"{where}: truth"))[0]
+            embedded.setdefault(body, {})[frame] = (track.time[-1], true_values)
+    return tracks, embedded
 
 
 def read_ground_truth(path):
@@ -284,8 +289,8 @@ def plain_numbers(ax):
 
 def poses_figure(inputs, truth_path=None):
     path = only_input("poses", "POSES.jsonl", inputs)
-    tracks = read_poses(path)
-    names, truth = read_ground_truth(truth_path) if truth_path else ([], {})
+    tracks, embedded = read_poses(path)
+    names, truth = read_ground_truth(truth_path) if truth_path else ([], embedded)
     for body in truth:
         if body not in tracks:
             raise InputError(f"{truth_path}: body {body} ({names[body]}) is not in {path}")

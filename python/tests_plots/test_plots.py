@@ -145,6 +145,19 @@ def test_poses_without_truth_has_one_column_and_uses_time_when_given(tmp_path):
     np.testing.assert_allclose(line_with_label(axes[5], "body 0 estimate").get_ydata(), [math.degrees(0.1)] * 3)
 
 
+def test_poses_of_live_use_the_truth_on_each_line(tmp_path):
+    rows = [{"frame": f, "body": 0, "t_s": 0.2 * f, "rotation_vector": [0, 0, 0], "translation": [1e-6 * f, 0, 0.05],
+             "truth": {"rotation_vector": [0, 0, 0], "translation": [1e-6 * f + 2e-7, 0, 0.05]}} for f in range(3)]
+    figure = plots.make_figure("poses", [write_lines(tmp_path / "p.jsonl", rows)])
+    axes = labelled_axes(figure)
+    assert len(axes) == 12 and axes[-1].get_xlabel() == "time (s)"
+    truth = line_with_label(axes[0], "truth (every body)")
+    np.testing.assert_allclose(truth.get_xdata(), [0, 0.2, 0.4])
+    np.testing.assert_allclose(truth.get_ydata(), [0.2, 1.2, 2.2], atol=1e-9)
+    error_x = [ax for ax in axes if ax.get_ylabel() == "error x (um)"][0]
+    np.testing.assert_allclose(line_with_label(error_x, "body 0 estimate - truth").get_ydata(), [-0.2] * 3, atol=1e-9)
+
+
 def test_se2_covariance_gives_planar_sigmas(tmp_path):
     angle = 0.5
     cov = np.diag([1e-14, 4e-14, 1e-4]).tolist()
