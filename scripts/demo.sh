@@ -81,6 +81,19 @@ else
   echo "(skipping the real brassica series: $real not found next to this checkout)"
 fi
 
+echo "== the Python module (python/examples, headless matplotlib): simulate and track; reconstruct a series =="
+pymodule="$(cd "$build" && pwd)/python"
+if PYTHONPATH="$pymodule" /usr/bin/python3 -c "import semvis" 2> /dev/null; then
+  mkdir -p "$out.tmp/python"
+  PYTHONPATH="$pymodule" MPLBACKEND=Agg /usr/bin/python3 python/examples/simulate_and_track.py -o "$out.tmp/python"
+  if compgen -G "$real/*.jpg" > /dev/null; then
+    PYTHONPATH="$pymodule" MPLBACKEND=Agg /usr/bin/python3 python/examples/reconstruct_series.py "$real" \
+      -o "$out.tmp/python"
+  fi
+else
+  echo "(skipping the Python examples: the module is not built; configure with -DSEMVIS_BUILD_PYTHON=ON)"
+fi
+
 rm -rf "$out"
 mv "$out.tmp" "$out"
 echo "demo: results in $out/"
