@@ -14,6 +14,10 @@ install(TARGETS semvis RUNTIME DESTINATION bin)
 if(SEMVIS_BUILD_TESTS)
   add_test(NAME apps/live_cli COMMAND bash ${PROJECT_SOURCE_DIR}/tests/cli/live_cli_test.sh $<TARGET_FILE:semvis>
            ${PROJECT_SOURCE_DIR})
+  # `semvis drift`, `semvis optics-fit`, --calibration: bad input exit 2 with one line, a simulated
+  # 10 nm/min drift and 12 synthetic calibrations with one outlier.
+  add_test(NAME apps/calib_cli COMMAND bash ${PROJECT_SOURCE_DIR}/tests/cli/calib_cli_test.sh $<TARGET_FILE:semvis>
+           ${PROJECT_SOURCE_DIR})
   # `semvis plot`: matplotlib's figure, the raster fallback without Python, bad input.
   add_test(NAME apps/plot_cli COMMAND bash ${PROJECT_SOURCE_DIR}/tests/cli/plot_cli_test.sh $<TARGET_FILE:semvis>
            ${PROJECT_SOURCE_DIR})

@@ -82,14 +82,14 @@ int RunDrift(int argc, char** argv) {
   if (const auto exit_code = Parse(app, argc, argv)) return *exit_code;
   SEMVIS_CHECK(files.size() >= 3, "drift needs at least 3 images of one field, got " << files.size());
 
-  std::string time_source;
-  const std::vector<double> frame_times = FrameTimes(files, times, interval_s, &time_source);
   std::vector<SemImage> images;
   std::vector<ImageU16> pixels;
   for (const std::string& f : files) {
     images.push_back(ReadSemImage(f));
     pixels.push_back(images.back().pixels);
   }
+  std::string time_source;
+  const std::vector<double> frame_times = FrameTimes(files, times, interval_s, &time_source);
   options.tiles_x = options.tiles_y = tiles;
   if (pixel_size_nm) {
     options.pixel_size_m = *pixel_size_nm * 1e-9;

@@ -3,6 +3,7 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
@@ -274,6 +275,7 @@ void MeasureTiles(const std::vector<Prepared>& frames, const DriftOptions& optio
     tile.size_px = Eigen::Vector2i(r.w, r.h);
     tile.centre_px = Eigen::Vector2d(r.u0 + 0.5 * (r.w - 1), r.v0 + 0.5 * (r.h - 1));
     tile.shifts_px.push_back(Eigen::Vector2d::Zero());
+    tile.min_response = std::numeric_limits<double>::infinity();
     for (std::size_t k = 1; k < frames.size(); ++k) {
       // The tile's own previous shift plus the frame's step follows a non-uniform field.
       const Eigen::Vector2d prior = tile.shifts_px.back() + result->frames[k].step_px;

@@ -73,7 +73,7 @@ struct DriftTile {
   std::vector<Eigen::Vector2d> shifts_px;               // per frame, against frame 0
   Eigen::Vector2d rate_px_per_min = Eigen::Vector2d::Zero();
   double residual_rms_px = 0;                           // of the tile's line fit
-  double min_response = 1;                              // over the frames
+  double min_response = 1;  // phase-correlation peak, least over frames 1.. (OpenCV's, may pass 1)
   // matched: every frame's phase-correlation peak reached min_response (else shifts_px stops
   // at the last frame that did). outlier: not matched, or a line residual above
   // tile_outlier_factor x the matched tiles' median; outliers are not in the field fit.
