@@ -50,3 +50,10 @@ if(SEMVIS_BUILD_TESTS)
       "PYTHONPATH=${CMAKE_CURRENT_BINARY_DIR};SEMVIS_CLI=$<TARGET_FILE:semvis>;SEMVIS_SOURCE_DIR=${PROJECT_SOURCE_DIR};SEMVIS_SHARED_DIR=${PROJECT_SOURCE_DIR}/../shared;MPLBACKEND=Agg")
   endforeach()
 endif()
+
+# The C++ side of bench/python_overhead.py (tracking one frame N times, the same tracker).
+if(SEMVIS_BUILD_BENCHMARKS)
+  add_executable(bench_python_overhead bench/track_frame.cc)
+  target_compile_options(bench_python_overhead PRIVATE ${SEMVIS_WARNINGS})
+  target_link_libraries(bench_python_overhead PRIVATE semvis::track semvis::microscope nlohmann_json::nlohmann_json)
+endif()
