@@ -27,14 +27,14 @@ def test_brassica_matches_the_cli(tmp_path):
     # 23,418 and 23,050 triangles), so only its size is compared.
     assert rec.mesh is not None and len(rec.mesh) == pytest.approx(cli["mesh"]["triangles"], rel=0.05)
     # The arrays agree with each other: points reproject through the cameras to the kept
-    # observations with the reported RMS.
+    # observations with the reported RMS (of the 2D image distances).
     m, w = rec.observations
     cams = rec.cameras
     residuals = []
     for f in range(len(cams["scale"])):
         projected = cams["scale"][f] * rec.points @ cams["camera_from_world"][f][:2].T + cams["translation_px"][f]
         seen = w[2 * f] > 0
-        residuals.append((projected[seen] - m[2 * f:2 * f + 2, seen].T).ravel())
+        residuals.append(np.linalg.norm(projected[seen] - m[2 * f:2 * f + 2, seen].T, axis=1))
     assert np.sqrt(np.mean(np.concatenate(residuals) ** 2)) == pytest.approx(rec.rms_px, rel=1e-9)
     assert rec.colors.shape == (len(rec.points), 3) and rec.colors.dtype == np.uint8
 
