@@ -1,11 +1,12 @@
 #!/usr/bin/python3
-"""Writes the calibration campaign's scenarios (issue 14 item 5): one tilt series of the rough
-calibration specimen per (magnification, working distance), made from
-scenarios/specimen_tilt_100x_wd15.json with every specimen length scaled by 100 / M, so that the
-specimen fills the field with the same texture in pixels at every magnification.
+"""Writes a scenario family over (magnification, working distance) from one template (issue 14
+item 5): the calibration campaign's tilt series from scenarios/specimen_tilt_100x_wd15.json, or
+drift series from scenarios/drift_10000x.json. Every body length (the generator options' *_um and
+the texture's grain_um) is scaled by M_template / M, so that the specimen fills the field with
+the same texture in pixels at every magnification.
 
 usage: calib_campaign_scenarios.py TEMPLATE OUT_DIR --magnifications 50,75,100,150 \
-           --working-distances-mm 5,15,25 [--frames N] [--width PX]
+           --working-distances-mm 5,15,25 [--frames N] [--width PX] [--frame-interval-s S]
 Prints one line per scenario: the file, M, d_w (mm)."""
 import argparse
 import copy
@@ -14,9 +15,9 @@ import os
 import sys
 
 
-def scaled(template, magnification, wd_mm, frames, width):
+def scaled(template, magnification, wd_mm, frames, width, interval_s):
     s = copy.deepcopy(template)
-    scale = 100.0 / magnification
+    scale = template["microscope"]["magnification"] / magnification
     mic = s["microscope"]
     mic["magnification"] = magnification
     mic["working_distance_mm"] = wd_mm
@@ -24,13 +25,17 @@ def scaled(template, magnification, wd_mm, frames, width):
         mic["width"] = mic["height"] = width
     if frames:
         s["sequence"]["frames"] = frames
+    if interval_s:
+        s["sequence"]["frame_interval_s"] = interval_s
     for body in s["bodies"]:
         options = body.get("options", {})
         for key in list(options):
             if key.endswith("_um"):
                 options[key] = options[key] * scale
-    s["description"] = (f"Calibration campaign: the rough specimen of specimen_tilt_100x_wd15.json at "
-                        f"{magnification:g}x, WD {wd_mm:g} mm, its lengths scaled by {scale:g}")
+        if "grain_um" in body.get("texture", {}):
+            body["texture"]["grain_um"] *= scale
+    s["description"] = (f"{template.get('description', '')} -- made at {magnification:g}x, WD {wd_mm:g} mm, "
+                        f"its lengths scaled by {scale:g} (calib_campaign_scenarios.py)")
     return s
 
 
@@ -42,6 +47,7 @@ def main():
     p.add_argument("--working-distances-mm", default="5,15,25")
     p.add_argument("--frames", type=int, default=0)
     p.add_argument("--width", type=int, default=0)
+    p.add_argument("--frame-interval-s", type=float, default=0)
     a = p.parse_args()
     try:
         template = json.load(open(a.template))
@@ -56,10 +62,11 @@ def main():
     os.makedirs(a.out_dir, exist_ok=True)
     for m in ms:
         for wd in wds:
-            name = os.path.join(a.out_dir, f"campaign_{m:g}x_wd{wd:g}.json")
+            stem = os.path.splitext(os.path.basename(a.template))[0]
+            name = os.path.join(a.out_dir, f"{stem}_{m:g}x_wd{wd:g}.json")
             tmp = name + ".tmp"
             with open(tmp, "w") as f:
-                json.dump(scaled(template, m, wd, a.frames, a.width), f, indent=1)
+                json.dump(scaled(template, m, wd, a.frames, a.width, a.frame_interval_s), f, indent=1)
             os.replace(tmp, name)
             print(f"{name} {m:g} {wd:g}")
     return 0
