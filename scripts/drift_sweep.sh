@@ -19,6 +19,7 @@ while [[ $# -gt 0 ]]; do
   esac
 done
 [[ -x $semvis ]] || { echo "drift_sweep.sh: $semvis is not an executable (give --semvis)" >&2; exit 2; }
+mkdir -p "$out" || exit 1
 /usr/bin/python3 "$here/calib_campaign_scenarios.py" "$src/scenarios/drift_10000x.json" "$out/scenarios" \
   --magnifications "$magnifications" --working-distances-mm 10 --frames 13 --frame-interval-s 300 \
   > "$out/scenarios.txt" || exit 1
