@@ -8,6 +8,13 @@ namespace semvis::python {
 void ThrowTypeError(const std::string& message) { throw py::type_error(message); }
 void ThrowValueError(const std::string& message) { throw py::value_error(message); }
 
+std::string TypeName(py::handle object) { return py::str(py::type::handle_of(object).attr("__name__")); }
+
+std::optional<std::string> PathArg(py::handle object) {
+  if (!py::isinstance<py::str>(object) && !py::hasattr(object, "__fspath__")) return std::nullopt;
+  return py::str(py::module_::import("os").attr("fspath")(object)).cast<std::string>();
+}
+
 std::string ShapeText(const py::array& array) {
   std::ostringstream s;
   s << "(";
@@ -23,7 +30,7 @@ py::array_t<double> RealArray(py::handle object, const std::string& name) {
     array = py::module_::import("numpy").attr("asarray")(object);
   } catch (const py::error_already_set&) {
     ThrowTypeError(name + ": expected an array of numbers, got " +
-                   std::string(py::str(py::type::handle_of(object).attr("__name__"))));
+                   TypeName(object));
   }
   const char kind = array.dtype().kind();
   if (kind != 'b' && kind != 'i' && kind != 'u' && kind != 'f') {
@@ -107,7 +114,7 @@ template <typename T>
 ImageView<T> ImageArg(py::handle object, const std::string& name) {
   if (!py::isinstance<py::array>(object)) {
     ThrowTypeError(name + ": expected a (height, width) numpy array of " + DtypeName<T>() + ", got " +
-                   std::string(py::str(py::type::handle_of(object).attr("__name__"))));
+                   TypeName(object));
   }
   const py::array array = py::reinterpret_borrow<py::array>(object);
   if (!array.dtype().is(py::dtype::of<T>())) {
@@ -202,7 +209,7 @@ nlohmann::json ToJsonAt(py::handle object, const std::string& source, const std:
     return out;
   }
   ThrowTypeError(where() + ": expected a dict, list, number, string, bool or None, got " +
-                 std::string(py::str(py::type::handle_of(object).attr("__name__"))));
+                 TypeName(object));
 }
 
 }  // namespace

@@ -14,6 +14,7 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -26,6 +27,12 @@ namespace py = pybind11;
 // Raises Python's TypeError / ValueError with `message` (pybind11 translates them).
 [[noreturn]] void ThrowTypeError(const std::string& message);
 [[noreturn]] void ThrowValueError(const std::string& message);
+
+// The name of an object's type, for messages ("list", "NoneType").
+std::string TypeName(py::handle object);
+
+// A str or os.PathLike as a path; nullopt for anything else.
+std::optional<std::string> PathArg(py::handle object);
 
 // "(4,)", "(3, 2)": the shape as numpy prints it.
 std::string ShapeText(const py::array& array);

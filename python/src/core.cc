@@ -22,7 +22,7 @@ void WriteImageArray(const std::filesystem::path& path, py::handle object) {
   if (!py::isinstance<py::array>(object)) {
     ThrowTypeError("image: expected a numpy array (uint8 or uint16 (height, width), or uint8 "
                    "(height, width, 3)), got " +
-                   std::string(py::str(py::type::handle_of(object).attr("__name__"))));
+                   TypeName(object));
   }
   const py::array array = py::reinterpret_borrow<py::array>(object);
   if (array.ndim() == 3) {

@@ -178,13 +178,12 @@ std::unique_ptr<PySimulatedSem> MakeSimulator(py::handle scenario, const std::op
     const std::filesystem::path base = base_dir ? *base_dir : std::filesystem::current_path();
     py::gil_scoped_release release;
     sim->scenario = ParseScenario(text, "scenario", base, overrides);
-  } else if (py::isinstance<py::str>(scenario) || py::hasattr(scenario, "__fspath__")) {
-    const std::filesystem::path path = py::str(py::module_::import("os").attr("fspath")(scenario)).cast<std::string>();
+  } else if (const std::optional<std::string> path = PathArg(scenario)) {
     py::gil_scoped_release release;
-    sim->scenario = ReadScenario(path, overrides);
+    sim->scenario = ReadScenario(*path, overrides);
   } else {
     ThrowTypeError("scenario: expected a scenario file path or a dict, got " +
-                   std::string(py::str(py::type::handle_of(scenario).attr("__name__"))));
+                   TypeName(scenario));
   }
   sim->sem = std::make_unique<SimulatedSem>(sim->scenario.scene, sim->scenario.sem);
   return sim;

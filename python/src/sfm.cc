@@ -120,11 +120,10 @@ std::vector<ImageU8> ImagesArg(py::handle images, PyOptions* options) {
   int i = 0;
   for (auto item : images) {
     const std::string name = "images[" + std::to_string(i++) + "]";
-    if (py::isinstance<py::str>(item) || py::hasattr(item, "__fspath__")) {
-      const std::string path = py::str(py::module_::import("os").attr("fspath")(item));
+    if (const std::optional<std::string> path = PathArg(item)) {
       const SemImage image = [&] {
         py::gil_scoped_release release;
-        return ReadSemImage(path);
+        return ReadSemImage(*path);
       }();
       if (out.empty()) {
         const SemMetadata& m = image.metadata;

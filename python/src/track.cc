@@ -88,24 +88,21 @@ TrackerOptions OptionsArg(py::handle options) {
 
 TriangleMesh ModelArg(py::handle model, const std::string& name) {
   if (py::isinstance<TriangleMesh>(model)) return model.cast<TriangleMesh>();
-  if (py::isinstance<py::str>(model) || py::hasattr(model, "__fspath__")) {
-    const std::string path = py::str(py::module_::import("os").attr("fspath")(model));
-    return ReadStl(path).mesh;
-  }
+  if (const std::optional<std::string> path = PathArg(model)) return ReadStl(*path).mesh;
   ThrowTypeError(name + ": expected a TriangleMesh or an STL path, got " +
-                 std::string(py::str(py::type::handle_of(model).attr("__name__"))));
+                 TypeName(model));
 }
 
 SE3 PoseArg(py::handle pose, const std::string& name) {
   if (py::isinstance<SE3>(pose)) return pose.cast<SE3>();
   if (py::isinstance<py::dict>(pose)) return PoseFromJsonValue(ToJson(pose, name), name);
   ThrowTypeError(name + ": expected an SE3 or a pose dict {rotation | rotation_vector, translation}, got " +
-                 std::string(py::str(py::type::handle_of(pose).attr("__name__"))));
+                 TypeName(pose));
 }
 
 std::vector<py::object> ListArg(py::handle sequence, const std::string& name) {
   if (!py::isinstance<py::list>(sequence) && !py::isinstance<py::tuple>(sequence)) {
-    ThrowTypeError(name + ": expected a list, got " + std::string(py::str(py::type::handle_of(sequence).attr("__name__"))));
+    ThrowTypeError(name + ": expected a list, got " + TypeName(sequence));
   }
   std::vector<py::object> items;
   for (auto item : sequence) items.push_back(py::reinterpret_borrow<py::object>(item));
