@@ -125,6 +125,9 @@ def main():
         build = pathlib.Path(args.build)
         cli = build / "src" / "semvis" / "apps" / "semvis"
         bench = build / "python" / "bench_python_overhead"
+        for program in (cli, bench):
+            if not program.exists():
+                raise SystemExit(f"{program}: not built (build with -DSEMVIS_BUILD_BENCHMARKS=ON, or give --build)")
         cpp, cli_runs, py = [], [], []
         for _ in range(args.repeats):
             ms, cpp_t = cpp_loop_ms(bench, folder, models, inits, args.frames)

@@ -98,3 +98,24 @@ def test_options_dict_round_trip():
 def semvis_source():
     from conftest import SOURCE_DIR
     return SOURCE_DIR
+
+
+def test_constraints_by_body_name():
+    """Constraints given as a dict name bodies by body_names; they change the solution and still
+    track the static gripper within 1 px; a wrong name is a ValueError with its JSON path."""
+    scenario = str(semvis_source() / "scenarios" / "gripper_rectangle.json")
+    sem = semvis.SimulatedSem.from_scenario(scenario, speed_m_per_s=0.0)
+    scan = sem.scan()
+    truth = [p for _, p in sem.ground_truth(scan.mid_time_s)]
+    camera, meshes, names = sem.camera(), sem.body_meshes, sem.body_names
+    linked = {"constraints": [{"type": "linked", "body": "gripper_left", "other": "gripper_right",
+                               "free": [[1, 0, 0, 0, 0, 0]]}]}
+    free = semvis.Tracker(camera, meshes, truth).track(scan)
+    tied = semvis.Tracker(camera, meshes, truth, constraints=linked, body_names=names).track(scan)
+    assert all(b.status == "ok" for b in tied.bodies)
+    assert max(np.abs(a.pose.matrix() - b.pose.matrix()).max() for a, b in zip(free.bodies, tied.bodies)) > 1e-9
+    errors = [image_error_px(camera, m, b.pose, t) for m, b, t in zip(meshes, tied.bodies, truth)]
+    assert max(errors) < 1.0
+    with pytest.raises(ValueError, match=r'^constraints: constraints\[0\]\.body: no body named "nobody"'):
+        semvis.Tracker(camera, meshes, truth, constraints={"constraints": [{"type": "optical_axis", "body": "nobody"}]},
+                       body_names=names)
