@@ -118,7 +118,7 @@ ImageView<T> ImageArg(py::handle object, const std::string& name) {
   }
   const py::array array = py::reinterpret_borrow<py::array>(object);
   if (!array.dtype().is(py::dtype::of<T>())) {
-    ThrowTypeError(name + ": expected dtype " + DtypeName<T>() + ", got " +
+    ThrowTypeError(name + ": expected a (height, width) array of dtype " + DtypeName<T>() + ", got dtype " +
                    std::string(py::str(array.dtype())));
   }
   if (array.ndim() != 2) {

@@ -21,8 +21,8 @@ def sphere_tracker():
 
 
 @pytest.mark.parametrize("image, error, text", [
-    (np.zeros((512, 512)), TypeError, "image: expected dtype uint16, got float64"),
-    (np.zeros((512, 512), np.int32), TypeError, "image: expected dtype uint16, got int32"),
+    (np.zeros((512, 512)), TypeError, "image: expected a (height, width) array of dtype uint16, got dtype float64"),
+    (np.zeros((512, 512), np.int32), TypeError, "image: expected a (height, width) array of dtype uint16, got dtype int32"),
     ([[1, 2], [3, 4]], TypeError, "image: expected a (height, width) numpy array of uint16, got list"),
     (np.zeros((512, 512, 1), np.uint16), ValueError, "image: expected a (height, width) array, got shape (512, 512, 1)"),
     (np.zeros((512, 1024), np.uint16)[:, ::2], ValueError, "image: expected rows of contiguous pixels"),
@@ -48,7 +48,7 @@ def test_bad_arrays_name_the_argument_and_shape():
         semvis.SE3(np.eye(3), [0, np.nan, 0])
     with pytest.raises(ValueError, match=r"^row_times_s: expected an \(height,\) array with height = 512"):
         sphere_tracker().track(np.zeros((512, 512), np.uint16), row_times_s=np.zeros(3))
-    with pytest.raises(TypeError, match=r"^mask: expected dtype uint8, got uint16$"):
+    with pytest.raises(TypeError, match=r"^mask: expected a \(height, width\) array of dtype uint8, got dtype uint16$"):
         sphere_tracker().track(np.zeros((512, 512), np.uint16), mask=np.ones((512, 512), np.uint16))
 
 
