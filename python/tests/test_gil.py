@@ -41,17 +41,19 @@ def test_track_releases_the_gil():
     tracker = semvis.Tracker(sem.camera(), sem.body_meshes, [p for _, p in sem.ground_truth(scan.mid_time_s)])
     assert not tracker.busy
 
-    def track_three():
-        for _ in range(3):
+    def track_twenty():
+        for _ in range(20):
             tracker.track(scan)
 
-    assert iterations_while_busy(tracker, track_three) > 100
+    # Any iteration that saw the flag proves the point; 10 leaves room for a loaded machine
+    # (the 20 tracks take about 30 ms; an idle machine counts thousands).
+    assert iterations_while_busy(tracker, track_twenty) >= 10
     assert not tracker.busy
 
 
 def test_scan_releases_the_gil():
     sem = simulator()
-    assert iterations_while_busy(sem, lambda: [sem.scan() for _ in range(2)]) > 100
+    assert iterations_while_busy(sem, lambda: [sem.scan() for _ in range(2)]) >= 10
 
 
 def test_a_second_track_on_the_same_tracker_is_refused_not_raced():
