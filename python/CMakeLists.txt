@@ -37,6 +37,13 @@ endforeach()
 add_custom_target(semvis_python_files ALL DEPENDS ${semvis_python_copies})
 add_dependencies(semvis_python semvis_python_files)
 
+# `cmake --install`: PREFIX/lib/python3.X/dist-packages/semvis, on Debian's /usr/bin/python3 path
+# for the default prefix /usr/local.
+set(SEMVIS_PYTHON_INSTALL_DIR lib/python${Python3_VERSION_MAJOR}.${Python3_VERSION_MINOR}/dist-packages/semvis
+  CACHE STRING "Where `cmake --install` puts the Python package, relative to the prefix")
+install(TARGETS semvis_python LIBRARY DESTINATION ${SEMVIS_PYTHON_INSTALL_DIR})
+install(FILES ${semvis_python_sources} DESTINATION ${SEMVIS_PYTHON_INSTALL_DIR})
+
 # pytest beside the bindings, one ctest per test file: python/<name>.
 if(SEMVIS_BUILD_TESTS)
   file(GLOB semvis_python_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests/test_*.py)
