@@ -10,6 +10,7 @@
 #include "microscope.h"
 #include "semvis/camera/camera_json.h"
 #include "semvis/mesh/stl.h"
+#include "semvis/microscope/sem_tiff.h"
 #include "semvis/track/tracker.h"
 #include "semvis/track/tracker_io.h"
 
@@ -162,6 +163,8 @@ TrackResult Track(PyTracker& t, py::handle image, std::optional<double> time_s, 
     mask_view = scan.mask.view();
     row_times = ScanRowTimes(scan);
     if (!time_s) time = scan.MidTime();
+  } else if (py::isinstance<SemImage>(image)) {
+    view = image.cast<const SemImage&>().pixels.view();
   } else {
     view = ImageArg<std::uint16_t>(image, "image");
   }
@@ -246,7 +249,7 @@ void BindTracker(py::module_& m) {
       .def("track", &Track, py::arg("image"), py::arg("time_s") = py::none(), py::arg("row_times_s") = py::none(),
            py::arg("mask") = py::none(),
            "Tracks one image: a (height, width) uint16 array of the camera's size (read in place, no "
-           "copy) or a ScanResult (its image, mask, row times and mid time). time_s: the image's scan "
+           "copy), a SemImage (read_image) or a ScanResult (its image, mask, row times and mid time). time_s: the image's scan "
            "time (s) for motion prediction; row_times_s: (height,) per-row scan times (s, NaN "
            "unscanned) for scan_compensation; mask: (height, width) uint8, nonzero where scanned. "
            "Returns a TrackResult. Releases the GIL while it runs.")

@@ -17,7 +17,7 @@ def python_poses(seq):
     for f, path in enumerate(seq["frames"]):
         image = semvis.read_image(path)
         mid_s, row_times = semvis.read_frame_times(path, image.image.shape[0])
-        result = tracker.track(image.image, time_s=mid_s, row_times_s=row_times)
+        result = tracker.track(image if f % 2 else image.image, time_s=mid_s, row_times_s=row_times)  # SemImage or its array
         lines += [(f, b, body) for b, body in enumerate(result.bodies)]
     return tracker, lines
 
