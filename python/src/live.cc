@@ -72,7 +72,7 @@ std::unique_ptr<PyLiveSession> MakeSession(PySimulatedSem& sim, py::handle optio
     for (const BodyPose& p : sem.GroundTruth(t_s)) poses.push_back(p.camera_from_model);
     return poses;
   };
-  live->session = std::make_unique<LiveSession>(sem, full, sem.RequestCamera(full), sem.RequestCamera(coarse),
+  live->session = std::make_unique<LiveSession>(sim.controller(), full, sem.RequestCamera(full), sem.RequestCamera(coarse),
                                                 std::move(models), std::move(initial), o, ConstraintSet{}, truth);
   return live;
 }

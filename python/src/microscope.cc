@@ -186,6 +186,9 @@ std::unique_ptr<PySimulatedSem> MakeSimulator(py::handle scenario, const std::op
                    TypeName(scenario));
   }
   sim->sem = std::make_unique<SimulatedSem>(sim->scenario.scene, sim->scenario.sem);
+  if (sim->scenario.faults.Enabled()) {
+    sim->faults = std::make_unique<FaultInjectingController>(*sim->sem, sim->scenario.faults);
+  }
   return sim;
 }
 
@@ -194,7 +197,7 @@ ScanResult Scan(PySimulatedSem& sim, const std::optional<ScanRequest>& request) 
   py::gil_scoped_release release;
   std::unique_lock lock(sim.busy, std::try_to_lock);
   if (!lock.owns_lock()) throw RuntimeError("SimulatedSem.scan: already scanning in another thread");
-  return sim.sem->Scan(r);
+  return sim.controller().Scan(r);
 }
 
 void BindSimulatedSem(py::module_& m) {
@@ -221,7 +224,8 @@ void BindSimulatedSem(py::module_& m) {
           "(m/s) of every rectangle/circle path, and the dwell (s).")
       .def("scan", &Scan, py::arg("request") = py::none(),
            "Scans a ScanRequest (default: the scenario's frame request) and advances the clock by its "
-           "duration. Runs without the GIL. ValueError for a request the controller rejects.")
+           "duration; with the scenario's faults, through the fault injector (ScanResult.complete, "
+           ".fault). Runs without the GIL. ValueError for a request the controller rejects.")
       .def("frame_request", [](const PySimulatedSem& s) { return s.scenario.FrameRequest(); },
            "The scenario's request for one frame (full frame or its regions, at its dwell).")
       .def("full_frame_request", [](const PySimulatedSem& s, double dwell_s) { return s.sem->FullFrameRequest(dwell_s); },

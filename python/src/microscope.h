@@ -5,6 +5,7 @@
 #include <mutex>
 
 #include "convert.h"
+#include "semvis/microscope/scan_faults.h"
 #include "semvis/microscope/scenario.h"
 #include "semvis/microscope/simulated_sem.h"
 
@@ -12,10 +13,14 @@ namespace semvis::python {
 
 // A SimulatedSem with the scenario it came from. `busy` guards the simulator while a scan runs
 // without the GIL: a second thread's scan raises RuntimeError instead of racing.
+// A scenario with faults (its "faults" block) scans through a FaultInjectingController, as
+// `semvis live` does; controller() is what scans and live sessions use.
 struct PySimulatedSem {
   Scenario scenario;
   std::unique_ptr<SimulatedSem> sem;
+  std::unique_ptr<FaultInjectingController> faults;  // null without faults
   std::mutex busy;
+  ScanController& controller() { return faults ? static_cast<ScanController&>(*faults) : *sem; }
 };
 
 // Row times of a scan (one per image row, NaN where no line scanned it): each row's line's

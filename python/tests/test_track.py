@@ -119,3 +119,23 @@ def test_constraints_by_body_name():
     with pytest.raises(ValueError, match=r'^constraints: constraints\[0\]\.body: no body named "nobody"'):
         semvis.Tracker(camera, meshes, truth, constraints={"constraints": [{"type": "optical_axis", "body": "nobody"}]},
                        body_names=names)
+
+
+def test_scenario_faults_are_scanned_and_reported():
+    """A scenario's faults go through the fault injector: the scheduled scan reports its lost
+    lines (complete False, fault text, mask 0 there), and tracking it skips the lost pixels."""
+    import json
+    scenario = json.loads((semvis_source() / "scenarios" / "gripper_rectangle.json").read_text())
+    scenario["bodies"][0]["trajectory"][0]["speed_um_s"] = 0.0
+    scenario["faults"] = {"schedule": [{"scan": 1, "kind": "dropped_lines"}]}
+    sem = semvis.SimulatedSem(scenario)
+    first = sem.scan()
+    tracker = semvis.Tracker(sem.camera(), sem.body_meshes, [p for _, p in sem.ground_truth(first.mid_time_s)])
+    tracker.track(first)
+    faulty = sem.scan()
+    assert first.complete and not faulty.complete and "dropped_lines" in faulty.fault
+    lost_rows = np.flatnonzero(faulty.mask.max(axis=1) == 0)
+    assert len(lost_rows) > 0 and np.isnan(faulty.row_times()[lost_rows]).all()
+    assert (faulty.image[lost_rows] == 0).all()
+    result = tracker.track(faulty)
+    assert all(b.status in ("ok", "unscanned") for b in result.bodies)
