@@ -13,3 +13,4 @@ semvis_add_test(MODULE calib NAME tilt_calibration SRCS tilt_calibration_test.cc
 semvis_add_test(MODULE calib NAME drift SRCS drift_test.cc DEPS semvis::calib semvis::microscope)
 semvis_add_test(MODULE calib NAME optics_fit SRCS optics_fit_test.cc DEPS semvis::calib)
 semvis_add_test(MODULE calib NAME calibration_source SRCS calibration_source_test.cc DEPS semvis::calib semvis::microscope)
+semvis_add_benchmark(NAME drift SRCS drift_bench.cc DEPS semvis::calib semvis::microscope)

@@ -42,7 +42,7 @@ struct DriftOptions {
   int min_tile_px = 32;                  // smallest tile side
   double smoothing_sigma_px = 1.0;       // Gaussian on both images before matching (0: none)
   int max_iterations = 30;               // Gauss-Newton, per shift
-  double convergence_px = 1e-4;          // ... stops when a step is shorter than this
+  double convergence_px = 1e-3;          // ... stops when a step is shorter than this
   double min_response = 0.02;            // phase-correlation peak below this: no match
   double search_radius_px = 2.0;         // a peak this far from the prediction is not trusted
   double tile_outlier_factor = 4.0;      // tile line residual over this x the median: outlier
