@@ -54,6 +54,10 @@ expect_usage "drift: times count" "$work/d.json" drift "${frames[@]:0:3}" --time
 expect_usage "drift: times decrease" "$work/d.json" drift "${frames[@]:0:3}" --times 0,60,30 -o "$work/d.json"
 expect_usage "drift: zero interval" "$work/d.json" drift "${frames[@]:0:3}" --interval-s 0 -o "$work/d.json"
 expect_usage "drift: one tile" "$work/d.json" drift "${frames[@]:0:3}" --tiles 1 -o "$work/d.json"
+for k in 0 1 2; do  # a flat field: 128 x 128 grey PGMs of one value
+  { printf 'P5\n128 128\n255\n'; head -c 16384 /dev/zero | tr '\0' '\200'; } > "$work/flat_$k.pgm"
+done
+expect_usage "drift: flat field" "$work/d.json" drift "$work"/flat_*.pgm --interval-s 60 -o "$work/d.json"
 expect_usage "drift: not an image" "$work/d.json" drift "${frames[@]:0:2}" "$src/scenarios/drift_10000x.json" \
   --interval-s 60 -o "$work/d.json"
 
