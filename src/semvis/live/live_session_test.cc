@@ -100,17 +100,28 @@ TEST(LiveSession, RoiMeetsItsTargetRateAndTracksWhereFullFramesFail) {
 
   const double target = 5 * 6.618;  // 5x the full frame's rate
   Rig roi = StartRig(Rectangle(speed, 2, 0.3), Options(true, target, 0.9));
-  int roi_frames = 0;
+  int roi_frames = 0, unreachable = 0;
   double roi_hz = 0, error_sum = 0;
   int poses = 0;
+  std::string plan_status;  // of the plan this scan came from
   const LiveSummary r = roi.Run([&](const LiveStep& step) {
+    const std::string planned = plan_status;
+    plan_status = step.frame.plan_status;
     if (step.frame.kind != LiveScanKind::kRoi) return;
     ++roi_frames;
     roi_hz += step.frame.measured_hz;
-    EXPECT_GE(step.frame.measured_hz, target * 0.999) << "frame " << step.frame.index;  // the plan meets the rate
+    // The plan meets the rate, unless the planner said that even its smallest observable plan
+    // (moving bodies need longer regions) is slower; then it is within 5%.
+    if (planned == "target_unreachable") {
+      ++unreachable;
+      EXPECT_GE(step.frame.measured_hz, target * 0.95) << "frame " << step.frame.index;
+    } else {
+      EXPECT_GE(step.frame.measured_hz, target * 0.999) << "frame " << step.frame.index;
+    }
     for (const LivePose& p : step.poses) error_sum += p.error_px, ++poses;
   });
   ASSERT_GE(roi_frames, 20);
+  EXPECT_LE(unreachable, roi_frames / 10);
   EXPECT_LT(roi_hz / roi_frames, target * 1.10);  // ... within 10% of it
   EXPECT_TRUE(r.tracked_to_end);
   EXPECT_GE(roi_hz / roi_frames, 5 * full_hz);

@@ -269,12 +269,47 @@ Eigen::Matrix<double, 6, 1> Tracker::GatedStep(int body) const {
   const Matrix6 cov = metric.asDiagonal() * (s.cov_good + s.cov_before) * metric.asDiagonal();
   if (!cov.allFinite()) return raw;
   const Eigen::SelfAdjointEigenSolver<Matrix6> eigen(cov);  // fixed size: no allocation
-  Vector6 c = eigen.eigenvectors().transpose() * metric.cwiseProduct(raw);
+  const Matrix6& basis = eigen.eigenvectors();
+  Vector6 c = basis.transpose() * metric.cwiseProduct(raw);
+  // The long baseline: from the oldest pose of the run of consecutive good images.
+  const bool has_long = s.run_length >= 3;
+  Vector6 c_long = Vector6::Zero();
+  Matrix6 cov_long = Matrix6::Zero();
+  if (has_long) {
+    Vector6 raw_long = Vector6::Zero();
+    if (options_.se2) {
+      raw_long.head<3>() = (s.run_planar[0].Inverse() * s.planar_good).Log();
+    } else {
+      raw_long = (s.run_pose[0].Inverse() * s.last_good).Log();
+    }
+    c_long = basis.transpose() * metric.cwiseProduct(raw_long);
+    cov_long = basis.transpose() * metric.asDiagonal() * (s.cov_good + s.run_cov[0]) * metric.asDiagonal() * basis;
+  }
+  const double gate = options_.velocity_gate_sigma;
   for (int k = 0; k < 6; ++k) {
     const double sigma = std::sqrt(std::max(eigen.eigenvalues()(k), 0.0));
-    if (std::abs(c(k)) <= options_.velocity_gate_sigma * sigma) c(k) = 0.0;
+    if (std::abs(c(k)) > gate * sigma) continue;
+    const double sigma_long = std::sqrt(std::max(cov_long(k, k), 0.0));
+    const bool persistent = has_long && c(k) * c_long(k) > 0 && std::abs(c_long(k)) > gate * sigma_long;
+    if (!persistent) c(k) = 0.0;
   }
-  return (eigen.eigenvectors() * c).cwiseQuotient(metric);
+  return (basis * c).cwiseQuotient(metric);
+}
+
+// Appends the new good pose to the run of consecutive good images (restarted when the image
+// before was not good).
+void Tracker::PushRun(BodyState* s) {
+  if (!s->consecutive_good) s->run_length = 0;
+  if (s->run_length == BodyState::kRun) {
+    std::rotate(s->run_pose.begin(), s->run_pose.begin() + 1, s->run_pose.end());
+    std::rotate(s->run_planar.begin(), s->run_planar.begin() + 1, s->run_planar.end());
+    std::rotate(s->run_cov.begin(), s->run_cov.begin() + 1, s->run_cov.end());
+    --s->run_length;
+  }
+  s->run_pose[s->run_length] = s->last_good;
+  s->run_planar[s->run_length] = s->planar_good;
+  s->run_cov[s->run_length] = s->cov_good;
+  ++s->run_length;
 }
 
 Eigen::Vector2d Tracker::PredictedCentreMotionPx(int body, double dt_s) const {
@@ -678,6 +713,7 @@ void Tracker::Finish(std::vector<BodyTrackResult>* results) {
       const int dof = static_cast<int>(r.covariance.rows());
       if (dof <= 6 && r.covariance.cols() == dof) s.cov_good.topLeftCorner(dof, dof) = r.covariance;
       s.step_dt_s = last_time_s_ != kNoTime && time_before_s_ != kNoTime ? last_time_s_ - time_before_s_ : 0.0;
+      PushRun(&s);
       if (s.consecutive_good) s.step = GatedStep(b);
       s.last_image_good = true;
       const double a = s.good_frames == 0 ? 1.0 : 0.3;  // exponential memory of good frames

@@ -17,6 +17,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <array>
 #include <memory>
 #include <span>
 #include <string>
@@ -104,10 +105,12 @@ struct TrackerOptions {
   bool scan_compensation = false;
   // The velocity both use is the step between the last two good poses with its insignificant
   // directions removed: in the eigenbasis of the step's covariance (the sum of the two poses'
-  // covariances, in pixels of motion on the body), a component below this many of its standard
-  // deviations is set to 0. A static body then predicts no motion instead of the difference of
-  // two noisy poses (which raised the live loop's static scatter 2.4x at 33 Hz), and a weakly
-  // determined direction is not extrapolated. 0: the raw difference.
+  // covariances, in pixels of motion on the body), a component is set to 0 when it is below
+  // this many of its standard deviations, both in the last step and over the last (up to 3)
+  // steps of consecutive good images in the same direction. A static body then predicts no
+  // motion instead of the difference of two noisy poses (which raised the live loop's static
+  // scatter 2.4x at 33 Hz), while a steady motion along a weakly determined direction, noisy
+  // from one image to the next, is still followed. 0: the raw difference.
   double velocity_gate_sigma = 3.0;
   int max_iterations = 10;           // per image
   int min_iterations = 1;
@@ -219,12 +222,21 @@ class Tracker {
     Eigen::Matrix<double, 6, 6> cov_before = Eigen::Matrix<double, 6, 6>::Zero();
     Eigen::Matrix<double, 6, 1> step = Eigen::Matrix<double, 6, 1>::Zero();
     double step_dt_s = 0.0;
+    // The good poses of the last kRun consecutive good images, oldest first, with their
+    // covariances (the run restarts after a bad image or a reset): the long baseline that tells
+    // a persistent motion along a weakly determined direction from noise (GatedStep).
+    static constexpr int kRun = 4;
+    std::array<SE3, kRun> run_pose;
+    std::array<SE2, kRun> run_planar;
+    std::array<Eigen::Matrix<double, 6, 6>, kRun> run_cov;
+    int run_length = 0;
   };
 
   void Smooth(const ImageView<std::uint16_t>& image);
   void Predict(double time_s);
   void EstimateVelocities(double time_s, std::span<const double> row_times_s);
   Eigen::Matrix<double, 6, 1> GatedStep(int body) const;
+  static void PushRun(BodyState* s);
   int InitialHalfLength() const;
   void Restore(int body, const SE3& camera_from_model);
   double Iterate(BodyTrackResult* results, bool last);
