@@ -113,6 +113,53 @@ TEST(Drift, RotationalDriftIsReportedNonUniformWithItsRate) {
   EXPECT_LT(r.affine_rms_px_per_min, 0.1 * r.translation_only_rms_px_per_min);
 }
 
+// No drift: a rate of a few thousandths of a pixel per minute, uniform, linear.
+TEST(Drift, NoDriftMeasuresNearZeroAndUniform) {
+  DriftModel d;
+  d.velocity_m_per_s.setZero();
+  const Series s = Simulate(d);
+  const DriftResult r = MeasureDrift(s.images, s.times_s);
+  EXPECT_LT(r.speed_px_per_min, 0.005);
+  EXPECT_TRUE(r.uniform);
+  EXPECT_TRUE(r.linear);
+}
+
+// Charging changes gain and offset from frame to frame (Fig. 4.13); the photometric terms of
+// the refinement absorb it and the rate stays within 5%.
+TEST(Drift, ChargingDoesNotBiasTheRate) {
+  const Eigen::Vector2d truth_nm(8.0, 6.0);
+  Scene scene = MakeEmptyScene(SemOptics{}, 10000, 10e-3, 512, 512, Projection::kParallel);
+  scene.substrate.texture_amplitude = 0.4;
+  scene.substrate.grain_size_m = 6 * scene.pixel_size_m;
+  scene.drift = Linear(truth_nm);
+  scene.charging.enabled = true;
+  scene.charging.gain_amplitude = 0.2;
+  scene.charging.offset_amplitude = 0.05;
+  scene.charging.time_scale_s = 100;
+  SimulatedSem sem(scene);
+  std::vector<ImageU16> images;
+  std::vector<double> times;
+  for (int k = 0; k < 10; ++k) {
+    sem.AdvanceTo(60.0 * k);
+    const ScanResult scan = sem.Scan(sem.FullFrameRequest(500e-9));
+    images.push_back(scan.image);
+    times.push_back(scan.MidTime());
+  }
+  DriftOptions options;
+  options.pixel_size_m = scene.pixel_size_m;
+  const DriftResult r = MeasureDrift(images, times, options);
+  double gain_lo = 10, gain_hi = 0;
+  for (const DriftFrame& f : r.frames) {
+    gain_lo = std::min(gain_lo, f.gain);
+    gain_hi = std::max(gain_hi, f.gain);
+  }
+  std::printf("charging: measured (%.3f, %.3f) nm/min, fitted gain %.3f..%.3f\n", r.rate_nm_per_min->x(),
+              r.rate_nm_per_min->y(), gain_lo, gain_hi);
+  EXPECT_GT(gain_hi - gain_lo, 0.05);  // the brightness did change
+  EXPECT_LT((*r.rate_nm_per_min - truth_nm).norm(), 0.05 * truth_nm.norm());
+  EXPECT_TRUE(r.uniform);
+}
+
 // A slow vibration (1.5 px amplitude, 10 min period) on top of the rate: not linear.
 TEST(Drift, OscillatingDriftIsReportedNotLinear) {
   DriftModel d = Linear(Eigen::Vector2d(10.0, 0.0));
