@@ -12,6 +12,7 @@
 
 #include "semvis/core/check.h"
 #include "semvis/core/log.h"
+#include "semvis/lie/so3.h"
 
 #ifndef SEMVIS_VERSION_STRING
 #define SEMVIS_VERSION_STRING "unknown"
@@ -88,6 +89,19 @@ struct PrincipalPointPriorCost {
   }
 };
 
+// Holds t_1 along d: in the parallel model a shift of every point's depth by delta, with
+// t_j += -delta (R_j e_z)_xy, changes no image (frame 0 has R_0 = I), so the fit fixes that
+// gauge on frame 1 (d = (R_1 e_z)_xy at the start), where the shift moves t_1 along d.
+struct DepthGaugeCost {
+  Eigen::Vector2d d;
+  Eigen::Vector2d t0;
+  template <typename T>
+  bool operator()(const T* trans, T* residual) const {
+    residual[0] = T(d.x()) * (trans[0] - T(t0.x())) + T(d.y()) * (trans[1] - T(t0.y()));
+    return true;
+  }
+};
+
 // The stage tilt as a prior on the rotation about the axis.
 struct TiltPriorCost {
   Eigen::Vector3d axis;
@@ -149,6 +163,14 @@ class Fitter {
     if (setup.mode == Mode::kParallel) {
       state.intr[0] = 0;
       problem.SetParameterBlockConstant(state.intr.data());
+      const Eigen::Vector3d r1(state.rot[1][0], state.rot[1][1], state.rot[1][2]);
+      const Eigen::Vector2d d = (SO3::Exp(r1).matrix() * Eigen::Vector3d::UnitZ()).head<2>();
+      if (d.norm() > 1e-9) {
+        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<DepthGaugeCost, 1, 3>(
+                                     new DepthGaugeCost{d.normalized(),
+                                                        {state.trans[1][0], state.trans[1][1]}}),
+                                 nullptr, state.trans[1].data());
+      }
       for (int j = 1; j < frames_; ++j) {
         state.trans[j][2] = 0;
         problem.SetManifold(state.trans[j].data(), new ceres::SubsetManifold(3, {2}));
