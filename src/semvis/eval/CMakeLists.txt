@@ -8,3 +8,11 @@ if(TARGET semvis_sfm AND TARGET semvis_microscope)
   target_link_libraries(semvis_sfm_eval PRIVATE semvis::sfm semvis::microscope semvis::render)
   target_compile_options(semvis_sfm_eval PRIVATE ${SEMVIS_WARNINGS})
 endif()
+
+# Issue 14 calibration figures (docs/calibration_results.md): Table 3.1, Fig. 3.11, speed.
+if(TARGET semvis_calib AND TARGET semvis_microscope)
+  add_executable(semvis_calib_eval calib_eval.cc)
+  target_link_libraries(semvis_calib_eval PRIVATE semvis::calib semvis::microscope)
+  target_compile_options(semvis_calib_eval PRIVATE ${SEMVIS_WARNINGS})
+  target_compile_definitions(semvis_calib_eval PRIVATE SEMVIS_EVAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()
