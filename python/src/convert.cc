@@ -117,7 +117,7 @@ ImageView<T> ImageArg(py::handle object, const std::string& name) {
                    TypeName(object));
   }
   const py::array array = py::reinterpret_borrow<py::array>(object);
-  if (!array.dtype().is(py::dtype::of<T>())) {
+  if (!py::isinstance<py::array_t<T>>(array)) {  // equivalent dtypes (numpy's EquivTypes)
     ThrowTypeError(name + ": expected a (height, width) array of dtype " + DtypeName<T>() + ", got dtype " +
                    std::string(py::str(array.dtype())));
   }

@@ -8,7 +8,7 @@ namespace semvis::python {
 namespace {
 
 ImageRgb8 RgbCopy(const py::array& array) {
-  if (!array.dtype().is(py::dtype::of<std::uint8_t>()) || array.ndim() != 3 || array.shape(2) != 3) {
+  if (!py::isinstance<py::array_t<std::uint8_t>>(array) || array.ndim() != 3 || array.shape(2) != 3) {
     ThrowValueError("image: expected a (height, width, 3) uint8 array, got shape " + ShapeText(array));
   }
   const auto r = py::array_t<std::uint8_t>::ensure(array).unchecked<3>();
@@ -29,7 +29,7 @@ void WriteImageArray(const std::filesystem::path& path, py::handle object) {
     const ImageRgb8 rgb = RgbCopy(array);
     py::gil_scoped_release release;
     WriteImage(path, rgb);
-  } else if (array.dtype().is(py::dtype::of<std::uint16_t>())) {
+  } else if (py::isinstance<py::array_t<std::uint16_t>>(array)) {
     const ImageU16 image = ImageCopy<std::uint16_t>(array, "image");
     py::gil_scoped_release release;
     WriteImage(path, image);

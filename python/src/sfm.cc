@@ -135,7 +135,7 @@ std::vector<ImageU8> ImagesArg(py::handle images, PyOptions* options) {
         }
       }
       out.push_back(StretchToU8(image.pixels));
-    } else if (py::isinstance<py::array>(item) && py::reinterpret_borrow<py::array>(item).dtype().is(py::dtype::of<std::uint16_t>())) {
+    } else if (py::isinstance<py::array_t<std::uint16_t>>(item)) {
       out.push_back(StretchToU8(ImageCopy<std::uint16_t>(item, name)));
     } else {
       out.push_back(ImageCopy<std::uint8_t>(item, name));
