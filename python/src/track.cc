@@ -39,6 +39,7 @@ nlohmann::json OptionsJson(const TrackerOptions& o) {
   j["coarse_half_length_px"] = o.coarse_half_length_px;
   j["motion_prediction"] = o.motion_prediction;
   j["scan_compensation"] = o.scan_compensation;
+  j["velocity_gate_sigma"] = o.velocity_gate_sigma;
   j["max_iterations"] = o.max_iterations;
   j["min_iterations"] = o.min_iterations;
   j["convergence_px"] = o.convergence_px;

@@ -87,7 +87,7 @@ def test_scan_result_and_array_give_the_same_pose():
 
 def test_options_dict_round_trip():
     defaults = semvis.default_tracker_options()
-    assert defaults["search"]["half_length_px"] == 12
+    assert defaults["search"]["half_length_px"] == 12 and defaults["velocity_gate_sigma"] == 3.0
     assert defaults["edges"]["sharp_angle_deg"] == pytest.approx(30.0, abs=1e-12)
     assert semvis.tracker_options(defaults) == defaults
     changed = semvis.tracker_options({"se2": True, "search": {"half_length_px": 8}})
