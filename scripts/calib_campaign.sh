@@ -8,7 +8,8 @@
 # bad usage.
 #
 # usage: scripts/calib_campaign.sh [--semvis PATH] [--out DIR] [--magnifications 50,75,100,150]
-#          [--working-distances-mm 5,15,25] [--frames N] [--width PX] [--synthetic]
+#          [--working-distances-mm 5,15,25] [--frames N] [--width PX] [--dwell-ns NS] [--synthetic]
+#   --dwell-ns: pixel dwell of the series (default 100 us, the slow scan of semvis_calib_eval)
 #   --synthetic: no simulation or calibration; 12 calib.json from eq. 3.7 with 0.2% noise
 #   (scripts/calib_synthetic.py) go straight to optics-fit (checks the fit and this script).
 set -uo pipefail
@@ -20,6 +21,7 @@ magnifications=50,75,100,150
 wds=5,15,25
 frames=0
 width=0
+dwell_ns=100000
 synthetic=0
 py=/usr/bin/python3
 while [[ $# -gt 0 ]]; do
@@ -30,6 +32,7 @@ while [[ $# -gt 0 ]]; do
     --working-distances-mm) wds=$2; shift 2 ;;
     --frames) frames=$2; shift 2 ;;
     --width) width=$2; shift 2 ;;
+    --dwell-ns) dwell_ns=$2; shift 2 ;;
     --synthetic) synthetic=1; shift ;;
     *) echo "calib_campaign.sh: unknown argument '$1' (see the header of $0)" >&2; exit 2 ;;
   esac
@@ -46,7 +49,8 @@ else
   "$semvis" calibrate --help > /dev/null 2>&1 ||
     { echo "calib_campaign.sh: '$semvis calibrate' is not available in this build" >&2; exit 1; }
   "$py" "$here/calib_campaign_scenarios.py" "$template" "$out/scenarios" --magnifications "$magnifications" \
-    --working-distances-mm "$wds" --frames "$frames" --width "$width" > "$out/scenarios.txt" || exit 1
+    --working-distances-mm "$wds" --frames "$frames" --width "$width" --dwell-ns "$dwell_ns" \
+    > "$out/scenarios.txt" || exit 1
   while read -r scenario m wd; do
     name=$(basename "$scenario" .json)
     echo "== $name: simulate, calibrate (M $m, WD $wd mm)"

@@ -7,6 +7,7 @@ the same texture in pixels at every magnification.
 
 usage: calib_campaign_scenarios.py TEMPLATE OUT_DIR --magnifications 50,75,100,150 \
            --working-distances-mm 5,15,25 [--frames N] [--width PX] [--frame-interval-s S]
+           [--dwell-ns NS]
 Prints one line per scenario: the file, M, d_w (mm)."""
 import argparse
 import copy
@@ -15,7 +16,7 @@ import os
 import sys
 
 
-def scaled(template, magnification, wd_mm, frames, width, interval_s):
+def scaled(template, magnification, wd_mm, frames, width, interval_s, dwell_ns):
     s = copy.deepcopy(template)
     scale = template["microscope"]["magnification"] / magnification
     mic = s["microscope"]
@@ -23,10 +24,22 @@ def scaled(template, magnification, wd_mm, frames, width, interval_s):
     mic["working_distance_mm"] = wd_mm
     if width:
         mic["width"] = mic["height"] = width
+    if dwell_ns:
+        mic["dwell_ns"] = dwell_ns
     if frames:
         s["sequence"]["frames"] = frames
     if interval_s:
         s["sequence"]["frame_interval_s"] = interval_s
+    # A tilt step must fall between two scans: a step period shorter than 1.5 scan times + 1 s
+    # (the 2 s of the template at 1000 x 1000 px and 2 us is one scan) becomes that, and so does
+    # the frame interval.
+    pixels = mic.get("width", 512) * mic.get("height", 512)
+    scan_s = 1.5 * pixels * mic.get("dwell_ns", 500.0) * 1e-9 + 1.0
+    for body in s["bodies"]:
+        for motion in body.get("trajectory", []):
+            if "step_period_s" in motion and motion["step_period_s"] < scan_s:
+                motion["step_period_s"] = scan_s
+                s["sequence"]["frame_interval_s"] = scan_s
     for body in s["bodies"]:
         options = body.get("options", {})
         for key in list(options):
@@ -48,6 +61,7 @@ def main():
     p.add_argument("--frames", type=int, default=0)
     p.add_argument("--width", type=int, default=0)
     p.add_argument("--frame-interval-s", type=float, default=0)
+    p.add_argument("--dwell-ns", type=float, default=0)
     a = p.parse_args()
     try:
         template = json.load(open(a.template))
@@ -66,7 +80,7 @@ def main():
             name = os.path.join(a.out_dir, f"{stem}_{m:g}x_wd{wd:g}.json")
             tmp = name + ".tmp"
             with open(tmp, "w") as f:
-                json.dump(scaled(template, m, wd, a.frames, a.width, a.frame_interval_s), f, indent=1)
+                json.dump(scaled(template, m, wd, a.frames, a.width, a.frame_interval_s, a.dwell_ns), f, indent=1)
             os.replace(tmp, name)
             print(f"{name} {m:g} {wd:g}")
     return 0
