@@ -17,14 +17,15 @@ const std::filesystem::path kScenarios = std::filesystem::path(SEMVIS_SOURCE_DIR
 
 // 500 px series of the rough specimen, tilts -6..+6 deg in 3 deg steps, at a slow-scan dwell
 // (100 us: at the scenario's 2 us the grey noise equals the texture's contrast).
-SimulatedTiltSeries Simulate(double magnification, int frames = 5) {
+SimulatedTiltSeries Simulate(double magnification, int frames = 5,
+                             const char* scenario = "specimen_tilt_100x_wd15.json") {
   TiltSeriesSimOptions o;
   o.specimen_scale = 100.0 / magnification;
   o.size_px = 500;
   o.dwell_ns = 100000;
   o.magnification = magnification;
   o.frames = frames;
-  return SimulateTiltSeries(kScenarios / "specimen_tilt_100x_wd15.json", o);
+  return SimulateTiltSeries(kScenarios / scenario, o);
 }
 
 const SimulatedTiltSeries& Series100x() {
@@ -151,6 +152,24 @@ TEST(TiltCalibration, SimulatedImagesAt100xArePerspective) {
   EXPECT_EQ(c.tilt_source, TiltSource::kGiven);
   EXPECT_EQ(c.residual_grid.cols * c.residual_grid.rows,
             static_cast<int>(c.residual_grid.count.size()));
+}
+
+// The specimen with its texture fixed to the surface and no tilt-dependent SE terms: the image
+// features are surface points, and f comes out unbiased (seeds 1-2: 0.9965, 0.9972 of the truth,
+// covariance sigma 0.31%).
+TEST(TiltCalibration, SurfaceTexturedSpecimenGivesFWithinOnePercent) {
+  const SimulatedTiltSeries s = Simulate(100, 5, "calib_textured_100x_wd15.json");
+  const TiltCalibrationResult r = CalibrateTiltSeries(s.images, s.tilts_deg, {});
+  ASSERT_EQ(r.status, CalibrationStatus::kOk) << r.reason;
+  const Calibration& c = r.calibration;
+  EXPECT_EQ(c.regime, Regime::kPerspective) << c.evidence.reason;
+  EXPECT_NEAR(c.f_px / s.f_px, 1.0, 0.01);
+  EXPECT_NEAR(c.f_px, s.f_px, 3 * c.f_sigma_px + 0.002 * s.f_px);
+  EXPECT_LT(c.f_sigma_px / c.f_px, 0.006);
+  EXPECT_LT(c.reprojection_rms_px, 0.05);
+  for (std::size_t j = 0; j < s.images.size(); ++j) {
+    EXPECT_NEAR(c.frames[j].tilt_deg, s.relative_tilts_deg[j], 0.02) << j;
+  }
 }
 
 TEST(TiltCalibration, SimulatedImagesAt2000xAreParallel) {

@@ -37,6 +37,8 @@ struct TiltSeriesSimOptions {
   // Radial distortion of the scan, pixels at the image corner (microscope/simulated_sem.h);
   // 0: none.
   double distortion_corner_px = 0;
+  // Merged into the scenario JSON last (RFC 7386), for experiments on the contrast model.
+  nlohmann::json patch = nlohmann::json::object();
 };
 
 struct SimulatedTiltSeries {
@@ -70,6 +72,10 @@ inline SimulatedTiltSeries SimulateTiltSeries(const std::filesystem::path& scena
         value = value.get<double>() * o.specimen_scale;
       }
     }
+    auto& texture = j["bodies"][0]["texture"];
+    if (texture.is_object() && texture.contains("grain_um")) {
+      texture["grain_um"] = texture["grain_um"].get<double>() * o.specimen_scale;
+    }
   }
   {
     // Each frame must be scanned between two tilt steps: the step period and the frame
@@ -84,6 +90,7 @@ inline SimulatedTiltSeries SimulateTiltSeries(const std::filesystem::path& scena
   }
   if (o.step_deg) j["bodies"][0]["trajectory"][0]["step_deg"] = *o.step_deg;
   if (o.distortion_corner_px != 0) m["distortion_corner_px"] = o.distortion_corner_px;
+  j.merge_patch(o.patch);
   const Scenario scenario =
       ParseScenario(j.dump(), scenario_path.string(), scenario_path.parent_path());
   SimulatedSem sem(scenario.scene, scenario.sem);
