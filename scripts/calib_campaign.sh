@@ -12,6 +12,7 @@
 #   --dwell-ns: pixel dwell of the series (default 100 us, the slow scan of semvis_calib_eval)
 #   --synthetic: no simulation or calibration; 12 calib.json from eq. 3.7 with 0.2% noise
 #   (scripts/calib_synthetic.py) go straight to optics-fit (checks the fit and this script).
+#   --fit-only: refit and compare the calib.json files already in DIR/calib.
 set -uo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 src=$(dirname "$here")
@@ -23,6 +24,7 @@ frames=0
 width=0
 dwell_ns=100000
 synthetic=0
+fit_only=0
 py=/usr/bin/python3
 while [[ $# -gt 0 ]]; do
   case $1 in
@@ -34,15 +36,18 @@ while [[ $# -gt 0 ]]; do
     --width) width=$2; shift 2 ;;
     --dwell-ns) dwell_ns=$2; shift 2 ;;
     --synthetic) synthetic=1; shift ;;
+    --fit-only) fit_only=1; shift ;;
     *) echo "calib_campaign.sh: unknown argument '$1' (see the header of $0)" >&2; exit 2 ;;
   esac
 done
 [[ -x $semvis ]] || { echo "calib_campaign.sh: $semvis is not an executable (give --semvis)" >&2; exit 2; }
 template="$src/scenarios/specimen_tilt_100x_wd15.json"
 mkdir -p "$out/calib" || exit 1
-rm -f "$out"/calib/*.json "$out/optics.json"
+[[ $fit_only -eq 1 ]] || rm -f "$out"/calib/*.json "$out/optics.json"
 
-if [[ $synthetic -eq 1 ]]; then
+if [[ $fit_only -eq 1 ]]; then
+  :
+elif [[ $synthetic -eq 1 ]]; then
   "$py" "$here/calib_synthetic.py" "$out/calib" --magnifications "$magnifications" \
     --working-distances-mm "$wds" --relative-sigma 0.002 > /dev/null || exit 1
 else
@@ -73,12 +78,15 @@ fit = json.load(open(sys.argv[1]))
 optics = json.load(open(sys.argv[2]))["microscope"].get("optics", {})
 lam = optics.get("lambda_per_m", 1 / 0.1143)
 d_o = optics.get("offset_mm", 40.0) / 1e3
-print("| calibration | M | d_w (mm) | f (px) | sigma f (px) | model f (px) | residual (px) | normalised | outlier |")
-print("|---|---|---|---|---|---|---|---|---|")
-for c in fit["calibrations"]:
+print("| calibration | M | d_w (mm) | f (px) | sigma f (px) | true f (px) | f error | fitted f (px) | normalised residual | outlier |")
+print("|---|---|---|---|---|---|---|---|---|---|")
+rows = sorted(fit["calibrations"], key=lambda c: (c["magnification"], c["working_distance_m"]))
+for c in rows:
+    true_f = lam * c["magnification"] * (c["working_distance_m"] + d_o) * c["width"]
     print(f"| {c['file'].split('/')[-1]} | {c['magnification']:g} | {c['working_distance_m'] * 1e3:g} | "
-          f"{c['f_px']:.1f} | {c['f_sigma_px']:.1f} | {c['f_model_px']:.1f} | {c['residual_px']:+.1f} | "
-          f"{c['normalised_residual']:+.2f} | {'yes' if c['outlier'] else 'no'} |")
+          f"{c['f_px']:.0f} | {c['f_sigma_px']:.0f} ({100 * c['f_sigma_px'] / c['f_px']:.1f}%) | {true_f:.0f} | "
+          f"{100 * (c['f_px'] / true_f - 1):+.1f}% | {c['f_model_px']:.0f} | {c['normalised_residual']:+.2f} | "
+          f"{'yes' if c['outlier'] else 'no'} |")
 ok = True
 for name, est, ci, truth, unit, scale in [("lambda", fit["lambda_per_m"], fit["lambda_ci_per_m"], lam, "1/m", 1),
                                           ("d_o", fit["offset_m"], fit["offset_ci_m"], d_o, "mm", 1e3)]:
