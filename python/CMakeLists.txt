@@ -15,13 +15,14 @@ set(SEMVIS_PYTHON_DIR ${CMAKE_CURRENT_BINARY_DIR}/semvis)
 # One file per layer, one PYBIND11_MODULE (module.cc).
 pybind11_add_module(semvis_python MODULE NO_EXTRAS
   src/module.cc src/convert.cc src/core.cc src/lie.cc src/camera.cc src/mesh.cc
-  src/microscope.cc src/track.cc src/sfm.cc src/live.cc)
+  src/microscope.cc src/calib.cc src/track.cc src/sfm.cc src/live.cc)
 set_target_properties(semvis_python PROPERTIES OUTPUT_NAME _semvis
   LIBRARY_OUTPUT_DIRECTORY ${SEMVIS_PYTHON_DIR})
 target_compile_options(semvis_python PRIVATE ${SEMVIS_WARNINGS})
-# Only the layers bound here (calib: once its bindings exist).
+# Only the layers bound here.
 target_link_libraries(semvis_python PRIVATE semvis::core semvis::lie semvis::camera semvis::mesh
-  semvis::microscope semvis::features semvis::track semvis::live semvis::sfm nlohmann_json::nlohmann_json)
+  semvis::microscope semvis::features semvis::calib semvis::track semvis::live semvis::sfm
+  nlohmann_json::nlohmann_json)
 
 # The .py files are copied at build time (a changed file is copied again; a new one is picked up
 # by the glob's re-check at build time).

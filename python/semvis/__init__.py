@@ -3,8 +3,8 @@
 The extension module ``semvis._semvis`` (C++, pybind11) binds the library's own types layer by
 layer: core (image files), lie (SO3, SE3, SE2), camera (PerspectiveCamera, ParallelCamera,
 SemOptics, camera JSON), mesh (TriangleMesh, STL, generators, model_from_mask), microscope
-(read_image, ScanRequest, ScanResult, SimulatedSem), track (Tracker), sfm (reconstruct,
-factorize) and live (LiveSession). Images are numpy arrays (height, width); SI units inside,
+(read_image, ScanRequest, ScanResult, SimulatedSem), calib (fit_optics, measure_drift,
+calib.json dicts), track (Tracker), sfm (reconstruct, factorize) and live (LiveSession). Images are numpy arrays (height, width); SI units inside,
 pixels in images; poses are named target_from_source (camera_from_model).
 
 Errors: ValueError for bad arguments (semvis InvalidArgument), OSError for files (IoError),

@@ -83,6 +83,7 @@ void BindCamera(py::module_& m);
 void BindMesh(py::module_& m);
 void BindMicroscope(py::module_& m);
 void BindTrack(py::module_& m);
+void BindCalib(py::module_& m);
 void BindSfm(py::module_& m);
 void BindLive(py::module_& m);
 

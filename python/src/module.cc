@@ -37,6 +37,7 @@ PYBIND11_MODULE(_semvis, m) {
   BindCamera(m);
   BindMesh(m);
   BindMicroscope(m);
+  BindCalib(m);
   BindTrack(m);
   BindSfm(m);
   BindLive(m);
