@@ -1,14 +1,16 @@
 #!/usr/bin/env bash
 # The calibration campaign of issue 14 item 5 against the simulator's truth: tilt series of the
-# rough calibration specimen at 4 magnifications x 3 working distances (made from
-# scenarios/specimen_tilt_100x_wd15.json by scripts/calib_campaign_scenarios.py) -> semvis simulate
+# rough calibration specimen at 4 magnifications x 3 working distances (made from --template,
+# default scenarios/calib_textured_100x_wd15.json, the specimen with its texture fixed to the
+# surface, by scripts/calib_campaign_scenarios.py) -> semvis simulate
 # -> semvis calibrate each -> semvis optics-fit -> lambda and d_o against the simulator's
 # (SemOptics' defaults unless the template sets microscope.optics). Acceptance: each within 1%,
 # each 95% interval holding the truth. Exit 0 when met, 1 when not or when a step fails, 2 for
 # bad usage.
 #
 # usage: scripts/calib_campaign.sh [--semvis PATH] [--out DIR] [--magnifications 50,75,100,150]
-#          [--working-distances-mm 5,15,25] [--frames N] [--width PX] [--dwell-ns NS] [--synthetic]
+#          [--working-distances-mm 5,15,25] [--frames N] [--width PX] [--dwell-ns NS]
+#          [--template SCENARIO] [--synthetic | --fit-only]
 #   --dwell-ns: pixel dwell of the series (default 100 us, the slow scan of semvis_calib_eval)
 #   --synthetic: no simulation or calibration; 12 calib.json from eq. 3.7 with 0.2% noise
 #   (scripts/calib_synthetic.py) go straight to optics-fit (checks the fit and this script).
@@ -25,6 +27,7 @@ width=0
 dwell_ns=100000
 synthetic=0
 fit_only=0
+template="$src/scenarios/calib_textured_100x_wd15.json"
 py=/usr/bin/python3
 while [[ $# -gt 0 ]]; do
   case $1 in
@@ -37,11 +40,11 @@ while [[ $# -gt 0 ]]; do
     --dwell-ns) dwell_ns=$2; shift 2 ;;
     --synthetic) synthetic=1; shift ;;
     --fit-only) fit_only=1; shift ;;
+    --template) template=$2; shift 2 ;;
     *) echo "calib_campaign.sh: unknown argument '$1' (see the header of $0)" >&2; exit 2 ;;
   esac
 done
 [[ -x $semvis ]] || { echo "calib_campaign.sh: $semvis is not an executable (give --semvis)" >&2; exit 2; }
-template="$src/scenarios/specimen_tilt_100x_wd15.json"
 mkdir -p "$out/calib" || exit 1
 [[ $fit_only -eq 1 ]] || rm -f "$out"/calib/*.json "$out/optics.json"
 
