@@ -1,8 +1,9 @@
 // `semvis drift IMAGES... -o drift.json`: the drift of one field over a time series (thesis
 // sec. 3.5, Fig. 3.13; calib/drift.h): rate in px/min (and nm/min with the metadata's pixel
 // size), linear or not, uniform over a tile grid or not, per-frame shifts; optionally the
-// corrected frames. Frame times, first found: --times, --interval-s, the line-time files that
-// `semvis simulate` writes beside each frame (frame_NNNN_lines.json: start + duration / 2).
+// corrected frames. Frame times, first found: --times, --interval-s, per frame the line-time file
+// that `semvis simulate` writes beside it (frame_NNNN_lines.json: start + duration / 2) or the
+// acquisition time in its metadata (Zeiss date and time, to the second).
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -34,8 +35,9 @@ std::optional<double> SimulatorFrameTime(const std::filesystem::path& image) {
 }
 
 // Times of the frames and where they came from.
-std::vector<double> FrameTimes(const std::vector<std::string>& files, const std::vector<double>& given,
-                               std::optional<double> interval_s, std::string* source) {
+std::vector<double> FrameTimes(const std::vector<std::string>& files, const std::vector<SemMetadata>& metadata,
+                               const std::vector<double>& given, std::optional<double> interval_s,
+                               std::string* source) {
   const int n = static_cast<int>(files.size());
   if (!given.empty()) {
     SEMVIS_CHECK(static_cast<int>(given.size()) == n,
@@ -49,13 +51,19 @@ std::vector<double> FrameTimes(const std::vector<std::string>& files, const std:
     *source = "interval";
     return times;
   }
-  for (const std::string& f : files) {
-    const std::optional<double> t = SimulatorFrameTime(f);
-    SEMVIS_CHECK(t, f << ": no frame time: give --interval-s or --times (or the simulator's "
-                      << std::filesystem::path(f).stem().string() << "_lines.json beside it)");
+  bool all_line_files = true;
+  for (std::size_t k = 0; k < files.size(); ++k) {
+    std::optional<double> t = SimulatorFrameTime(files[k]);
+    if (!t) {
+      all_line_files = false;
+      t = AcquisitionTimeS(metadata[k]);
+    }
+    SEMVIS_CHECK(t, files[k] << ": no frame time: give --interval-s or --times (no acquisition time in the "
+                             << "metadata, no " << std::filesystem::path(files[k]).stem().string()
+                             << "_lines.json beside it)");
     times.push_back(*t);
   }
-  *source = "line files";
+  *source = all_line_files ? "line files" : "metadata";
   return times;
 }
 
@@ -88,8 +96,10 @@ int RunDrift(int argc, char** argv) {
     images.push_back(ReadSemImage(f));
     pixels.push_back(images.back().pixels);
   }
+  std::vector<SemMetadata> metadata;
+  for (const SemImage& image : images) metadata.push_back(image.metadata);
   std::string time_source;
-  const std::vector<double> frame_times = FrameTimes(files, times, interval_s, &time_source);
+  const std::vector<double> frame_times = FrameTimes(files, metadata, times, interval_s, &time_source);
   options.tiles_x = options.tiles_y = tiles;
   if (pixel_size_nm) {
     options.pixel_size_m = *pixel_size_nm * 1e-9;

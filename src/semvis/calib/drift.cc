@@ -7,6 +7,8 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
+#include <ctime>
+#include <iomanip>
 #include <sstream>
 
 #include "semvis/core/check.h"
@@ -217,7 +219,7 @@ void CheckInputs(const std::vector<ImageU16>& images, const std::vector<double>&
                           << ", image 0 is " << width << "x" << height << ": drift needs one size");
     SEMVIS_CHECK(std::isfinite(times_s[k]), "time " << k << " is not finite");
     SEMVIS_CHECK(k == 0 || times_s[k] > times_s[k - 1],
-                 "times must increase: time " << k << " is " << times_s[k] << " s after " << times_s[k - 1] << " s");
+                 "times must increase: time " << k << " is " << times_s[k] - times_s[k - 1] << " s after time " << k - 1);
     const auto [lo, hi] = std::minmax_element(images[k].data(), images[k].data() + images[k].size());
     SEMVIS_CHECK(*lo != *hi, "image " << k << " has no texture (every pixel is " << *lo << ")");
   }
@@ -444,6 +446,21 @@ ImageU16 CorrectDrift(const ImageU16& image, const DriftResult& result, int k) {
     }
   }
   return out;
+}
+
+std::optional<double> AcquisitionTimeS(const SemMetadata& metadata) {
+  const auto date = metadata.raw.find("AP_DATE"), time = metadata.raw.find("AP_TIME");
+  if (date == metadata.raw.end() || time == metadata.raw.end()) return std::nullopt;
+  // "Date :8 Mar 2016" and "Time :10:44:48": the text after the first ':' of each.
+  auto value = [](const std::string& text) {
+    const std::size_t colon = text.find(':');
+    return colon == std::string::npos ? std::string() : text.substr(colon + 1);
+  };
+  std::tm tm{};
+  std::istringstream in(value(date->second) + " " + value(time->second));
+  in >> std::get_time(&tm, "%d %b %Y %H:%M:%S");
+  if (in.fail()) return std::nullopt;
+  return static_cast<double>(timegm(&tm));
 }
 
 std::string DriftResultToJson(const DriftResult& r) {

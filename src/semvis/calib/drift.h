@@ -33,6 +33,7 @@
 #include <vector>
 
 #include "semvis/core/image.h"
+#include "semvis/microscope/sem_metadata.h"
 
 namespace semvis {
 
@@ -119,6 +120,11 @@ DriftResult MeasureDrift(const std::vector<ImageU16>& images, const std::vector<
 // Frame `k` of the series resampled onto the first frame's grid (see the file comment): the
 // affine field when `result.uniform` is false, the translation otherwise.
 ImageU16 CorrectDrift(const ImageU16& image, const DriftResult& result, int k);
+
+// The acquisition time of an image from its vendor metadata, seconds since 1970-01-01 in the
+// instrument's clock (UTC assumed; only differences matter): Zeiss AP_DATE "Date :8 Mar 2016" and
+// AP_TIME "Time :10:44:48". nullopt when absent or unreadable (FEI files: not read).
+std::optional<double> AcquisitionTimeS(const SemMetadata& metadata);
 
 // drift.json: every field above, rates per minute, with the options' tolerances.
 std::string DriftResultToJson(const DriftResult& result);

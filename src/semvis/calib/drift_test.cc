@@ -8,6 +8,7 @@
 #include "semvis/camera/sem_optics.h"
 #include "semvis/core/check.h"
 #include "semvis/microscope/scene.h"
+#include "semvis/microscope/sem_tiff.h"
 #include "semvis/microscope/simulated_sem.h"
 
 namespace semvis {
@@ -212,6 +213,18 @@ TEST(Drift, ResultJsonHoldsTheRatesAndTheVerdicts) {
   EXPECT_NEAR(j["speed_nm_per_min"].get<double>(), *r.speed_nm_per_min, 1e-9);
   EXPECT_EQ(j["uniform"].get<bool>(), r.uniform);
   EXPECT_NEAR(j["frames"][3]["shift_px"][0].get<double>(), r.frames[3].shift_px.x(), 1e-9);
+}
+
+// The Zeiss sample in shared/data/real: "Date :8 Mar 2016", "Time :10:44:48".
+TEST(Drift, AcquisitionTimeComesFromZeissMetadata) {
+  const SemImage sample = ReadSemImage(std::string(SEMVIS_SHARED_DIR) + "/data/real/zeiss-metadata-sample.tif");
+  const std::optional<double> t = AcquisitionTimeS(sample.metadata);
+  ASSERT_TRUE(t.has_value());
+  EXPECT_DOUBLE_EQ(*t, 1457433888.0);  // 2016-03-08 10:44:48 UTC
+  SemMetadata other = sample.metadata;
+  other.raw["AP_TIME"] = "Time :noon";
+  EXPECT_FALSE(AcquisitionTimeS(other).has_value());
+  EXPECT_FALSE(AcquisitionTimeS(SemMetadata{}).has_value());
 }
 
 TEST(Drift, BadInputsAreCallerErrorsNamingTheProblem) {
