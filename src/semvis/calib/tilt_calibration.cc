@@ -132,8 +132,10 @@ class Fitter {
         pp_sigma_(pp_sigma_px), threads_(threads) {}
 
   // Builds the problem on `state` (modified in place) and solves it.
+  // kappa_cov: intr's 3x3 covariance; dist_cov: the distortion's 4x4 (when it is fitted).
   FitOutcome Fit(State& state, const FitSetup& setup, std::vector<double>* kappa_cov = nullptr,
-                 std::vector<double>* tilt_sigma_rad = nullptr) const {
+                 std::vector<double>* tilt_sigma_rad = nullptr,
+                 std::vector<double>* dist_cov = nullptr) const {
     ceres::Problem::Options po;
     ceres::Problem problem(po);
     ceres::LossFunction* loss = setup.robust ? new ceres::HuberLoss(huber_px_) : nullptr;
@@ -195,7 +197,9 @@ class Fitter {
                          ? summary.num_effective_parameters_reduced
                          : summary.num_effective_parameters;
     out.cost = ReprojectionCostOf(state);
-    if (kappa_cov || tilt_sigma_rad) Covariances(problem, state, out, kappa_cov, tilt_sigma_rad);
+    if (kappa_cov || tilt_sigma_rad || dist_cov) {
+      Covariances(problem, state, out, setup.distortion, kappa_cov, tilt_sigma_rad, dist_cov);
+    }
     return out;
   }
 
@@ -220,16 +224,19 @@ class Fitter {
   // their 3x3 blocks (the Schur complement, as ceres::Covariance would compute it; done here
   // because the principal point's weak directions read as rank deficiency to its QR).
   void Covariances(ceres::Problem& problem, State& state, const FitOutcome& fit,
-                   std::vector<double>* kappa_cov, std::vector<double>* tilt_sigma_rad) const {
+                   bool distortion, std::vector<double>* kappa_cov,
+                   std::vector<double>* tilt_sigma_rad, std::vector<double>* dist_cov) const {
     const double dof = std::max(1, fit.residuals - fit.parameters);
     const double variance = 2.0 * fit.cost / dof;
     ceres::Problem::EvaluateOptions eo;
     eo.parameter_blocks.push_back(state.intr.data());
+    const int d = distortion ? 4 : 0;
+    if (distortion) eo.parameter_blocks.push_back(state.dist.data());
     for (int j = 1; j < frames_; ++j) {
       eo.parameter_blocks.push_back(state.rot[j].data());
       eo.parameter_blocks.push_back(state.trans[j].data());
     }
-    const int m = 3 + 6 * (frames_ - 1);
+    const int m = 3 + d + 6 * (frames_ - 1);
     std::vector<char> observed(state.points.size(), 0);
     for (const Obs& o : obs_) observed[o.point] = 1;
     for (std::size_t i = 0; i < state.points.size(); ++i) {
@@ -275,10 +282,16 @@ class Fitter {
         for (int b = 0; b < 3; ++b) (*kappa_cov)[3 * a + b] = cov(a, b);
       }
     }
+    if (dist_cov && distortion) {
+      dist_cov->resize(16);
+      for (int a = 0; a < 4; ++a) {
+        for (int b = 0; b < 4; ++b) (*dist_cov)[4 * a + b] = cov(3 + a, 3 + b);
+      }
+    }
     if (tilt_sigma_rad) {
       tilt_sigma_rad->assign(frames_, 0.0);
       for (int j = 1; j < frames_; ++j) {
-        const int at = 3 + 6 * (j - 1);
+        const int at = 3 + d + 6 * (j - 1);
         const Eigen::Matrix3d c = cov.block<3, 3>(at, at);
         (*tilt_sigma_rad)[j] = std::sqrt(std::max(0.0, axis_.dot(c * axis_)));
       }
@@ -377,6 +390,10 @@ bool TiltCalibrationOptions::Check() const {
                "regime thresholds must be positive");
   SEMVIS_CHECK(aperture_half_angle_rad > 0 && aperture_half_angle_rad < 0.5,
                "aperture_half_angle_rad must be in (0, 0.5), got " << aperture_half_angle_rad);
+  SEMVIS_CHECK(distortion_min_chi2_gain >= 0 && distortion_min_corner_px >= 0 &&
+                   distortion_min_corner_sigmas >= 0 && distortion_min_rms_drop >= 0 &&
+                   distortion_min_rms_drop < 1,
+               "distortion thresholds must be non-negative (rms drop below 1)");
   SEMVIS_CHECK(grid_cols > 0 && grid_rows > 0,
                "grid_cols and grid_rows must be positive, got " << grid_cols << "x" << grid_rows);
   SEMVIS_CHECK(!estimate_tilt_steps_deg.empty(), "estimate_tilt_steps_deg must not be empty");
@@ -517,11 +534,11 @@ TiltCalibrationResult CalibrateFromTracks(const std::vector<PointTrack>& all_tra
   obs = kept;
   Fitter final_fitter(obs, n, half_diagonal, axis, prior, options.tilt_prior_sigma_deg * kRadPerDeg,
                       centre, pp_sigma, options.threads);
-  std::vector<double> intr_cov, tilt_sigma;
+  std::vector<double> intr_cov, tilt_sigma, dist_cov;
   State best = persp;
   FitOutcome best_fit = final_fitter.Fit(
       best, {Mode::kPerspective, options.distortion, false, options.max_iterations}, &intr_cov,
-      &tilt_sigma);
+      &tilt_sigma, &dist_cov);
   Distortion distortion;
   if (options.distortion) {
     State plain = persp;
@@ -538,8 +555,27 @@ TiltCalibrationResult CalibrateFromTracks(const std::vector<PointTrack>& all_tra
         MaxCornerDisplacementPx(distortion, Eigen::Vector2d(best.intr[1], best.intr[2]), width, height);
     const double variance = 2.0 * best_fit.cost / std::max(1, best_fit.residuals - best_fit.parameters);
     const double gain = 2.0 * (plain_fit.cost - best_fit.cost) / variance;
-    if (gain < options.distortion_min_chi2_gain ||
-        distortion.max_corner_px < options.distortion_min_corner_px) {
+    // The corner displacement's sigma from the distortion covariance (numerical gradient): a
+    // tilt series barely sees a warp common to all frames, so k may wander where it is not
+    // determined; such a corner value is not reported.
+    double sigma_corner = std::numeric_limits<double>::infinity();
+    if (dist_cov.size() == 16) {
+      Eigen::Vector4d g;
+      for (int i = 0; i < 4; ++i) {
+        Distortion moved = distortion;
+        double* k[4] = {&moved.k1, &moved.k2, &moved.p1, &moved.p2};
+        *k[i] += 1e-6;
+        g[i] = (MaxCornerDisplacementPx(moved, Eigen::Vector2d(best.intr[1], best.intr[2]), width,
+                                        height) -
+                distortion.max_corner_px) / 1e-6;
+      }
+      const Eigen::Matrix4d c = Eigen::Map<const Eigen::Matrix4d>(dist_cov.data());
+      sigma_corner = std::sqrt(std::max(0.0, g.dot(c * g)));
+    }
+    const double rms_drop = 1.0 - std::sqrt(best_fit.cost / std::max(plain_fit.cost, 1e-300));
+    if (gain < options.distortion_min_chi2_gain || rms_drop < options.distortion_min_rms_drop ||
+        distortion.max_corner_px < options.distortion_min_corner_px ||
+        distortion.max_corner_px < options.distortion_min_corner_sigmas * sigma_corner) {
       distortion = Distortion{};
       best = plain;
       best_fit = plain_fit;

@@ -63,6 +63,13 @@ struct TiltCalibrationOptions {
   // corner by at least this much; otherwise "none".
   double distortion_min_chi2_gain = 25;
   double distortion_min_corner_px = 0.05;
+  // ... and when the corner displacement is this many of its own sigmas (covariance of k1..p2),
+  // and the reprojection rms falls by this fraction. Why the last: matching errors that are
+  // systematic but not a distortion pass the chi-square and sigma tests when thousands of
+  // points see them (the simulated textured 1000 px series: a 4.7 +- 0.6 px corner fitted,
+  // chi-square gain 83, rms 0.02496 -> 0.02496 px); a real distortion explains residuals.
+  double distortion_min_corner_sigmas = 3;
+  double distortion_min_rms_drop = 0.01;
   int grid_cols = 8, grid_rows = 8;  // residual map
   std::vector<double> estimate_tilt_steps_deg = {0.5, 1, 2, 3, 4, 6, 8};
   bool Check() const;  // throws InvalidArgument naming the field and value
