@@ -128,6 +128,18 @@ TEST(CalibrationSource, AppliedToAScenarioItReplacesTheOpticsOrTheCamera) {
   // A calib.json of another size.
   Scenario other = ParseScenario(text, "test.json", ".");
   EXPECT_THROW(ApplyCalibration(ReadCalibrationSource(WriteCalibration(dir)), &other), InvalidArgument);
+  // One of the scenario's size: its camera replaces the scenario's, the world stays at its depth.
+  Scenario same = ParseScenario(
+      R"({"microscope": {"magnification": 100, "working_distance_mm": 15, "width": 1000, "height": 768},
+          "bodies": [{"name": "c", "generator": "cantilever"}]})",
+      "test.json", ".");
+  const double z0 = same.scene.camera_from_world.translation().z();
+  ApplyCalibration(ReadCalibrationSource(WriteCalibration(dir)), &same);
+  const PerspectiveCamera& c = std::get<PerspectiveCamera>(same.scene.camera);
+  EXPECT_DOUBLE_EQ(c.fu, 15000);
+  EXPECT_DOUBLE_EQ(c.v0, 380.0);
+  EXPECT_DOUBLE_EQ(same.scene.camera_from_world.translation().z(), z0);
+  EXPECT_NEAR(same.scene.pixel_size_m, z0 / 15000, 1e-15);
 }
 
 }  // namespace
