@@ -153,14 +153,18 @@ class Fitter {
                                  nullptr, state.rot[j].data());
       }
     }
-    if (setup.mode == Mode::kPerspective && pp_sigma_ > 0) {
+    if (setup.mode == Mode::kPerspective) {
+      // kappa >= 0: (kappa, z) and (-kappa, -z) with mirrored tilts give the same images
+      // exactly, so the bound is what lets the perspective fit tell the tilt's sign.
+      state.intr[0] = std::max(state.intr[0], 0.0);
+      problem.SetParameterLowerBound(state.intr.data(), 0, 0.0);
+    }
+    if (setup.mode == Mode::kPerspective) {
+      // pp_sigma 0 holds the centre by a stiff prior (Ceres takes no bounds on a block with a
+      // manifold, and kappa's bound is needed).
       problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PrincipalPointPriorCost, 2, 3>(
-                                   new PrincipalPointPriorCost{centre_, pp_sigma_}),
+                                   new PrincipalPointPriorCost{centre_, pp_sigma_ > 0 ? pp_sigma_ : 1e-4}),
                                nullptr, state.intr.data());
-    } else if (setup.mode == Mode::kPerspective) {
-      state.intr[1] = centre_.x();
-      state.intr[2] = centre_.y();
-      problem.SetManifold(state.intr.data(), new ceres::SubsetManifold(3, {1, 2}));
     }
     if (setup.mode == Mode::kParallel) {
       state.intr[0] = 0;

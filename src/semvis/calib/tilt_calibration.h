@@ -7,7 +7,8 @@
 // with kappa = 1 / f (pixels^-1), D the distortion of calibration.h (identity unless asked).
 // kappa = 0 is the parallel model (eq. 3.9), so both regimes are one model and the
 // parallel fit is the perspective fit with kappa held at 0 (u0, v0 and t_z held too: a
-// parallel camera cannot see them). Gauge: R_0 = I, t_0 = 0 (frame 0 is the reference).
+// parallel camera cannot see them); the perspective fit keeps kappa >= 0 (the mirror
+// solution -kappa, -z, -tilt gives the same images). Gauge: R_0 = I, t_0 = 0 (frame 0).
 // Tilt prior: the rotation vector of R_j projected on the tilt axis equals theta_j - theta_0,
 // sigma tilt_prior_sigma_deg; the other components are free. Convention: a positive tilt
 // turns the specimen right-handedly about the axis (image +u for tilt_axis_deg 0; the camera

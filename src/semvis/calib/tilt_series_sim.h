@@ -72,9 +72,9 @@ inline SimulatedTiltSeries SimulateTiltSeries(const std::filesystem::path& scena
         value = value.get<double>() * o.specimen_scale;
       }
     }
-    auto& texture = j["bodies"][0]["texture"];
-    if (texture.is_object() && texture.contains("grain_um")) {
-      texture["grain_um"] = texture["grain_um"].get<double>() * o.specimen_scale;
+    auto& body = j["bodies"][0];
+    if (body.contains("texture") && body["texture"].contains("grain_um")) {
+      body["texture"]["grain_um"] = body["texture"]["grain_um"].get<double>() * o.specimen_scale;
     }
   }
   {
