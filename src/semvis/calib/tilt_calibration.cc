@@ -225,8 +225,9 @@ class Fitter {
  private:
   // intr's 3x3 covariance (row-major) and each rotation's sigma about the axis, scaled by the
   // residual variance: (J^T J)^-1 of the free camera parameters with the points eliminated by
-  // their 3x3 blocks (the Schur complement, as ceres::Covariance would compute it; done here
-  // because the principal point's weak directions read as rank deficiency to its QR).
+  // their 3x3 blocks (the Schur complement; ceres::Covariance's sparse QR had declared the
+  // principal point's weak directions, 3 of 3,516 columns, rank deficient on the 500 px test
+  // series). Directions the data leave free get no variance from the pseudo-inverse.
   void Covariances(ceres::Problem& problem, State& state, const FitOutcome& fit,
                    bool distortion, std::vector<double>* kappa_cov,
                    std::vector<double>* tilt_sigma_rad, std::vector<double>* dist_cov) const {

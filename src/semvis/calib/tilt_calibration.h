@@ -17,8 +17,10 @@
 // angles start from the best of `estimate_tilt_steps_deg` (constant steps, parallel fits) and
 // both mirror starts (the parallel model's depth reversal) of the perspective fit.
 //
-// f and its sigma: sigma_f = sigma_kappa / kappa^2, sigma_kappa from ceres::Covariance of the
-// final fit (no robust loss, outliers removed), scaled by the residual variance.
+// f and its sigma: sigma_f = sigma_kappa / kappa^2, sigma_kappa from the covariance of the final
+// fit (no robust loss, outliers removed): (J^T J)^-1 of the camera parameters, the points
+// eliminated by their 3x3 blocks (Schur complement; ceres::Covariance's sparse QR had declared
+// the principal point's weak directions rank deficient), scaled by the residual variance.
 // Regime (sec. 3.3): perspective when all of
 //   kappa > 0 and f / sigma_f >= regime_min_f_over_sigma                 (f is resolved),
 //   chi2_gain = (cost_parallel - cost_perspective) / sigma^2 >= regime_min_chi2_gain
