@@ -1,4 +1,5 @@
-// calib: the lambda / d_o fit of eq. 3.7, drift measurement and calib.json (calib/*.h). Results
+// calib: target-free calibration from a tilt series, the lambda / d_o fit of eq. 3.7, drift
+// measurement and calib.json (calib/*.h). Results
 // come back as the dicts of the library's own JSON (optics.json, drift.json, calib.json).
 #include <pybind11/stl.h>
 #include <pybind11/stl/filesystem.h>
@@ -9,6 +10,8 @@
 #include "semvis/calib/calibration.h"
 #include "semvis/calib/drift.h"
 #include "semvis/calib/optics_fit.h"
+#include "semvis/calib/tilt_calibration.h"
+#include "semvis/features/features.h"
 
 namespace semvis::python {
 namespace {
@@ -123,9 +126,66 @@ void BindCalibration(py::module_& m) {
         "point) or parallel (k = 1 / pixel size). ValueError for a parallel one without a pixel size.");
 }
 
+// A tilt series' frame as the calibration reads it: uint8 as it is, uint16 stretched to 8 bits
+// as `semvis calibrate` does (features.h StretchToU8).
+ImageU8 TiltFrame(py::handle image, const std::string& name) {
+  if (py::isinstance<py::array_t<std::uint16_t>>(image)) return StretchToU8(ImageCopy<std::uint16_t>(image, name));
+  return ImageCopy<std::uint8_t>(image, name);
+}
+
+void BindTiltCalibration(py::module_& m) {
+  m.def(
+      "calibrate_tilt_series",
+      [](py::handle images, std::optional<std::vector<double>> tilts_deg, bool distortion,
+         std::optional<double> initial_f_px, std::optional<std::vector<std::string>> names) {
+        if (!py::isinstance<py::list>(images) && !py::isinstance<py::tuple>(images)) {
+          ThrowTypeError("images: expected a list of (height, width) uint8 or uint16 arrays");
+        }
+        std::vector<ImageU8> frames;
+        int i = 0;
+        for (auto image : images) frames.push_back(TiltFrame(image, "images[" + std::to_string(i++) + "]"));
+        TiltCalibrationOptions options;
+        options.distortion = distortion;
+        options.initial_f_px = initial_f_px;
+        options.Check();
+        const std::vector<double> tilts = tilts_deg.value_or(std::vector<double>{});
+        const std::vector<std::string> labels = names.value_or(std::vector<std::string>{});
+        const TiltCalibrationResult r = [&] {
+          py::gil_scoped_release release;
+          return CalibrateTiltSeries(frames, tilts, options, labels);
+        }();
+        py::dict out;
+        out["ok"] = r.status == CalibrationStatus::kOk;
+        out["reason"] = r.reason;
+        out["calibration"] = r.status == CalibrationStatus::kOk ? JsonText(CalibrationToJson(r.calibration)) : py::none();
+        out["corners_per_frame"] = r.corners_per_frame;
+        out["links_per_pair"] = r.links_per_pair;
+        out["tracks"] = r.tracks;
+        out["observations"] = r.observations;
+        out["outliers_removed"] = r.outliers_removed;
+        return out;
+      },
+      py::arg("images"), py::arg("tilts_deg") = py::none(), py::arg("distortion") = false,
+      py::arg("initial_f_px") = py::none(), py::arg("names") = py::none(),
+      "Target-free calibration from one tilt series (thesis sec. 3.4), the library of `semvis "
+      "calibrate`: Harris corners, NCC matches in windows predicted from the tilts, RANSAC on "
+      "the epipolar geometry, and a bundle adjustment of f (px), the principal point (px), "
+      "optional radial-tangential distortion, the poses and the points with the stage tilts as "
+      "a prior. images: >= 3 (height, width) uint8 or uint16 arrays of one size (uint16 is "
+      "stretched to 8 bits); tilts_deg: the stage tilt of each image (deg), or None to estimate "
+      "them; distortion: fit k1, k2, p1, p2; initial_f_px: a starting focal length (px), e.g. "
+      "eq. 3.7 from the metadata; names: one label per image for the frames and messages. "
+      "Returns a dict: ok, reason (why it failed), calibration (the calib.json dict: regime, "
+      "f_px, f_sigma_px, principal_point_px, reprojection_rms_px, distortion, frames with "
+      "tilt_deg, ...; None when it failed), corners_per_frame, links_per_pair, tracks, "
+      "observations, outliers_removed. ValueError for fewer than 3 images, different sizes, a "
+      "flat image or a tilt count that does not match. Runs without the GIL.");
+}
+
 }  // namespace
 
 void BindCalib(py::module_& m) {
+  BindTiltCalibration(m);
   BindOpticsFit(m);
   BindDrift(m);
   BindCalibration(m);

@@ -85,3 +85,47 @@ def test_calibration_dicts(tmp_path):
         semvis.calibration_camera(broken)
     with pytest.raises(OSError):
         semvis.read_calibration(tmp_path / "missing.json")
+
+
+def brassica():
+    from conftest import SHARED_DIR
+    return sorted((SHARED_DIR / "data" / "real" / "brassica").glob("*.jpg"))
+
+
+def test_tilt_series_matches_the_cli(tmp_path):
+    """calibrate_tilt_series on the real brassica series (tilts unknown: estimated) gives the
+    calibration of `semvis calibrate` on the same files."""
+    import json
+    from conftest import run_cli
+    files = brassica()
+    if len(files) < 3:
+        pytest.skip("../shared/data/real/brassica not found")
+    cli = json.loads(run_cli("calibrate", *files, "-o", tmp_path / "calib.json").splitlines()[-1])
+    images = [semvis.read_gray_image(str(f))[0] for f in files]  # uint16, stretched as the CLI does
+    r = semvis.calibrate_tilt_series(images, names=[str(f) for f in files])
+    assert r["ok"], r["reason"]
+    c = r["calibration"]
+    print("cli", cli["f_px"], cli["tilts_deg"], "python", c["f_px"], [f["tilt_deg"] for f in c["frames"]])
+    assert c["regime"] == cli["regime"]
+    # Two CLI runs agree to ~1e-13 (threaded bundle adjustment): rel 1e-9.
+    assert c["f_px"] == pytest.approx(cli["f_px"], rel=1e-9)
+    assert c["reprojection_rms_px"] == pytest.approx(cli["reprojection_rms_px"], rel=1e-9)
+    assert c["reprojection_rms_px"] <= 0.5  # issue 14's bar on real data
+    np.testing.assert_allclose([f["tilt_deg"] for f in c["frames"]], cli["tilts_deg"], atol=1e-4)
+    assert c["points"] == cli["points"]
+    assert r["tracks"] > 0 and len(r["corners_per_frame"]) == len(files)
+    # The result is a calib.json dict: it writes and reads back.
+    semvis.write_calibration(tmp_path / "py.json", c)
+    assert semvis.read_calibration(tmp_path / "py.json")["f_px"] == pytest.approx(c["f_px"], rel=1e-12)
+
+
+def test_tilt_series_bad_input():
+    flat = np.full((64, 64), 100, dtype=np.uint8)
+    with pytest.raises(ValueError, match="3"):
+        semvis.calibrate_tilt_series([flat, flat])
+    with pytest.raises(TypeError, match="images"):
+        semvis.calibrate_tilt_series("not a list")
+    with pytest.raises(TypeError, match=r"images\[1\]"):
+        semvis.calibrate_tilt_series([flat, np.zeros((64, 64), dtype=np.float64), flat])
+    with pytest.raises(ValueError):
+        semvis.calibrate_tilt_series([flat, flat, flat])  # no texture

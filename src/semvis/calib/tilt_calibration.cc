@@ -23,6 +23,8 @@ namespace {
 
 constexpr double kRadPerDeg = M_PI / 180.0;
 constexpr double kDegPerRad = 180.0 / M_PI;
+// Relative cost margin by which the mirrored (tilt-negated) perspective fit must win.
+constexpr double kMirrorMargin = 1e-6;
 
 struct Obs {
   int point = 0;
@@ -520,7 +522,11 @@ TiltCalibrationResult CalibrateFromTracks(const std::vector<PointTrack>& all_tra
   State persp = perspective_start(state);
   if (!tilts_known) {
     State mirrored = perspective_start(Mirrored(state));
-    if (fitter.ReprojectionCostOf(mirrored) < fitter.ReprojectionCostOf(persp)) persp = mirrored;
+    // The mirrored start must be better by more than the solver's own run-to-run noise (its
+    // threaded sums): on brassica the two fits come within 1e-12 of each other and a plain `<`
+    // picked f = 54,741 px in some runs and 2.1e6 px with negated tilts in others.
+    const double cost = fitter.ReprojectionCostOf(persp);
+    if (fitter.ReprojectionCostOf(mirrored) < cost * (1.0 - kMirrorMargin)) persp = mirrored;
   }
   // 3. Outliers: beyond outlier_sigmas robust sigmas (1.4826 MAD of the residual norm / 1.177,
   // the Rayleigh median), then the final fits without a robust loss.
