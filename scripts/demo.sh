@@ -81,7 +81,7 @@ else
   echo "(skipping the real brassica series: $real not found next to this checkout)"
 fi
 
-echo "== the Python module (python/examples, headless matplotlib): simulate and track; reconstruct a series =="
+echo "== the Python module (python/examples, headless matplotlib): simulate and track; reconstruct and calibrate a series =="
 pymodule="$(cd "$build" && pwd)/python"
 if PYTHONPATH="$pymodule" /usr/bin/python3 -c "import semvis" 2> /dev/null; then
   mkdir -p "$out.tmp/python"
@@ -89,6 +89,9 @@ if PYTHONPATH="$pymodule" /usr/bin/python3 -c "import semvis" 2> /dev/null; then
   if compgen -G "$real/*.jpg" > /dev/null; then
     PYTHONPATH="$pymodule" MPLBACKEND=Agg /usr/bin/python3 python/examples/reconstruct_series.py "$real" \
       -o "$out.tmp/python"
+    # Target-free calibration of the same series (sec. 3.4; its tilts are not in the files: estimated).
+    PYTHONPATH="$pymodule" MPLBACKEND=Agg /usr/bin/python3 python/examples/calibrate.py "$real" \
+      -o "$out.tmp/python" 2> >(grep -v "levenberg_marquardt\|InitGoogleLogging" >&2)
   fi
 else
   echo "(skipping the Python examples: the module is not built; configure with -DSEMVIS_BUILD_PYTHON=ON)"
