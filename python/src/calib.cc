@@ -18,6 +18,17 @@ namespace {
 
 py::object JsonText(const std::string& text) { return FromJson(nlohmann::json::parse(text)); }
 
+// Every item of a list or tuple argument through convert(item, "name[i]"); a TypeError naming
+// the argument for anything else.
+template <typename T, typename Convert>
+std::vector<T> ListArg(py::handle list, const std::string& name, const std::string& expected, Convert convert) {
+  if (!py::isinstance<py::list>(list) && !py::isinstance<py::tuple>(list)) ThrowTypeError(name + ": expected " + expected);
+  std::vector<T> out;
+  int i = 0;
+  for (auto item : list) out.push_back(convert(item, name + "[" + std::to_string(i++) + "]"));
+  return out;
+}
+
 // One OpticsSample from {source, f_px, f_sigma_px, magnification, working_distance_m, width}.
 OpticsSample SampleArg(py::handle sample, const std::string& where) {
   if (!py::isinstance<py::dict>(sample)) ThrowTypeError(where + ": expected a dict");
@@ -46,12 +57,7 @@ void BindOpticsFit(py::module_& m) {
   m.def(
       "fit_optics",
       [](py::handle samples, int min_samples, double confidence, double outlier_threshold) {
-        if (!py::isinstance<py::list>(samples) && !py::isinstance<py::tuple>(samples)) {
-          ThrowTypeError("samples: expected a list of dicts");
-        }
-        std::vector<OpticsSample> list;
-        int i = 0;
-        for (auto s : samples) list.push_back(SampleArg(s, "samples[" + std::to_string(i++) + "]"));
+        const std::vector<OpticsSample> list = ListArg<OpticsSample>(samples, "samples", "a list of dicts", SampleArg);
         OpticsFitOptions options;
         options.min_samples = min_samples;
         options.confidence = confidence;
@@ -74,12 +80,9 @@ void BindDrift(py::module_& m) {
   m.def(
       "measure_drift",
       [](py::handle images, py::handle times_s, std::optional<double> pixel_size_m, int tiles_x, int tiles_y) {
-        if (!py::isinstance<py::list>(images) && !py::isinstance<py::tuple>(images)) {
-          ThrowTypeError("images: expected a list of (height, width) uint16 arrays");
-        }
-        std::vector<ImageU16> frames;
-        int i = 0;
-        for (auto image : images) frames.push_back(ImageCopy<std::uint16_t>(image, "images[" + std::to_string(i++) + "]"));
+        const std::vector<ImageU16> frames = ListArg<ImageU16>(
+            images, "images", "a list of (height, width) uint16 arrays",
+            [](py::handle image, const std::string& name) { return ImageCopy<std::uint16_t>(image, name); });
         const py::array_t<double> t = RealArray(times_s, "times_s");
         if (t.ndim() != 1) ThrowValueError("times_s: expected an (N,) array, got shape " + ShapeText(t));
         const std::vector<double> times(t.data(), t.data() + t.shape(0));
@@ -138,12 +141,8 @@ void BindTiltCalibration(py::module_& m) {
       "calibrate_tilt_series",
       [](py::handle images, std::optional<std::vector<double>> tilts_deg, bool distortion,
          std::optional<double> initial_f_px, std::optional<std::vector<std::string>> names) {
-        if (!py::isinstance<py::list>(images) && !py::isinstance<py::tuple>(images)) {
-          ThrowTypeError("images: expected a list of (height, width) uint8 or uint16 arrays");
-        }
-        std::vector<ImageU8> frames;
-        int i = 0;
-        for (auto image : images) frames.push_back(TiltFrame(image, "images[" + std::to_string(i++) + "]"));
+        const std::vector<ImageU8> frames =
+            ListArg<ImageU8>(images, "images", "a list of (height, width) uint8 or uint16 arrays", TiltFrame);
         TiltCalibrationOptions options;
         options.distortion = distortion;
         options.initial_f_px = initial_f_px;
