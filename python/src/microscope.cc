@@ -14,10 +14,8 @@
 namespace semvis::python {
 
 std::vector<double> ScanRowTimes(const ScanResult& scan) {
-  std::vector<double> times(scan.image.height(), std::numeric_limits<double>::quiet_NaN());
-  for (const ScanLine& line : scan.lines) {
-    if (line.v >= 0 && line.v < scan.image.height()) times[line.v] = line.PixelTime((line.u_begin + line.u_end - 1) / 2);
-  }
+  std::vector<double> times;
+  scan.RowTimes(&times);
   return times;
 }
 

@@ -16,17 +16,6 @@ double WallSeconds() {
   return std::chrono::duration<double>(Clock::now().time_since_epoch()).count();
 }
 
-// One time per image row for Tracker::Track: the dwell centre of the row's last scanned line
-// (regions side by side on one row are scanned one after another; the last wins, as in
-// ScanResult::PixelTime), NaN where the row was not scanned.
-void RowTimes(const ScanResult& scan, std::vector<double>* row_times) {
-  row_times->assign(scan.image.height(), std::numeric_limits<double>::quiet_NaN());
-  for (const ScanLine& line : scan.lines) {
-    if (line.v < 0 || line.v >= scan.image.height()) continue;
-    (*row_times)[line.v] = line.PixelTime((line.u_begin + line.u_end - 1) / 2);
-  }
-}
-
 // The pose's precision where it matters: the RMS over all of the body's visible edge samples
 // (scanned or not) of the standard deviation of their normal distance, sqrt(J_i C J_i^T), so a
 // direction the image barely sees (depth under a long focal length) counts as little as it
@@ -172,7 +161,7 @@ LiveStep LiveSession::Step() {
 
 void LiveSession::TrackScan(const ScanResult& scan, LiveStep* step) {
   LiveFrame& frame = step->frame;
-  RowTimes(scan, &row_times_);
+  scan.RowTimes(&row_times_);
   const TrackResult result = tracker_.Track(scan.image.view(), frame.t_s, row_times_, scan.mask.view());
   const int n = static_cast<int>(result.bodies.size());
   // The bodies move as one group (search_together): while one is lost, the others' ok poses are

@@ -42,6 +42,14 @@ double ScanResult::PixelTime(int u, int v) const {
   return std::numeric_limits<double>::quiet_NaN();
 }
 
+void ScanResult::RowTimes(std::vector<double>* row_times) const {
+  row_times->assign(image.height(), std::numeric_limits<double>::quiet_NaN());
+  for (const ScanLine& line : lines) {
+    if (line.v < 0 || line.v >= image.height()) continue;
+    (*row_times)[line.v] = line.PixelTime((line.u_begin + line.u_end - 1) / 2);
+  }
+}
+
 double ScanController::now_s() const {
   using Clock = std::chrono::steady_clock;
   return std::chrono::duration<double>(Clock::now().time_since_epoch()).count();

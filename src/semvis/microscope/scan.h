@@ -90,6 +90,11 @@ struct ScanResult {
   // (u, v) was not scanned or is outside the image.
   double PixelTime(int u, int v) const;
   double MidTime() const { return start_s + 0.5 * duration_s; }
+  // Per image row, the dwell centre of the row's last scanned line (regions side by side on a
+  // row are scanned one after another; the last wins, as in PixelTime): the row times
+  // Tracker::Track takes for scan-time compensation. NaN for rows not scanned. Reuses
+  // `row_times`' storage.
+  void RowTimes(std::vector<double>* row_times) const;
 };
 
 // What a back-end can do. Defaults model the thesis's Zeiss DSM 962 + DISS 5 (timing.h,
