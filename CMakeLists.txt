@@ -64,12 +64,24 @@ endif()
 # Install and export so that users can find_package(semvis CONFIG).
 include(CMakePackageConfigHelpers)
 # src/semvis/eval holds the evaluation programs and their helpers: never installed.
+# Test helpers (*test_util.h) are not part of the installed API.
 install(DIRECTORY src/semvis DESTINATION include FILES_MATCHING PATTERN "*.h"
-  PATTERN "eval" EXCLUDE)
-install(EXPORT semvisTargets NAMESPACE semvis:: DESTINATION lib/cmake/semvis)
+  PATTERN "eval" EXCLUDE PATTERN "*test_util.h" EXCLUDE)
+# One export file per module (semvis_<module>Targets.cmake) and the table of their
+# dependencies, so that find_package(semvis COMPONENTS ...) loads only what it needs.
+semvis_write_components(${CMAKE_CURRENT_BINARY_DIR}/semvisComponents.cmake)
 configure_package_config_file(cmake/semvisConfig.cmake.in
   ${CMAKE_CURRENT_BINARY_DIR}/semvisConfig.cmake INSTALL_DESTINATION lib/cmake/semvis)
 write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/semvisConfigVersion.cmake
   COMPATIBILITY SameMajorVersion)
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/semvisConfig.cmake
-  ${CMAKE_CURRENT_BINARY_DIR}/semvisConfigVersion.cmake DESTINATION lib/cmake/semvis)
+  ${CMAKE_CURRENT_BINARY_DIR}/semvisConfigVersion.cmake ${CMAKE_CURRENT_BINARY_DIR}/semvisComponents.cmake
+  DESTINATION lib/cmake/semvis)
+
+# The installed package, moved after installing, serves a consumer of `lie camera` alone
+# (tests/package/package_test.sh).
+if(SEMVIS_BUILD_TESTS)
+  add_test(NAME package/consumer
+    COMMAND bash ${PROJECT_SOURCE_DIR}/tests/package/package_test.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+  set_tests_properties(package/consumer PROPERTIES TIMEOUT 300)
+endif()

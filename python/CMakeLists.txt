@@ -20,7 +20,7 @@ set_target_properties(semvis_python PROPERTIES OUTPUT_NAME _semvis
   LIBRARY_OUTPUT_DIRECTORY ${SEMVIS_PYTHON_DIR})
 target_compile_options(semvis_python PRIVATE ${SEMVIS_WARNINGS})
 # Only the layers bound here.
-target_link_libraries(semvis_python PRIVATE semvis::core semvis::lie semvis::camera semvis::mesh
+target_link_libraries(semvis_python PRIVATE semvis::core semvis::image_io semvis::lie semvis::camera semvis::mesh
   semvis::microscope semvis::features semvis::calib semvis::track semvis::live semvis::sfm
   nlohmann_json::nlohmann_json)
 

@@ -1,7 +1,14 @@
+# The core proper needs Eigen only, so that a consumer of semvis::lie or semvis::camera alone
+# needs no OpenCV (issue 16, item 5). Image files (image_io.h) are their own target.
 semvis_add_library(NAME core
-  SRCS check.cc log.cc file.cc image_io.cc stats.cc
-  DEPS Eigen3::Eigen
-  PRIVATE_DEPS ${OpenCV_LIBS})
-target_include_directories(semvis_core SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+  SRCS check.cc log.cc file.cc stats.cc
+  DEPS Eigen3::Eigen)
 
-semvis_add_test(MODULE core NAME core SRCS check_test.cc file_test.cc image_test.cc DEPS semvis::core)
+semvis_add_library(NAME image_io
+  SRCS image_io.cc
+  DEPS semvis::core
+  PRIVATE_DEPS ${OpenCV_LIBS})
+target_include_directories(semvis_image_io SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+
+semvis_add_test(MODULE core NAME core SRCS check_test.cc file_test.cc image_test.cc
+  DEPS semvis::image_io)

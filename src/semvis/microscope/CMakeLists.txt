@@ -2,7 +2,7 @@ semvis_add_library(NAME microscope
   SRCS scan.cc timing.cc sem_metadata.cc sem_tiff.cc replay.cc
     trajectory.cc contrast.cc scene.cc simulated_sem.cc scenario.cc scan_faults.cc
   DEPS semvis::core semvis::lie semvis::camera semvis::mesh semvis::render
-  PRIVATE_DEPS TIFF::TIFF nlohmann_json::nlohmann_json)
+  PRIVATE_DEPS semvis::image_io TIFF::TIFF nlohmann_json::nlohmann_json)
 
 semvis_add_test(MODULE microscope NAME scan SRCS scan_test.cc timing_test.cc DEPS semvis::microscope)
 semvis_add_test(MODULE microscope NAME sem_files SRCS sem_metadata_test.cc sem_tiff_test.cc

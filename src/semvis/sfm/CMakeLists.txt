@@ -12,14 +12,23 @@ target_include_directories(semvis_sfm_cgal PRIVATE ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(semvis_sfm_cgal PRIVATE CGAL::CGAL semvis::core semvis::lie semvis::mesh
   Eigen3::Eigen)
 
+# CGAL's exact number types, linked by name: CGAL's own variables hold absolute paths, which
+# would tie the installed package to this machine.
+set(semvis_sfm_number_libs "")
+foreach(lib IN LISTS GMPXX_LIBRARIES MPFR_LIBRARIES GMP_LIBRARIES)
+  get_filename_component(name "${lib}" NAME_WE)
+  string(REGEX REPLACE "^lib" "" name "${name}")
+  list(APPEND semvis_sfm_number_libs ${name})
+endforeach()
+
 semvis_add_library(NAME sfm
   SRCS measurement_matrix.cc factorization.cc metric_upgrade.cc
        track_completion.cc observation_refinement.cc reconstruction.cc pipeline.cc depth_order.cc
        export.cc report.cc
        bundle_adjustment.cc $<TARGET_OBJECTS:semvis_sfm_cgal>
   DEPS ${semvis_sfm_deps} semvis::mesh semvis::render Eigen3::Eigen
-  PRIVATE_DEPS ${OpenCV_LIBS} nlohmann_json::nlohmann_json Ceres::ceres
-               ${GMPXX_LIBRARIES} ${MPFR_LIBRARIES} ${GMP_LIBRARIES})
+  PRIVATE_DEPS semvis::image_io ${OpenCV_LIBS} nlohmann_json::nlohmann_json Ceres::ceres
+               ${semvis_sfm_number_libs})
 target_include_directories(semvis_sfm SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 
 semvis_add_test(MODULE sfm NAME measurement_matrix SRCS measurement_matrix_test.cc DEPS semvis::sfm)
