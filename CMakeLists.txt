@@ -84,4 +84,9 @@ if(SEMVIS_BUILD_TESTS)
   add_test(NAME package/consumer
     COMMAND bash ${PROJECT_SOURCE_DIR}/tests/package/package_test.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
   set_tests_properties(package/consumer PROPERTIES TIMEOUT 300)
+  # docs/architecture.md matches the code: every header listed, no layer using a lower one.
+  find_program(SEMVIS_ARCH_PYTHON python3 HINTS /usr/bin)
+  add_test(NAME architecture/layers
+    COMMAND ${SEMVIS_ARCH_PYTHON} ${PROJECT_SOURCE_DIR}/tests/architecture/architecture_test.py
+            ${PROJECT_SOURCE_DIR})
 endif()

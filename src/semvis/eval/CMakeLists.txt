@@ -16,3 +16,18 @@ if(TARGET semvis_calib AND TARGET semvis_microscope)
   target_compile_options(semvis_calib_eval PRIVATE ${SEMVIS_WARNINGS})
   target_compile_definitions(semvis_calib_eval PRIVATE SEMVIS_EVAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
+
+# Issue 4 tracking figures on the simulated SEM (docs/tracking_results.md).
+if(TARGET semvis_track AND TARGET semvis_microscope)
+  add_executable(semvis_track_eval track_eval.cc)
+  target_link_libraries(semvis_track_eval PRIVATE semvis::track semvis::microscope)
+  target_compile_options(semvis_track_eval PRIVATE ${SEMVIS_WARNINGS})
+endif()
+
+# Issue 13 figures of the live loop on the simulated SEM (docs/live_results.md).
+if(TARGET semvis_live)
+  add_executable(semvis_live_eval live_eval.cc)
+  target_link_libraries(semvis_live_eval PRIVATE semvis::live semvis::microscope)
+  target_compile_options(semvis_live_eval PRIVATE ${SEMVIS_WARNINGS})
+  target_compile_definitions(semvis_live_eval PRIVATE SEMVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()

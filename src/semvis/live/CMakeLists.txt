@@ -10,8 +10,3 @@ semvis_add_benchmark(NAME live SRCS live_bench.cc DEPS semvis::live)
 if(TARGET bench_live)
   target_compile_definitions(bench_live PRIVATE SEMVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
-# Issue 13 acceptance figures of the live loop on the simulated SEM (not a ctest: minutes of run time).
-add_executable(semvis_live_eval live_eval.cc)
-target_link_libraries(semvis_live_eval PRIVATE semvis::live semvis::microscope)
-target_compile_options(semvis_live_eval PRIVATE ${SEMVIS_WARNINGS})
-target_compile_definitions(semvis_live_eval PRIVATE SEMVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -36,10 +36,6 @@ if(TARGET test_track_alloc)
     -Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc,--wrap=free,--wrap=posix_memalign,--wrap=aligned_alloc)
 endif()
 
-# Issue 4 acceptance figures on the simulated SEM (not a ctest: minutes of run time).
-add_executable(semvis_track_eval track_eval.cc)
-target_link_libraries(semvis_track_eval PRIVATE semvis::track semvis::microscope)
-target_compile_options(semvis_track_eval PRIVATE ${SEMVIS_WARNINGS})
 # ROI planning (sec. 4.6) plans requests for a ScanController, so track links the microscope layer.
 target_sources(semvis_track PRIVATE region_planner.cc)
 target_link_libraries(semvis_track PUBLIC semvis::microscope)
