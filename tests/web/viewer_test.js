@@ -1,0 +1,243 @@
+// The semvis viewer in a real browser (issue 18's acceptance list): Debian's headless Chromium
+// driven by playwright-core. It starts `semvis serve` on a simulated scenario and a
+// reconstruction folder, then, on the page: loads it, starts the session, sees the frame counter
+// advance with every body ok, drags a body's outline 20 px off and sees the tracker come back
+// within 0.5 px of the truth, switches ROI on and sees the measured rate rise, opens the
+// reconstruction (nonzero points in the 3D view, a click on a point lists its observations),
+// sends a bad control value (HTTP 400 shown, session unaffected) and saves the session (files
+// checked). Screenshots go to --out. Exit 0 when every check passes, 1 otherwise.
+//
+//   node viewer_test.js --semvis BIN --scenario FILE --recon DIR --out DIR [--chromium PATH]
+//   node viewer_test.js --mock --recon DIR --out DIR     (tests/web/mock_server.js, development)
+'use strict';
+const assert = require('assert');
+const fs = require('fs');
+const path = require('path');
+const { Browser, Server, WaitFor, Median, Fetch } = require('./viewer_util');
+
+const argv = process.argv.slice(2);
+const Arg = (name, fallback) => {
+  const i = argv.indexOf(name);
+  return i >= 0 && i + 1 < argv.length ? argv[i + 1] : fallback;
+};
+const out_dir = path.resolve(Arg('--out', 'web_test_out'));
+fs.mkdirSync(out_dir, { recursive: true });
+
+const results = [];
+async function Check(name, fn) {
+  const t0 = Date.now();
+  try {
+    await fn();
+    results.push({ name, ok: true });
+    console.log(`ok   ${name} (${((Date.now() - t0) / 1000).toFixed(1)} s)`);
+  } catch (e) {
+    results.push({ name, ok: false });
+    console.log(`FAIL ${name}: ${e.message}`);
+    throw e;
+  }
+}
+
+async function Main() {
+  const server = await Server.Start({
+    mock: argv.includes('--mock'), semvis: Arg('--semvis'), scenario: Arg('--scenario'),
+    recon: Arg('--recon'), log: path.join(out_dir, 'server.log'),
+  });
+  const browser = await Browser.Launch(Arg('--chromium', '/usr/bin/chromium'));
+  const page = await browser.newPage({ viewport: { width: 1400, height: 1300 } });
+  const console_errors = [];
+  page.on('pageerror', (e) => console_errors.push(e.message));
+  page.on('console', (m) => { if (m.type() === 'error') console_errors.push(m.text()); });
+  const shot = (name) => page.screenshot({ path: path.join(out_dir, `${name}.png`) });
+  const state = () => Fetch(`${server.url}/api/state`).then((r) => r.json());
+  try {
+    await Check('load page', async () => {
+      await page.goto(server.url + '/');
+      await page.waitForFunction(() => typeof THREE !== 'undefined' && THREE.OrbitControls &&
+        document.getElementById('connection').textContent === 'live', null, { timeout: 10000 });
+      const s = await state();
+      assert(s.bodies.length > 0, 'the scenario has no bodies');
+      await page.waitForFunction((n) => document.querySelectorAll('#bodies tbody tr').length === n,
+        s.bodies.length, { timeout: 5000 });
+      await shot('01_loaded');
+    });
+
+    await Check('start: the frame counter advances and every body is ok', async () => {
+      const f0 = Number(await page.textContent('#frame')) || 0;
+      await page.click('#start');
+      await page.waitForFunction((f) => Number(document.getElementById('frame').textContent) >= f + 10 &&
+        [...document.querySelectorAll('#bodies tbody tr td:nth-child(3)')].every((c) => c.textContent === 'ok'),
+      f0, { timeout: 20000 });
+      // The live canvas shows the server's overlay (not the empty background).
+      const drawn = await page.evaluate(() => window.semvisStats.frames.filter((f) => f.drawn_ms).length);
+      assert(drawn >= 5, `only ${drawn} overlays drawn`);
+      await shot('02_running');
+    });
+
+    await Check('drag a body 20 px away: the tracker re-converges within 0.5 px of the truth', async () => {
+      await page.click('#pause');
+      await WaitFor(async () => !(await state()).running, 5000, 'the session to pause');
+      const before = await state();
+      assert(before.truth, 'the scenario has no truth');
+      const body = before.bodies[0];
+      const grab = await page.evaluate((index) => {
+        // A point in the middle of the body's longest outline segment, in page pixels.
+        const b = window.semvisView.state.bodies.find((x) => x.index === index);
+        let best = null, best_len = 0;
+        for (const pl of b.outline) for (let k = 1; k < pl.length; ++k) {
+          const len = Math.hypot(pl[k][0] - pl[k - 1][0], pl[k][1] - pl[k - 1][1]);
+          if (len > best_len) { best_len = len; best = [(pl[k][0] + pl[k - 1][0]) / 2, (pl[k][1] + pl[k - 1][1]) / 2]; }
+        }
+        const c = document.getElementById('live'), r = c.getBoundingClientRect();
+        return { x: r.left + best[0] * r.width / c.width, y: r.top + best[1] * r.height / c.height,
+          scale: r.width / c.width };
+      }, body.index);
+      await page.mouse.move(grab.x, grab.y);
+      await page.mouse.down();
+      for (let k = 1; k <= 10; ++k) await page.mouse.move(grab.x + 2 * k * grab.scale, grab.y);
+      await shot('03_dragging');
+      await page.mouse.up();
+      await page.waitForFunction(() => window.semvisView.last_reset, null, { timeout: 5000 });
+      const sent = await page.evaluate(() => window.semvisView.last_reset);
+      assert(sent.result.ok, `reset_pose refused: ${sent.result.text}`);
+      assert.strictEqual(sent.body, body.index);
+      assert(Math.abs(sent.shift_px[0] - 20) < 0.5 && Math.abs(sent.shift_px[1]) < 0.5,
+        `sent shift ${sent.shift_px}`);
+      // The reset pose is the body's pose now: its outline moved by the 20 px.
+      const after = await state();
+      const moved = Centre(after.bodies[0].outline)[0] - Centre(body.outline)[0];
+      assert(Math.abs(moved - 20) < 2, `the outline moved ${moved.toFixed(2)} px, not 20`);
+      const frame_reset = after.frame;
+      await page.click('#start');
+      const s = await WaitFor(async () => {
+        const x = await state();
+        const b = x.bodies[0];
+        return x.frame >= frame_reset + 3 && b.status === 'ok' && b.error_px !== null && b.error_px < 0.5 ? x : null;
+      }, 20000, 'error_px below 0.5 px after the reset');
+      console.log(`     reset at frame ${frame_reset}, error ${s.bodies[0].error_px.toFixed(3)} px at frame ${s.frame}`);
+      await shot('04_reconverged');
+    });
+
+    await Check('ROI on: the measured rate rises', async () => {
+      const rates = async (n) => {
+        const seen = new Map();
+        await WaitFor(async () => {
+          const x = await state();
+          if (x.running) seen.set(x.frame, x.measured_hz);
+          return seen.size >= n;
+        }, 20000, `${n} frames`, 30);
+        return Median([...seen.values()]);
+      };
+      const off = await rates(5);
+      await page.fill('#target-hz', '20');
+      await page.check('#roi');
+      await WaitFor(async () => (await state()).roi, 5000, 'ROI on');
+      await new Promise((r) => setTimeout(r, 500));
+      const on = await rates(10);
+      console.log(`     measured rate: ROI off ${off.toFixed(2)} Hz, on ${on.toFixed(2)} Hz`);
+      assert(on > 1.5 * off, `ROI on ${on.toFixed(2)} Hz is not above 1.5 x ${off.toFixed(2)} Hz`);
+      await shot('05_roi');
+    });
+
+    await Check('a bad control value: HTTP 400 shown, the session unaffected', async () => {
+      const s0 = await state();
+      await page.fill('#target-hz', '-5');
+      await page.click('#roi-apply');
+      await page.waitForFunction(() => document.getElementById('message').className === 'error', null, { timeout: 5000 });
+      const message = await page.textContent('#message');
+      assert(/^roi: /.test(message) && !message.includes('\n'), `message: ${message}`);
+      const s1 = await state();
+      assert(s1.roi === s0.roi && s1.target_hz === s0.target_hz, 'the bad value changed the session');
+      await page.fill('#target-hz', '20');
+    });
+
+    await Check('the reconstruction: nonzero points in the 3D view, a click lists a track', async () => {
+      const info = await Fetch(`${server.url}/api/recon`).then((r) => r.json());
+      await page.click('#recon-load');
+      await page.waitForFunction(() => /^\d+ points/.test(document.getElementById('recon-info').textContent),
+        null, { timeout: 20000 });
+      const shown = await page.evaluate(() => ({ count: window.semvisRecon.count,
+        text: document.getElementById('recon-info').textContent }));
+      assert(shown.count > 0 && shown.count === info.points, `points: page ${shown.count}, server ${info.points}`);
+      assert(shown.text.startsWith(`${info.points} points`), shown.text);
+      // The WebGL view drew something besides the background.
+      const lit = await page.evaluate(() => {
+        const gl = window.semvisRecon.renderer.getContext();
+        const w = gl.drawingBufferWidth, h = gl.drawingBufferHeight, px = new Uint8Array(4 * w * h);
+        gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, px);
+        let n = 0;
+        for (let i = 0; i < px.length; i += 4) if (Math.abs(px[i] - 32) + Math.abs(px[i + 1] - 32) + Math.abs(px[i + 2] - 32) > 30) n++;
+        return n;
+      });
+      assert(lit > 100, `only ${lit} lit pixels in the 3D view`);
+      // Click a point: the nearest hit's track is listed with at least two observations.
+      const target = await page.evaluate(() => {
+        const r = window.semvisRecon.renderer.domElement.getBoundingClientRect();
+        for (let i = 0; i < window.semvisRecon.count; i += 97) {
+          const [x, y] = window.semvisRecon.ScreenOf(i);
+          if (x > r.left + 20 && x < r.right - 20 && y > r.top + 20 && y < r.bottom - 20) return { x, y };
+        }
+        return null;
+      });
+      assert(target, 'no point inside the view');
+      await page.mouse.click(target.x, target.y);
+      await page.waitForSelector('#track-count', { timeout: 5000 });
+      const track = await page.evaluate(() => Number(document.getElementById('track-count').textContent));
+      assert(track >= 2, `the clicked point's track has ${track} observations`);
+      await page.locator('#recon-panel').screenshot({ path: path.join(out_dir, '06_reconstruction.png') });
+    });
+
+    await Check('save the session: the files are written', async () => {
+      const dir = path.join(out_dir, 'saved_session');
+      fs.rmSync(dir, { recursive: true, force: true });
+      const s = await state();
+      await page.fill('#save-dir', dir);
+      await page.click('#save');
+      await page.waitForFunction(() => /^save: /.test(document.getElementById('message').textContent), null, { timeout: 10000 });
+      const message = await page.textContent('#message');
+      assert.strictEqual(message, 'save: ok', message);
+      CheckSavedSession(dir, s);
+      await shot('07_saved');
+    });
+    assert.deepStrictEqual(console_errors, [], `page errors: ${console_errors.join(' | ')}`);
+  } finally {
+    await shot('99_last').catch(() => {});
+    await browser.close();
+    await server.Stop();
+  }
+}
+
+function Centre(outline) {
+  let su = 0, sv = 0, n = 0;
+  for (const pl of outline) for (const [u, v] of pl) { su += u; sv += v; n++; }
+  return [su / n, sv / n];
+}
+
+// The saved folder holds the poses and frames as JSON lines up to the state's frame, and the
+// settings.
+function CheckSavedSession(dir, s) {
+  const lines = (file) => fs.readFileSync(path.join(dir, file), 'utf8').split('\n').filter(Boolean).map((l) => JSON.parse(l));
+  for (const file of ['poses.jsonl', 'frames.jsonl', 'settings.json']) {
+    assert(fs.existsSync(path.join(dir, file)), `${file} missing in ${dir}: ${fs.readdirSync(dir)}`);
+  }
+  const poses = lines('poses.jsonl');
+  const frames = lines('frames.jsonl');
+  assert(frames.length >= 10, `${frames.length} frames saved`);
+  assert(poses.length >= frames.length * 0.5, `${poses.length} poses for ${frames.length} frames`);
+  for (const p of poses) {
+    assert(Array.isArray(p.rotation) && p.rotation.length === 3 && Array.isArray(p.translation) &&
+      typeof p.status === 'string' && Number.isInteger(p.body) && Number.isInteger(p.frame), `bad pose ${JSON.stringify(p).slice(0, 200)}`);
+  }
+  const last = Math.max(...poses.map((p) => p.frame));
+  assert(last >= s.frame, `saved poses end at frame ${last}, the state was at ${s.frame}`);
+  const settings = JSON.parse(fs.readFileSync(path.join(dir, 'settings.json'), 'utf8'));
+  assert(typeof settings === 'object' && settings !== null, 'settings.json is not an object');
+  assert(!fs.readdirSync(dir).some((f) => f.endsWith('.partial') || f.endsWith('.tmp')), 'temporary files left');
+}
+
+const t0 = Date.now();
+Main().then(() => {
+  console.log(`web viewer: ${results.length} checks passed in ${((Date.now() - t0) / 1000).toFixed(1)} s; screenshots in ${out_dir}`);
+}, (e) => {
+  console.log(`web viewer: FAILED after ${results.filter((r) => r.ok).length} checks: ${e.message}`);
+  process.exitCode = 1;
+});
