@@ -1,5 +1,5 @@
 # Layers, bottom to top (docs/architecture.md). A layer uses only those above it in this list.
-foreach(module core lie camera mesh metrology render microscope features calib track live sfm serve eval apps)
+foreach(module core lie camera mesh metrology render microscope features calib track live sfm dense serve eval apps)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
     add_subdirectory(${module})
   endif()
