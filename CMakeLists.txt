@@ -47,6 +47,18 @@ endif()
 if(SEMVIS_BUILD_FUZZERS)
   add_subdirectory(fuzz)
 endif()
+# The viewer page's browser test (tests/web): node, npm and Chromium from scripts/setup.sh.
+option(SEMVIS_BUILD_WEB_TESTS "Test the viewer page in headless Chromium" ON)
+if(SEMVIS_BUILD_TESTS AND SEMVIS_BUILD_WEB_TESTS)
+  add_subdirectory(tests/web)
+endif()
+
+# What `make demo` runs (scripts/demo.sh): the CLI and, when built, the Python module.
+add_custom_target(semvis_demo_programs)
+add_dependencies(semvis_demo_programs semvis)
+if(TARGET semvis_python)
+  add_dependencies(semvis_demo_programs semvis_python)
+endif()
 
 # Optional side-by-side benchmark with ViSP's edge tracker (bench/visp/README.md).
 option(SEMVIS_WITH_VISP "Build the ViSP comparison" ON)

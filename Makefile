@@ -23,7 +23,9 @@ test: build
 	@cd $(BUILD_DIR) && ctest --output-on-failure -j $(JOBS)
 	@bash scripts/fuzz.sh
 
-demo: build
+# The demo builds only what it runs (the CLI and the Python module), not the tests and benchmarks.
+demo: configure
+	@cmake --build $(BUILD_DIR) -j $(JOBS) --target semvis_demo_programs
 	@bash scripts/demo.sh $(BUILD_DIR)
 
 clean:
