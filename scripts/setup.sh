@@ -11,6 +11,7 @@ packages=(
   libtiff-dev libpng-dev libopencv-dev libceres-dev libcgal-dev
   clang libclang-rt-14-dev
   pybind11-dev python3-dev python3-numpy python3-pytest python3-matplotlib
+  nodejs chromium libjs-three  # the viewer page (web/) and its browser test (tests/web)
 )
 
 missing=()
@@ -19,6 +20,8 @@ for p in "${packages[@]}"; do
     missing+=("$p")
   fi
 done
+# Debian's npm, unless a nodejs that bundles its own (NodeSource's, which conflicts with it) is there.
+command -v npm > /dev/null || missing+=(npm)
 
 if [ ${#missing[@]} -eq 0 ]; then
   echo "setup: all ${#packages[@]} Debian packages present"
