@@ -55,7 +55,7 @@ async function Control(msg) {
 // Statistics for the latency and redraw benches.
 const kStatsKeep = 5000;
 const stats = {
-  frames: [],        // {frame, scan_end_ms, event_ms, drawn_ms}
+  frames: [],        // {frame, scan_end_ms, event_ms, fetched_ms, decoded_ms, drawn_ms}
   redraw_times: [],  // performance.now() of the last second's redraws
   redraws: 0,
   fps: 0,
@@ -218,7 +218,11 @@ async function LoadImage(url, frame) {
   try {
     const res = await Api(url);
     if (res.ok) {
-      const bitmap = await createImageBitmap(await res.blob());
+      const blob = await res.blob();
+      const fetched_ms = Date.now();
+      const bitmap = await createImageBitmap(blob);
+      const entry = stats.frames.findLast((f) => f.frame === frame);
+      if (entry) Object.assign(entry, { fetched_ms, decoded_ms: Date.now() });
       if (frame >= view.bitmap_frame) {
         if (view.bitmap) view.bitmap.close();
         view.bitmap = bitmap;

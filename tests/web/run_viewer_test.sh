@@ -14,22 +14,10 @@ chromium=${SEMVIS_CHROMIUM:-/usr/bin/chromium}
 mkdir -p "$work"
 work=$(realpath "$work")
 
-for tool in node npm; do
-  command -v "$tool" > /dev/null || { echo "viewer test: $tool not found (scripts/setup.sh installs nodejs and npm)"; exit 1; }
-done
-[[ -x "$chromium" ]] || { echo "viewer test: no Chromium at $chromium (scripts/setup.sh installs chromium)"; exit 1; }
-[[ -d /usr/share/javascript/three ]] || { echo "viewer test: /usr/share/javascript/three missing (scripts/setup.sh installs libjs-three)"; exit 1; }
-
-# playwright-core, exactly as locked.
+# shellcheck source=npm_setup.sh
+source "$here/npm_setup.sh"
 node_dir="$work/node"
-if ! cmp -s "$here/package-lock.json" "$node_dir/package-lock.json" || [[ ! -d "$node_dir/node_modules/playwright-core" ]]; then
-  rm -rf "$node_dir"
-  mkdir -p "$node_dir"
-  cp "$here/package.json" "$here/package-lock.json" "$node_dir/"
-  echo "viewer test: npm ci (playwright-core) in $node_dir"
-  (cd "$node_dir" && npm ci --no-audit --no-fund --prefer-offline --loglevel=error) ||
-    { echo "viewer test: npm ci failed in $node_dir"; exit 1; }
-fi
+semvis_web_setup "$node_dir" "$chromium" || exit 1
 
 # The reconstruction the page browses.
 recon="$work/recon_brassica"

@@ -82,11 +82,13 @@ const Server = {
 };
 
 const Browser = {
-  // Headless Chromium from Debian; SwiftShader gives WebGL without a GPU.
+  // Headless Chromium from Debian; SwiftShader gives WebGL without a GPU. Compositing in
+  // software: through SwiftShader's GL it held 14-19 redraws/s on this 2-core machine, in
+  // software 61 (the mock server, a 512 x 512 image).
   Launch(executable) {
     return chromium.launch({
       executablePath: executable, headless: true,
-      args: ['--no-sandbox', '--use-angle=swiftshader', '--enable-unsafe-swiftshader',
+      args: ['--no-sandbox', '--use-angle=swiftshader', '--enable-unsafe-swiftshader', '--disable-gpu-compositing',
         '--disable-background-timer-throttling', '--disable-renderer-backgrounding'],
     });
   },
