@@ -40,7 +40,8 @@ async function Control(msg) {
     });
     const text = (await res.text()).trim();
     if (!res.ok) {
-      ShowMessage(`${msg.action}: ${text || res.status}`, true);
+      // The server's reason names the action and the field already.
+      ShowMessage(text || `${msg.action}: HTTP ${res.status}`, true);
       return { ok: false, status: res.status, text };
     }
     ShowMessage(`${msg.action}: ok`, false);
@@ -115,6 +116,9 @@ function OnState(state) {
   $('running').className = state.running ? 'running' : '';
   $('measured-hz').textContent = Fixed(state.measured_hz, 1);
   $('estimated-hz').textContent = Fixed(state.estimated_hz, 1);
+  $('scan-kind').textContent = state.kind || '';
+  // The loop's event (lost, searching, reacquired, ...) and why; a run-time error of the session.
+  $('event').textContent = [state.event, state.detail, state.error].filter(Boolean).join(': ');
   if (document.activeElement !== $('roi')) $('roi').checked = !!state.roi;
   const live = $('live');
   if (state.image && (live.width !== state.image.width || live.height !== state.image.height)) {

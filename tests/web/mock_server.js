@@ -168,9 +168,12 @@ function Static(root, rel, res) {
 
 http.createServer((req, res) => {
   const url = new URL(req.url, 'http://x');
-  if (token && url.pathname.startsWith('/api/') &&
-      req.headers.authorization !== `Bearer ${token}` && url.searchParams.get('token') !== token)
-    return Send(res, 401, 'text/plain', 'missing or wrong token\n');
+  if (token) {
+    const cookie = /(?:^|;\s*)semvis_token=(\w+)/.exec(req.headers.cookie || '');
+    if (req.headers.authorization !== `Bearer ${token}` && url.searchParams.get('token') !== token &&
+        !(cookie && cookie[1] === token)) return Send(res, 401, 'text/plain', 'missing or wrong token\n');
+    if (url.searchParams.get('token')) res.setHeader('Set-Cookie', `semvis_token=${token}; Path=/; HttpOnly; SameSite=Strict`);
+  }
   if (url.pathname === '/') return Static(webDir, 'index.html', res);
   if (url.pathname.startsWith('/vendor/three/')) return Static(threeDir, url.pathname.slice(14), res);
   if (url.pathname === '/api/state') return Send(res, 200, 'application/json', JSON.stringify(State()));
@@ -210,4 +213,4 @@ http.createServer((req, res) => {
   }
   if (!url.pathname.startsWith('/api/')) return Static(webDir, url.pathname.slice(1), res);
   Send(res, 404, 'text/plain', `unknown endpoint ${url.pathname}\n`);
-}).listen(port, '127.0.0.1', () => console.log(`mock semvis serve on http://127.0.0.1:${port}/`));
+}).listen(port, '127.0.0.1', () => console.log(`serving http://127.0.0.1:${port}/${token ? `?token=${token}` : ''} (mock)`));

@@ -40,7 +40,7 @@ async function Check(name, fn) {
 async function Main() {
   const server = await Server.Start({
     mock: argv.includes('--mock'), semvis: Arg('--semvis'), scenario: Arg('--scenario'),
-    recon: Arg('--recon'), log: path.join(out_dir, 'server.log'),
+    recon: Arg('--recon'), log: path.join(out_dir, 'server.log'), extra: ['--data-dir', out_dir],
   });
   const browser = await Browser.Launch(Arg('--chromium', '/usr/bin/chromium'));
   const page = await browser.newPage({ viewport: { width: 1400, height: 1300 } });
@@ -187,10 +187,11 @@ async function Main() {
     });
 
     await Check('save the session: the files are written', async () => {
+      // Relative to the server's --data-dir (out_dir).
       const dir = path.join(out_dir, 'saved_session');
       fs.rmSync(dir, { recursive: true, force: true });
       const s = await state();
-      await page.fill('#save-dir', dir);
+      await page.fill('#save-dir', 'saved_session');
       await page.click('#save');
       await page.waitForFunction(() => /^save: /.test(document.getElementById('message').textContent), null, { timeout: 10000 });
       const message = await page.textContent('#message');
@@ -199,11 +200,43 @@ async function Main() {
       await shot('07_saved');
     });
     assert.deepStrictEqual(console_errors, [], `page errors: ${console_errors.join(' | ')}`);
+    if (!argv.includes('--no-token')) await CheckToken(browser);
   } finally {
     await shot('99_last').catch(() => {});
     await browser.close();
     await server.Stop();
   }
+}
+
+// --bind 0.0.0.0 (not loopback): the server prints a token; the page without it gets 401, the
+// page loaded with ?token=T runs (its fetches, images and event stream authorised).
+async function CheckToken(browser) {
+  await Check('--bind: a token is required, and the page works with it', async () => {
+    const server = await Server.Start({
+      mock: argv.includes('--mock'), semvis: Arg('--semvis'), scenario: Arg('--scenario'),
+      log: path.join(out_dir, 'server_bind.log'),
+      extra: argv.includes('--mock') ? ['--token', 'mocktoken'] : ['--bind', '0.0.0.0'],
+    });
+    try {
+      assert(/^\w{16,}$/.test(server.token), `no token printed (${server.token})`);
+      const bare = await Fetch(`${server.url}/api/state`);
+      assert.strictEqual(bare.status, 401, 'state without the token');
+      const wrong = await Fetch(`${server.url}/api/state`, { headers: { Authorization: 'Bearer 0123' } });
+      assert.strictEqual(wrong.status, 401, 'state with a wrong token');
+      const context = await browser.newContext();
+      const page = await context.newPage();
+      const refused = await page.goto(`${server.url}/`);
+      assert.strictEqual(refused.status(), 401, 'the page without the token');
+      await page.goto(`${server.url}/?token=${server.token}`);
+      await page.waitForFunction(() => document.getElementById('connection').textContent === 'live', null, { timeout: 10000 });
+      await page.click('#step');
+      await page.waitForFunction(() => window.semvisStats.frames.some((f) => f.drawn_ms), null, { timeout: 15000 });
+      await page.screenshot({ path: path.join(out_dir, '08_token.png') });
+      await context.close();
+    } finally {
+      await server.Stop();
+    }
+  });
 }
 
 function Centre(outline) {

@@ -58,17 +58,22 @@ const Server = {
     let exited = null;
     child.on('exit', (code, signal) => { exited = { code, signal }; });
     const url = `http://127.0.0.1:${port}`;
+    // Ready once it prints "serving http://ADDR:PORT/[?token=T]".
+    let token = '';
     try {
       await WaitFor(async () => {
-        if (exited) throw new Error(`${path.basename(cmd)} ${args.join(' ')} exited (${exited.code ?? exited.signal}): ${fs.readFileSync(options.log, 'utf8').trim().slice(-500)}`);
-        try { return (await Fetch(`${url}/api/state`)).ok; } catch (e) { return false; }
-      }, 30000, `${url}/api/state`, 100);
+        const text = fs.readFileSync(options.log, 'utf8');
+        if (exited) throw new Error(`${path.basename(cmd)} ${args.join(' ')} exited (${exited.code ?? exited.signal}): ${text.trim().slice(-500)}`);
+        const m = /serving http:\/\/\S+?\/(\?token=(\w+))?(\s|$)/.exec(text);
+        if (m) token = m[2] || '';
+        return !!m;
+      }, 30000, `${cmd} to print "serving http://..."`, 100);
     } catch (e) {
       child.kill('SIGKILL');
       throw e;
     }
     return {
-      url, child, pid: child.pid,
+      url, token, child, pid: child.pid,
       async Stop() {
         if (exited) return exited;
         child.kill('SIGTERM');
