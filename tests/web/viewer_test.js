@@ -5,7 +5,9 @@
 // within 0.5 px of the truth, switches ROI on and sees the measured rate rise, opens the
 // reconstruction (nonzero points in the 3D view, a click on a point lists its observations),
 // sends a bad control value (HTTP 400 shown, session unaffected) and saves the session (files
-// checked). Screenshots go to --out. Exit 0 when every check passes, 1 otherwise.
+// checked). It also turns an outline with the wheel (10 deg), checks that --bind requires the
+// printed token, and that a bad value or model path shows the server's 400 reason. Screenshots
+// go to --out. Exit 0 when every check passes, 1 otherwise.
 //
 //   node viewer_test.js --semvis BIN --scenario FILE --recon DIR --out DIR [--chromium PATH]
 //   node viewer_test.js --mock --recon DIR --out DIR     (tests/web/mock_server.js, development)
@@ -79,18 +81,7 @@ async function Main() {
       const before = await state();
       assert(before.truth, 'the scenario has no truth');
       const body = before.bodies[0];
-      const grab = await page.evaluate((index) => {
-        // A point in the middle of the body's longest outline segment, in page pixels.
-        const b = window.semvisView.state.bodies.find((x) => x.index === index);
-        let best = null, best_len = 0;
-        for (const pl of b.outline) for (let k = 1; k < pl.length; ++k) {
-          const len = Math.hypot(pl[k][0] - pl[k - 1][0], pl[k][1] - pl[k - 1][1]);
-          if (len > best_len) { best_len = len; best = [(pl[k][0] + pl[k - 1][0]) / 2, (pl[k][1] + pl[k - 1][1]) / 2]; }
-        }
-        const c = document.getElementById('live'), r = c.getBoundingClientRect();
-        return { x: r.left + best[0] * r.width / c.width, y: r.top + best[1] * r.height / c.height,
-          scale: r.width / c.width };
-      }, body.index);
+      const grab = await GrabPoint(page, body.index);
       await page.mouse.move(grab.x, grab.y);
       await page.mouse.down();
       for (let k = 1; k <= 10; ++k) await page.mouse.move(grab.x + 2 * k * grab.scale, grab.y);
@@ -117,6 +108,28 @@ async function Main() {
       await shot('04_reconverged');
     });
 
+    await Check('rotate a body with the wheel while dragging: the outline turns 10 deg', async () => {
+      await page.click('#pause');
+      await WaitFor(async () => !(await state()).running, 5000, 'the session to pause');
+      const before = await state();
+      const grab = await GrabPoint(page, before.bodies[0].index);
+      await page.mouse.move(grab.x, grab.y);
+      await page.mouse.down();
+      for (let k = 0; k < 10; ++k) await page.mouse.wheel(0, 100);
+      await page.mouse.up();
+      await page.waitForFunction((f) => window.semvisView.last_reset && window.semvisView.last_reset.rotate_deg !== 0, null, { timeout: 5000 });
+      const sent = await page.evaluate(() => window.semvisView.last_reset);
+      assert(sent.result.ok && sent.rotate_deg === 10 && Math.hypot(...sent.shift_px) < 0.5, `sent ${JSON.stringify(sent)}`);
+      const after = await state();
+      const turned = TurnDeg(before.bodies[0].outline, after.bodies[0].outline);
+      assert(Math.abs(turned - 10) < 1, `the outline turned ${turned.toFixed(2)} deg, not 10 (clockwise)`);
+      // Back to the tracked pose, through reset_pose with a pose.
+      const res = await Fetch(`${server.url}/api/control`, { method: 'POST',
+        body: JSON.stringify({ action: 'reset_pose', body: before.bodies[0].index, pose: before.bodies[0].pose }) });
+      assert(res.ok, `reset_pose with a pose: ${await res.text()}`);
+      await page.click('#start');
+    });
+
     await Check('ROI on: the measured rate rises', async () => {
       const rates = async (n) => {
         const seen = new Map();
@@ -138,16 +151,22 @@ async function Main() {
       await shot('05_roi');
     });
 
-    await Check('a bad control value: HTTP 400 shown, the session unaffected', async () => {
+    await Check('bad control values: the 400 reason shown, the session unaffected', async () => {
       const s0 = await state();
       await page.fill('#target-hz', '-5');
       await page.click('#roi-apply');
       await page.waitForFunction(() => document.getElementById('message').className === 'error', null, { timeout: 5000 });
       const message = await page.textContent('#message');
       assert(/^roi: /.test(message) && !message.includes('\n'), `message: ${message}`);
-      const s1 = await state();
-      assert(s1.roi === s0.roi && s1.target_hz === s0.target_hz, 'the bad value changed the session');
       await page.fill('#target-hz', '20');
+      // A model file that is not there.
+      await page.fill('#model-path', 'no_such_model.stl');
+      await page.click('#model-load');
+      await page.waitForFunction(() => /^load_model: /.test(document.getElementById('message').textContent), null, { timeout: 5000 });
+      assert.strictEqual(await page.getAttribute('#message', 'class'), 'error');
+      const s1 = await state();
+      assert(s1.roi === s0.roi && s1.target_hz === s0.target_hz && s1.running === s0.running &&
+        s1.frame >= s0.frame, 'a bad value changed the session');
     });
 
     await Check('the reconstruction: nonzero points in the 3D view, a click lists a track', async () => {
@@ -237,6 +256,36 @@ async function CheckToken(browser) {
       await server.Stop();
     }
   });
+}
+
+// A point in the middle of the body's longest outline segment, in page pixels, and the page
+// pixels per image pixel.
+function GrabPoint(page, index) {
+  return page.evaluate((i) => {
+    const b = window.semvisView.state.bodies.find((x) => x.index === i);
+    let best = null, best_len = 0;
+    for (const pl of b.outline) for (let k = 1; k < pl.length; ++k) {
+      const len = Math.hypot(pl[k][0] - pl[k - 1][0], pl[k][1] - pl[k - 1][1]);
+      if (len > best_len) { best_len = len; best = [(pl[k][0] + pl[k - 1][0]) / 2, (pl[k][1] + pl[k - 1][1]) / 2]; }
+    }
+    const c = document.getElementById('live'), r = c.getBoundingClientRect();
+    return { x: r.left + best[0] * r.width / c.width, y: r.top + best[1] * r.height / c.height, scale: r.width / c.width };
+  }, index);
+}
+
+// The in-plane rotation (deg, clockwise on the image) that best maps outline a onto outline b
+// (the same polylines, point for point), about their centroids.
+function TurnDeg(a, b) {
+  const pa = a.flat(), pb = b.flat();
+  assert.strictEqual(pa.length, pb.length, 'the outline changed its points');
+  const ca = Centre(a), cb = Centre(b);
+  let cross = 0, dot = 0;
+  for (let i = 0; i < pa.length; ++i) {
+    const x = [pa[i][0] - ca[0], pa[i][1] - ca[1]], y = [pb[i][0] - cb[0], pb[i][1] - cb[1]];
+    cross += x[0] * y[1] - x[1] * y[0];
+    dot += x[0] * y[0] + x[1] * y[1];
+  }
+  return Math.atan2(cross, dot) * 180 / Math.PI;
 }
 
 function Centre(outline) {
