@@ -45,6 +45,8 @@ async function Control(msg) {
       return { ok: false, status: res.status, text };
     }
     ShowMessage(`${msg.action}: ok`, false);
+    // A control publishes no frame event (pause, a reset pose): read the state it left.
+    RefreshState();
     return { ok: true, status: res.status, text };
   } catch (e) {
     ShowMessage(`${msg.action}: ${e.message}`, true);
@@ -101,7 +103,7 @@ function PoseSummary(body) {
   const p = body.pose || {};
   const t = p.translation || [NaN, NaN, NaN];
   const R = p.rotation || [[NaN, NaN, NaN], [NaN, NaN, NaN], [NaN, NaN, NaN]];
-  return { xyz: [t[0] * 1e6, t[1] * 1e6, t[2] * 1e3], angles: EulerDeg(R) };
+  return { xyz: [t[0] * 1e6, t[1] * 1e6, t[2] * 1e6], angles: EulerDeg(R) };
 }
 
 function Fixed(x, digits) {
@@ -149,7 +151,7 @@ function UpdateTable(state) {
     while (row.cells.length < 13) row.insertCell();
     const s = PoseSummary(b);
     const cells = [b.index, b.name, b.status, b.reason || '', Fixed(s.xyz[0], 2), Fixed(s.xyz[1], 2),
-      Fixed(s.xyz[2], 4), Fixed(s.angles[0], 2), Fixed(s.angles[1], 2), Fixed(s.angles[2], 2),
+      Fixed(s.xyz[2] / 1e3, 4), Fixed(s.angles[0], 2), Fixed(s.angles[1], 2), Fixed(s.angles[2], 2),
       Fixed(b.rms_px, 3), Fixed(b.sigma_px, 3), Fixed(b.error_px, 3)];
     cells.forEach((c, k) => { row.cells[k].textContent = String(c); });
     row.className = b.status === 'ok' ? 'ok' : 'not-ok';
@@ -394,7 +396,6 @@ async function OnPointerUp() {
   view.drag = null;
   view.dirty = true;
   view.last_reset = Object.assign({ result }, msg);
-  if (result.ok) RefreshState();
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -451,7 +452,7 @@ function BodySeries(pick, names, units) {
   for (let b = 0; b < n_bodies; ++b) {
     names.forEach((name, k) => series.push({
       name: n_bodies > 1 ? `${b}:${name}` : name, color: kColors[k], dash: b ? [4, 3] : [],
-      points: view.history.filter((hst) => hst.bodies[b]).map((hst) => [hst.t_s, pick(hst.bodies[b], k)]),
+      points: view.history.filter((hst) => hst.bodies[b]).map((hst) => [hst.t_s, pick(hst.bodies[b], k, b)]),
     }));
   }
   return series;
@@ -459,7 +460,9 @@ function BodySeries(pick, names, units) {
 
 function DrawPlots() {
   if (!view.history.length) return;
-  DrawChart($('plot-translation'), 'x, y um / z mm', BodySeries((b, k) => b.xyz[k], ['x', 'y', 'z']));
+  // z is tens of mm and moves by microns: plotted against its first value, so that one axis fits.
+  const z0 = view.history[0].bodies.map((b) => b.xyz[2]);
+  DrawChart($('plot-translation'), 'x, y, z - z0 um', BodySeries((b, k, i) => (k < 2 ? b.xyz[k] : b.xyz[2] - z0[i]), ['x', 'y', 'z-z0']));
   DrawChart($('plot-angles'), 'angles deg', BodySeries((b, k) => b.angles[k], ['rx', 'ry', 'rz']));
   const truth = view.state && view.state.truth;
   DrawChart($('plot-error'), truth ? 'error vs truth px' : 'error px (no truth)',
