@@ -12,6 +12,7 @@ packages=(
   clang libclang-rt-14-dev
   pybind11-dev python3-dev python3-numpy python3-pytest python3-matplotlib
   nodejs chromium libjs-three  # the viewer page (web/) and its browser test (tests/web)
+  libcpp-httplib-dev libssl-dev zlib1g-dev libbrotli-dev  # semvis serve (src/semvis/serve; the headers need these)
 )
 
 missing=()
