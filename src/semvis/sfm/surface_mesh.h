@@ -1,17 +1,27 @@
-// Closed surface mesh from a reconstructed point cloud (issue #5 item 9).
+// Closed surface mesh from a reconstructed point cloud (issue #5 item 9; bounded cost and
+// reproducible, issue #17 item 1).
 //
-// Pipeline (CGAL 5.5, all inside surface_mesh.cc): outlier removal by the distance to the k-th
-// neighbours -> thinning to at most max_points (one point per occupied cell of a cubic grid,
-// CGAL::grid_simplify_point_set; the cell size found by a few counting passes) -> jet-fitted
-// normals (a local quadric through k neighbours, robust to noise) ->
-// orientation toward the cameras that observed each point (or, without view directions, by
-// propagation over a minimum spanning tree) -> Poisson surface reconstruction (Kazhdan, Bolitho
-// and Hoppe 2006; CGAL solves it on a refined Delaunay triangulation and meshes the level set
-// through the median of the function at the points) -> triangle mesh, wound outward.
+// Pipeline (CGAL 5.5, all inside surface_mesh.cc): exact duplicates removed -> outliers removed
+// by robust statistics (distance from the per-axis median against its 90th percentile; then
+// the mean distance to the k nearest neighbours against the neighbours' own) -> thinning to at most
+// max_points (one point per occupied cell of a cubic grid, CGAL::grid_simplify_point_set; the
+// cell size found by a few counting passes) -> jet-fitted normals (a local quadric through k
+// neighbours) -> orientation toward the cameras that observed each point (or, without view
+// directions, by propagation over a minimum spanning tree) -> Poisson's indicator function
+// (Kazhdan, Bolitho and Hoppe 2006; CGAL solves it on a refined Delaunay triangulation, the
+// level through the median of the function at the points) -> its zero level set by marching
+// tetrahedra over that triangulation -> the parts with at least min_component_fraction of the
+// largest part's triangles, wound outward.
+//
+// Cost: everything before Poisson is O(n log n) in the points; Poisson sees at most
+// max_points. The Poisson stage runs in a child process with a time and a memory budget, so a
+// cloud that still makes it run away costs at most the budget and comes back with ok = false
+// and the reason. Reproducible: the same cloud and options give the same mesh, bit for bit,
+// in one process or across processes (no step depends on thread timing or memory addresses).
 //
 // Units: whatever the points are in (metres or pixels; TriangleMesh's "metres" then means
-// "world units"). Internally the cloud is centred and scaled to unit RMS radius, so the
-// tolerances below are relative to the average point spacing, not absolute.
+// "world units"). Poisson works on the kept points centred and scaled to unit RMS radius, so
+// the tolerances below are relative to the point spacing, not absolute.
 #pragma once
 
 #include <string>
@@ -28,24 +38,29 @@ namespace semvis {
 struct SurfaceMeshOptions {
   int min_points = 100;            // fewer -> InvalidArgument
   int outlier_neighbours = 24;     // k of the outlier test
-  double outlier_percent = 2.0;    // at most this % of the points are dropped as outliers,
-  double outlier_spacing = 3.0;    // and only those farther than this x the mean k-NN distance
-  // Poisson and its mesher cost grow with the points (113k points of a 100-frame series gave a
-  // 791k-triangle mesh in ~150 s), but the surface they describe does not: its detail is set by
-  // the points' precision (a few tenths of a pixel) and by Poisson's smoothing, not by the
-  // sampling density. Above this count the cloud is thinned on a grid first; below it, only
-  // points closer than half the mean spacing are merged (near-duplicate tracks would otherwise
-  // set the mesher's bounds); 0: never thin. 30,000 leaves a grain of ~600 px diameter a point
-  // every ~6 px.
+  // First, points farther from the per-axis median than extent_factor times the 90th
+  // percentile of that distance are outliers (far clusters of any size). Then, of the rest,
+  // a point whose mean distance to its k nearest neighbours exceeds outlier_spacing times the
+  // median of that distance over those neighbours. No cap on the count: the cloud that ran
+  // away (issue 17) had a few hundred scattered points in 9,142, above the 2% cap of before.
+  double extent_factor = 2.5;
+  double outlier_spacing = 3.0;
+  // Poisson and its level set cost grow with the points (113k points of a 100-frame series
+  // gave a 791k-triangle mesh in ~150 s), but the surface they describe does not: its detail is
+  // set by the points' precision (a few tenths of a pixel) and by Poisson's smoothing, not by
+  // the sampling density. Above this count the cloud is thinned on a grid first; below it,
+  // only points closer than half the median spacing are merged (near-duplicate tracks would
+  // refine Poisson's triangulation to their scale); 0: never thin.
   int max_points = 30000;
   int normal_neighbours = 24;      // k of the jet fit and of the orientation tree
-  double mesh_angle_deg = 20.0;    // Poisson surface mesher: minimum facet angle
-  // Mesher bounds in average spacings of the cloud Poisson sees (after thinning). On the
-  // 100-frame bench cloud thinned to 30k points (spacing ~7 px) these give 35k triangles with
-  // the volume of the unthinned 794k-triangle mesh to 0.2%, in 7.5 s on the loaded 2-core
-  // machine; 2 and 0.1 took 16.3 s for 67k triangles and the same volume.
-  double mesh_radius_spacing = 3.0;     // largest Delaunay-ball radius
-  double mesh_distance_spacing = 0.15;  // largest facet-to-surface distance
+  // Parts of the level set with fewer triangles than this fraction of the largest part's are
+  // dropped (bubbles Poisson closes around isolated clusters).
+  double min_component_fraction = 0.01;
+  // Budget of the Poisson stage (Delaunay refinement, solve, level set), run in a child
+  // process: wall seconds and megabytes of address space beyond the caller's. Both 0: run in
+  // this process without a budget.
+  double budget_seconds = 30.0;
+  double budget_memory_mb = 2048.0;
   bool Check() const;
 };
 
@@ -54,11 +69,14 @@ struct SurfaceMeshResult {
   std::string message;            // why not ok, or notes
   TriangleMesh mesh;              // outward winding; world units of the input
   int input_points = 0;
-  int outliers_removed = 0;
+  int outliers_removed = 0;       // both tests
+  int outliers_outside_extent = 0;  // of outliers_removed, by the extent test
   int duplicates_removed = 0;     // points at exactly another point's position
-  int thinned_points = 0;         // points Poisson saw (after outliers and thinning)
+  int thinned_points = 0;         // points after outliers and thinning
   int unoriented_removed = 0;     // points whose normal the orientation could not fix
-  double average_spacing = 0.0;   // world units, before meshing
+  double average_spacing = 0.0;   // world units, of the points Poisson sees
+  long delaunay_vertices = 0;     // Poisson's refined triangulation
+  int components_dropped = 0;     // small parts of the level set (min_component_fraction)
   int vertices = 0;
   int triangles = 0;
   bool watertight = false;        // IsWatertight(mesh)
@@ -71,8 +89,8 @@ struct SurfaceMeshResult {
 // directions the normals are oriented by propagation over a minimum spanning tree, which
 // assumes a closed, evenly sampled surface. Throws InvalidArgument for fewer than options.min_points
 // points, a non-finite coordinate (naming the index), toward_viewer of the wrong size, or a
-// degenerate cloud (all points on a line or a plane); a failed Poisson solve or an empty
-// surface comes back with ok = false.
+// degenerate cloud (all points on a line or a plane); a failed Poisson solve, an empty
+// surface or a spent budget comes back with ok = false and the reason in message.
 SurfaceMeshResult ReconstructSurfaceMesh(const std::vector<Eigen::Vector3d>& points,
                                          const std::vector<Eigen::Vector3d>& toward_viewer,
                                          const SurfaceMeshOptions& options);
@@ -84,8 +102,8 @@ std::vector<Eigen::Vector3d> EstimateNormals(const std::vector<Eigen::Vector3d>&
                                              int neighbours);
 
 // Per point, 1 unless an earlier point has exactly the same coordinates (0 then). Two tracks
-// matched onto the same texture triangulate to one position; CGAL's Poisson mesher rejects a
-// repeated point, and the pipeline would count it twice.
+// matched onto the same texture triangulate to one position; the pipeline would count it
+// twice, and the neighbour statistics would see a distance of 0.
 std::vector<char> FirstOccurrences(const std::vector<Eigen::Vector3d>& points);
 
 // Per point, its distance to the least-squares plane through its `neighbours` nearest other

@@ -83,6 +83,142 @@ void ExpectSphereMesh(const SurfaceMeshResult& result) {
   EXPECT_NEAR(result.volume, volume, 0.05 * volume);  // positive: wound outward
 }
 
+// The shape of the real cloud whose mesh ran away (issue 17): a grain (an ellipsoid cap of
+// `grain_radius`, its lower part hidden in the substrate) on a flat substrate disk of 3x that
+// radius, both seen from above (toward +z, tilts within +-10 degrees), sampled with noise
+// `noise` (world units), plus `far` points scattered uniformly in a box 20x the grain radius
+// around it, each one seen from one tilted camera. Units: pixels of a 1000x1000 image.
+struct GrainCloud {
+  std::vector<Eigen::Vector3d> points;
+  std::vector<Eigen::Vector3d> toward_viewer;
+};
+
+GrainCloud GrainOnSubstrate(int grain_points, int substrate_points, int far, unsigned seed,
+                            double grain_radius = 250.0, double noise = 0.5) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> normal;
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  GrainCloud cloud;
+  const Eigen::Vector3d up = Eigen::Vector3d::UnitZ();
+  const double sink = 0.3 * grain_radius;  // the grain's centre above the substrate
+  while (static_cast<int>(cloud.points.size()) < grain_points) {
+    const Eigen::Vector3d d = Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+    // Ellipsoid semi-axes 1.0, 0.8, 0.7 of the radius; only the part above the substrate and
+    // facing the cameras (d.z > -0.1) is reconstructed.
+    const Eigen::Vector3d p(grain_radius * d.x(), 0.8 * grain_radius * d.y(),
+                            sink + 0.7 * grain_radius * d.z());
+    if (p.z() <= 0 || d.z() < -0.1) continue;
+    cloud.points.push_back(p + noise * Eigen::Vector3d(normal(rng), normal(rng), normal(rng)));
+    cloud.toward_viewer.push_back(up);
+  }
+  for (int i = 0; i < substrate_points;) {
+    const Eigen::Vector3d p(3 * grain_radius * unit(rng), 3 * grain_radius * unit(rng), 0.0);
+    const double x = p.x() / grain_radius, y = p.y() / (0.8 * grain_radius);
+    if (x * x + y * y < 1.0) continue;  // under the grain
+    cloud.points.push_back(p + noise * Eigen::Vector3d(normal(rng), normal(rng), normal(rng)));
+    cloud.toward_viewer.push_back(up);
+    ++i;
+  }
+  for (int i = 0; i < far; ++i) {
+    cloud.points.emplace_back(20 * grain_radius * unit(rng), 20 * grain_radius * unit(rng),
+                              20 * grain_radius * unit(rng));
+    cloud.toward_viewer.push_back(Eigen::Vector3d(0.15 * unit(rng), 0.15 * unit(rng), 1.0));
+  }
+  return cloud;
+}
+
+// Vertices of `mesh` farther than `distance` from every point of `cloud` (brute force over a
+// sample of the vertices is enough for these sizes).
+int VerticesFarFrom(const TriangleMesh& mesh, const std::vector<Eigen::Vector3d>& cloud,
+                    double distance) {
+  int far = 0;
+  for (std::size_t v = 0; v < mesh.vertices.size(); v += 7) {
+    double best = 1e300;
+    for (const Eigen::Vector3d& p : cloud) best = std::min(best, (p - mesh.vertices[v]).squaredNorm());
+    far += best > distance * distance;
+  }
+  return far;
+}
+
+// Before issue 17's fix the cloud G=8000, S=1000, F=300 at 0.2 px noise failed inside CGAL's
+// mesher after 66 s and 1.2 GB ("... is already inserted on surface"), and the others gave
+// unclosed meshes of 19k-155k triangles whose size changed with the far points' seed: the mean
+// k-NN spacing, set by the far points, scaled every tolerance. Now the far points go and the
+// mesh lies on the grain and the substrate.
+TEST(SurfaceMesh, GrainOnSubstrateWithFarPointsGivesTheGrainAndTheSubstrate) {
+  struct Case {
+    int grain, substrate, far;
+    unsigned seed;
+    double noise;
+  };
+  for (const Case c : {Case{6000, 3000, 300, 1, 0.5}, Case{8000, 1000, 300, 2, 0.2},
+                       Case{8000, 1000, 600, 3, 0.2}}) {
+    const GrainCloud cloud = GrainOnSubstrate(c.grain, c.substrate, c.far, c.seed, 250.0, c.noise);
+    const SurfaceMeshResult result =
+        ReconstructSurfaceMesh(cloud.points, cloud.toward_viewer, SurfaceMeshOptions{});
+    std::printf("grain %d substrate %d far %d: ok %d (%s); %d outliers (%d outside the extent), "
+                "%d points to Poisson, %ld Delaunay vertices, %d triangles, %d parts dropped\n",
+                c.grain, c.substrate, c.far, result.ok, result.message.c_str(),
+                result.outliers_removed, result.outliers_outside_extent, result.thinned_points,
+                result.delaunay_vertices, result.triangles, result.components_dropped);
+    ASSERT_TRUE(result.ok) << result.message;
+    // Nearly all far points go (those that land near the grain or substrate may stay, and
+    // rightly), and at most 1% of the real ones.
+    EXPECT_GE(result.outliers_removed, c.far * 9 / 10);
+    EXPECT_LE(result.outliers_removed, c.far + (c.grain + c.substrate) / 100);
+    // Bounded size: the triangles grow with the points Poisson sees, not with the far points.
+    EXPECT_LT(result.triangles, 15 * result.thinned_points);
+    EXPECT_LT(result.delaunay_vertices, 10L * result.thinned_points);
+    // The surface stays with the points: no bubble around a far point survives. (The substrate
+    // is an open sheet, so Poisson's level set may run on beyond its rim; that part lies in the
+    // substrate's plane, within 2 grain radii of the centre.)
+    const std::vector<Eigen::Vector3d> near(cloud.points.begin(),
+                                            cloud.points.begin() + c.grain + c.substrate);
+    int off = 0;
+    for (const Eigen::Vector3d& v : result.mesh.vertices) off += v.norm() > 2000.0;
+    EXPECT_EQ(off, 0);
+    // All but a few percent of the vertices lie within 25 px (50 noise sigmas) of a grain or
+    // substrate point: the rest close the grain's hidden underside and continue the sheet.
+    const int far_from_grain = VerticesFarFrom(result.mesh, near, 25.0);
+    std::printf("  %d of %zu sampled vertices farther than 25 px from the grain and substrate\n",
+                far_from_grain, result.mesh.vertices.size() / 7);
+    EXPECT_LT(far_from_grain, static_cast<int>(result.mesh.vertices.size()) / 7 * 6 / 100);
+  }
+}
+
+TEST(SurfaceMesh, SameCloudGivesTheSameMeshInAndOutOfProcess) {
+  const GrainCloud cloud = GrainOnSubstrate(4000, 1000, 200, 5);
+  SurfaceMeshOptions in_process;
+  in_process.budget_seconds = in_process.budget_memory_mb = 0;
+  const SurfaceMeshResult a = ReconstructSurfaceMesh(cloud.points, cloud.toward_viewer, SurfaceMeshOptions{});
+  const SurfaceMeshResult b = ReconstructSurfaceMesh(cloud.points, cloud.toward_viewer, SurfaceMeshOptions{});
+  const SurfaceMeshResult c = ReconstructSurfaceMesh(cloud.points, cloud.toward_viewer, in_process);
+  ASSERT_TRUE(a.ok) << a.message;
+  ASSERT_GT(a.triangles, 1000);
+  for (const SurfaceMeshResult* r : {&b, &c}) {
+    ASSERT_EQ(r->mesh.vertices.size(), a.mesh.vertices.size());
+    ASSERT_EQ(r->mesh.triangles.size(), a.mesh.triangles.size());
+    for (std::size_t i = 0; i < a.mesh.vertices.size(); ++i) {
+      ASSERT_EQ(r->mesh.vertices[i], a.mesh.vertices[i]) << "vertex " << i;  // bit for bit
+    }
+    for (std::size_t i = 0; i < a.mesh.triangles.size(); ++i) {
+      ASSERT_EQ(r->mesh.triangles[i], a.mesh.triangles[i]) << "triangle " << i;
+    }
+  }
+}
+
+// A spent budget is an outcome with its reason, not a crash or a runaway.
+TEST(SurfaceMesh, SpentMemoryBudgetStopsWithTheReason) {
+  const GrainCloud cloud = GrainOnSubstrate(4000, 1000, 0, 6);
+  SurfaceMeshOptions options;
+  options.budget_memory_mb = 1;  // far below what the Delaunay refinement needs
+  const SurfaceMeshResult result = ReconstructSurfaceMesh(cloud.points, cloud.toward_viewer, options);
+  EXPECT_FALSE(result.ok);
+  EXPECT_THAT(result.message, HasSubstr("memory budget of 1 MB"));
+  EXPECT_TRUE(result.mesh.triangles.empty());
+  EXPECT_EQ(result.input_points, 5000);  // the statistics before Poisson are still there
+}
+
 TEST(SurfaceMesh, NoisySphereOrientedByCamerasIsClosedAndOnTheSphere) {
   const std::vector<Eigen::Vector3d> cloud = NoisySphere(5000, 0.01, 50, 7);
   Reconstruction rec;
@@ -94,8 +230,10 @@ TEST(SurfaceMesh, NoisySphereOrientedByCamerasIsClosedAndOnTheSphere) {
   for (int p = 0; p < 5000; ++p) unseen += toward[p].squaredNorm() == 0;
   EXPECT_LT(unseen, 250);  // only near the poles (|y| > 0.98 r)
   const SurfaceMeshResult result = ReconstructSurfaceMesh(cloud, toward, SurfaceMeshOptions{});
-  EXPECT_GE(result.outliers_removed, 30);   // most of the 50 planted ones
-  EXPECT_LE(result.outliers_removed, 101);  // 2% cap
+  // Most of the 50 planted ones (uniform in the cube: some land on the sphere within the
+  // noise, and stay), and few real points: no cap, a local test.
+  EXPECT_GE(result.outliers_removed, 30);
+  EXPECT_LE(result.outliers_removed, 60);
   ExpectSphereMesh(result);
 }
 
@@ -184,7 +322,9 @@ TEST(SurfaceMesh, ThinnedCloudGivesNearlyTheSameSurface) {
               "max %.4f r mean %.4f r; to truth: full %.4f r, thin %.4f r\n",
               full.thinned_points, full.triangles, thin.thinned_points, thin.triangles,
               worst / kRadius, mean / kRadius, full_truth / kRadius, thin_truth / kRadius);
-  EXPECT_LT(worst, 0.02 * kRadius);
+  // The worst vertex is a crossing on a long edge of Poisson's coarser tetrahedra (CGAL's
+  // surface mesher, before issue 17, resampled the same function: 0.02 r); the mean is 0.0025 r.
+  EXPECT_LT(worst, 0.035 * kRadius);
   EXPECT_LT(mean, 0.004 * kRadius);
   EXPECT_LT(thin_truth, 0.005 * kRadius);
   EXPECT_NEAR(thin.area, full.area, 0.01 * full.area);
