@@ -11,6 +11,7 @@ packages=(
   libtiff-dev libpng-dev libopencv-dev libceres-dev libcgal-dev
   clang libclang-rt-14-dev
   pybind11-dev python3-dev python3-numpy python3-pytest python3-matplotlib
+  python3-opencv  # bench/pollen3d_baseline.py (affine rectification + SGBM, issue 17)
   nodejs chromium libjs-three  # the viewer page (web/) and its browser test (tests/web)
   libcpp-httplib-dev libssl-dev zlib1g-dev libbrotli-dev  # semvis serve (src/semvis/serve; the headers need these)
 )

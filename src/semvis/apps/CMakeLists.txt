@@ -2,7 +2,7 @@
 add_executable(semvis main.cc cli.cc camera_command.cc scan_time_command.cc info_command.cc
   model_command.cc mesh_info_command.cc simulate_command.cc
   track_command.cc live_command.cc plot_command.cc plot_util.cc python_plots.cc force_command.cc factorize_command.cc reconstruct_command.cc
-  drift_command.cc optics_fit_command.cc calibrate_command.cc)
+  drift_command.cc optics_fit_command.cc calibrate_command.cc profile_command.cc)
 target_compile_options(semvis PRIVATE ${SEMVIS_WARNINGS})
 target_link_libraries(semvis PRIVATE semvis::semvis CLI11::CLI11 nlohmann_json::nlohmann_json ${OpenCV_LIBS})
 target_include_directories(semvis SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
@@ -32,6 +32,8 @@ if(SEMVIS_BUILD_TESTS)
   else()
     message(STATUS "python/plots left out: ${SEMVIS_PLOTS_PYTHON} lacks matplotlib, numpy or pytest")
   endif()
+  # `semvis profile`: a float TIFF from Pillow, profile / Sa, Sq / step height, bad input exit 2.
+  add_test(NAME apps/profile_cli COMMAND bash ${PROJECT_SOURCE_DIR}/tests/cli/profile_cli_test.sh $<TARGET_FILE:semvis>)
   # `semvis calibrate`: bad input (exit 2, one line, no calib.json) and a simulated tilt series.
   add_test(NAME apps/calibrate_cli COMMAND bash ${PROJECT_SOURCE_DIR}/tests/cli/calibrate_cli_test.sh
            $<TARGET_FILE:semvis> ${PROJECT_SOURCE_DIR})

@@ -19,5 +19,6 @@ int RunReconstruct(int argc, char** argv);
 int RunCalibrate(int argc, char** argv);
 int RunDrift(int argc, char** argv);
 int RunOpticsFit(int argc, char** argv);
+int RunProfile(int argc, char** argv);
 
 }  // namespace semvis::apps

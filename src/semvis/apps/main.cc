@@ -33,6 +33,7 @@ constexpr Command kCommands[] = {
     {"calibrate", semvis::apps::RunCalibrate, "target-free calibration (f, regime, residual map) from one tilt series (sec. 3.4)"},
     {"drift", semvis::apps::RunDrift, "drift of one field over a time series: rate, linearity, uniformity, correction (sec. 3.5)"},
     {"optics-fit", semvis::apps::RunOpticsFit, "lambda and d_o of eq. 3.7 from calibrations at several (M, d_w), with intervals"},
+    {"profile", semvis::apps::RunProfile, "profile, roughness Sa/Sq and step height on a height map (TIFF)"},
 };
 
 // Library errors read "semvis/<module>/<file>.cc:<line>: <message>"; users get the message.

@@ -2,6 +2,7 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <numbers>
 #include <random>
@@ -54,6 +55,49 @@ class MeshBuilder {
  private:
   TriangleMesh mesh_;
 };
+
+// A closed plate with the top z = height(x, y) sampled on an (nx + 1) x (ny + 1) grid over
+// x in +-size_x/2, y in +-size_y/2 (height called row by row, y outer, x inner: seeded
+// generators rely on that order), walls down to a flat bottom at z = -thickness.
+template <typename Height>
+TriangleMesh HeightFieldPlate(int nx, int ny, double size_x, double size_y, double thickness,
+                              Height height) {
+  MeshBuilder b;
+  auto top = [&](int i, int j) { return j * (nx + 1) + i; };
+  for (int j = 0; j <= ny; ++j) {
+    for (int i = 0; i <= nx; ++i) {
+      const double x = -size_x / 2 + size_x * i / nx;
+      const double y = -size_y / 2 + size_y * j / ny;
+      b.Add({x, y, height(x, y)});
+    }
+  }
+  for (int j = 0; j < ny; ++j) {
+    for (int i = 0; i < nx; ++i) {
+      b.Triangle(top(i, j), top(i + 1, j), top(i + 1, j + 1));
+      b.Triangle(top(i, j), top(i + 1, j + 1), top(i, j + 1));
+    }
+  }
+  // The top rim, counter-clockwise seen from +z, and a bottom copy of it.
+  std::vector<int> rim;
+  for (int i = 0; i < nx; ++i) rim.push_back(top(i, 0));
+  for (int j = 0; j < ny; ++j) rim.push_back(top(nx, j));
+  for (int i = nx; i > 0; --i) rim.push_back(top(i, ny));
+  for (int j = ny; j > 0; --j) rim.push_back(top(0, j));
+  std::vector<int> bottom;
+  for (int k : rim) {
+    const Eigen::Vector3d p = b.Vertex(k);
+    bottom.push_back(b.Add({p.x(), p.y(), -thickness}));
+  }
+  const int centre = b.Add({0, 0, -thickness});
+  const int m = static_cast<int>(rim.size());
+  for (int k = 0; k < m; ++k) {
+    const int l = (k + 1) % m;
+    b.Triangle(bottom[k], bottom[l], rim[l]);
+    b.Triangle(bottom[k], rim[l], rim[k]);
+    b.Triangle(centre, bottom[l], bottom[k]);
+  }
+  return b.Take();
+}
 
 // Drops repeated points and points on a straight line (or a zero-width spike) between
 // their neighbours; returns the indices that remain, in input order.
@@ -479,48 +523,75 @@ TriangleMesh MakeSpecimen(const SpecimenOptions& o) {
   }
   const int nx = std::max(1, static_cast<int>(std::lround(o.size_x_m / o.spacing_m)));
   const int ny = std::max(1, static_cast<int>(std::lround(o.size_y_m / o.spacing_m)));
-  MeshBuilder b;
-  auto top = [&](int i, int j) { return j * (nx + 1) + i; };
-  for (int j = 0; j <= ny; ++j) {
-    for (int i = 0; i <= nx; ++i) {
-      const double x = -o.size_x_m / 2 + o.size_x_m * i / nx;
-      const double y = -o.size_y_m / 2 + o.size_y_m * j / ny;
-      double z = o.roughness_m * Uniform(rng);
-      for (const Bump& bump : bumps) {
-        const double r2 = (x - bump.x) * (x - bump.x) + (y - bump.y) * (y - bump.y);
-        if (r2 < 25 * bump.sigma * bump.sigma) {
-          z += bump.height * std::exp(-0.5 * r2 / (bump.sigma * bump.sigma));
-        }
+  return HeightFieldPlate(nx, ny, o.size_x_m, o.size_y_m, o.thickness_m, [&](double x, double y) {
+    double z = o.roughness_m * Uniform(rng);
+    for (const Bump& bump : bumps) {
+      const double r2 = (x - bump.x) * (x - bump.x) + (y - bump.y) * (y - bump.y);
+      if (r2 < 25 * bump.sigma * bump.sigma) {
+        z += bump.height * std::exp(-0.5 * r2 / (bump.sigma * bump.sigma));
       }
-      b.Add({x, y, z});
     }
+    return z;
+  });
+}
+
+bool ReliefOptions::Check() const {
+  const double sum = size_m + thickness_m + spacing_m + step_height_m + sphere_radius_m +
+                     sphere_centre_z_m + groove_width_m + groove_wall_deg;
+  return std::isfinite(sum) && size_m > 0 && thickness_m > 0 && spacing_m > 0 &&
+         size_m / spacing_m <= 4000 && step_height_m > 0 && sphere_radius_m > 0 &&
+         std::abs(sphere_centre_z_m) < sphere_radius_m && 2 * sphere_radius_m < size_m &&
+         groove_width_m > 0 && groove_width_m < size_m && groove_wall_deg > 0 &&
+         groove_wall_deg < 90 && (kind != ReliefKind::kGroove ||
+                                  GrooveDepth(*this) < thickness_m);
+}
+
+double GrooveDepth(const ReliefOptions& o) {
+  return o.groove_width_m / 2 * std::tan(o.groove_wall_deg * kPi / 180);
+}
+
+std::array<ReliefPad, 3> ReliefPads(const ReliefOptions& o) {
+  std::array<ReliefPad, 3> pads;
+  for (int k = 0; k < 3; ++k) {
+    const double centre = (k - 1) * 0.3 * o.size_m;
+    pads[k] = {centre - 0.1 * o.size_m, centre + 0.1 * o.size_m, -0.25 * o.size_m, 0.25 * o.size_m,
+               (k + 1) * o.step_height_m};
   }
-  for (int j = 0; j < ny; ++j) {
-    for (int i = 0; i < nx; ++i) {
-      b.Triangle(top(i, j), top(i + 1, j), top(i + 1, j + 1));
-      b.Triangle(top(i, j), top(i + 1, j + 1), top(i, j + 1));
+  return pads;
+}
+
+double ReliefHeight(const ReliefOptions& o, double x, double y) {
+  switch (o.kind) {
+    case ReliefKind::kFlat:
+      return 0;
+    case ReliefKind::kSteps: {
+      // Each pad's wall ramps down over one grid spacing outside its edges.
+      const auto ramp = [&](double d) { return std::clamp(1 - d / o.spacing_m, 0.0, 1.0); };
+      double z = 0;
+      for (const ReliefPad& p : ReliefPads(o)) {
+        const double dx = std::max({p.x0_m - x, x - p.x1_m, 0.0});
+        const double dy = std::max({p.y0_m - y, y - p.y1_m, 0.0});
+        z = std::max(z, p.height_m * ramp(dx) * ramp(dy));
+      }
+      return z;
     }
+    case ReliefKind::kSphere: {
+      const double r2 = x * x + y * y, R2 = o.sphere_radius_m * o.sphere_radius_m;
+      return r2 < R2 ? std::max(0.0, o.sphere_centre_z_m + std::sqrt(R2 - r2)) : 0.0;
+    }
+    case ReliefKind::kGroove:
+      return -std::max(0.0, (o.groove_width_m / 2 - std::abs(x)) * std::tan(o.groove_wall_deg * kPi / 180));
   }
-  // The top rim, counter-clockwise seen from +z, and a bottom copy of it.
-  std::vector<int> rim;
-  for (int i = 0; i < nx; ++i) rim.push_back(top(i, 0));
-  for (int j = 0; j < ny; ++j) rim.push_back(top(nx, j));
-  for (int i = nx; i > 0; --i) rim.push_back(top(i, ny));
-  for (int j = ny; j > 0; --j) rim.push_back(top(0, j));
-  std::vector<int> bottom;
-  for (int k : rim) {
-    const Eigen::Vector3d p = b.Vertex(k);
-    bottom.push_back(b.Add({p.x(), p.y(), -o.thickness_m}));
-  }
-  const int centre = b.Add({0, 0, -o.thickness_m});
-  const int m = static_cast<int>(rim.size());
-  for (int k = 0; k < m; ++k) {
-    const int l = (k + 1) % m;
-    b.Triangle(bottom[k], bottom[l], rim[l]);
-    b.Triangle(bottom[k], rim[l], rim[k]);
-    b.Triangle(centre, bottom[l], bottom[k]);
-  }
-  return b.Take();
+  return 0;
+}
+
+TriangleMesh MakeRelief(const ReliefOptions& o) {
+  SEMVIS_CHECK(o.Check(), "MakeRelief: invalid options (need sizes > 0, at most 4000 cells a "
+                          "side, |sphere centre z| < radius, sphere inside the plate, groove "
+                          "narrower than the plate and shallower than its thickness, wall 0..90 deg)");
+  const int n = std::max(1, static_cast<int>(std::lround(o.size_m / o.spacing_m)));
+  return HeightFieldPlate(n, n, o.size_m, o.size_m, o.thickness_m,
+                          [&](double x, double y) { return ReliefHeight(o, x, y); });
 }
 
 }  // namespace semvis

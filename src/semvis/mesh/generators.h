@@ -9,6 +9,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <array>
 #include <cstdint>
 #include <vector>
 
@@ -133,5 +134,42 @@ struct SpecimenOptions {
   bool Check() const;
 };
 TriangleMesh MakeSpecimen(const SpecimenOptions& options = {});
+
+// Specimens with known relief for dense reconstruction and metrology (issue 17): a square plate,
+// x and y in +-size/2, whose top is the height field z = ReliefHeight(options, x, y) >= -depth
+// sampled on a grid of `spacing` (a vertex on every grid line), over a flat bottom at
+// z = -thickness. The substrate (top plane) is z = 0.
+//   kFlat:   the plane alone.
+//   kSteps:  three rectangular pads on the substrate side by side along x (ReliefPads), of
+//            heights 1, 2 and 3 step_height: x centred at -0.3, 0, +0.3 size, 0.2 size wide,
+//            |y| <= 0.25 size (30% of the area); each wall ramps down over one spacing outside
+//            the pad (the grid's own steepest wall). Edges lie on grid lines when size is a
+//            multiple of 20 spacings.
+//   kSphere: a spherical cap of sphere_radius centred at (0, 0, sphere_centre_z) (centre below
+//            the substrate for sphere_centre_z < 0), z = max(0, c + sqrt(R^2 - r^2)).
+//   kGroove: a V-groove along y centred on x = 0, groove_width wide at the top, walls at
+//            groove_wall_deg to the substrate (default 54.74 deg, KOH-etched Si {111}),
+//            depth GrooveDepth = width/2 tan(wall).
+enum class ReliefKind { kFlat, kSteps, kSphere, kGroove };
+struct ReliefOptions {
+  ReliefKind kind = ReliefKind::kSteps;
+  double size_m = 100e-6;
+  double thickness_m = 20e-6;
+  double spacing_m = 0.5e-6;
+  double step_height_m = 0.5e-6;
+  double sphere_radius_m = 20e-6;
+  double sphere_centre_z_m = -10e-6;
+  double groove_width_m = 20e-6;
+  double groove_wall_deg = 54.7356;
+  bool Check() const;
+};
+struct ReliefPad {
+  double x0_m, x1_m, y0_m, y1_m, height_m;
+};
+std::array<ReliefPad, 3> ReliefPads(const ReliefOptions& options);
+double GrooveDepth(const ReliefOptions& options);
+// The analytic top surface; the mesh interpolates it linearly between grid vertices.
+double ReliefHeight(const ReliefOptions& options, double x_m, double y_m);
+TriangleMesh MakeRelief(const ReliefOptions& options = {});
 
 }  // namespace semvis

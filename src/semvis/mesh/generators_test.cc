@@ -167,5 +167,55 @@ TEST(Generators, Specimen) {
   EXPECT_THROW(MakeSpecimen(bad), InvalidArgument);
 }
 
+TEST(Generators, ReliefSteps) {
+  ReliefOptions o;  // 100 um plate, 0.5 um grid, pads 0.5 / 1.0 / 1.5 um
+  const TriangleMesh m = MakeRelief(o);
+  ExpectClosedOutward(m);
+  EXPECT_EQ(m.triangles.size(), 2u * 200 * 200 + 3u * 800);
+  const std::array<ReliefPad, 3> pads = ReliefPads(o);
+  EXPECT_NEAR(pads[0].x0_m, -40e-6, 1e-15);
+  EXPECT_NEAR(pads[2].x1_m, 40e-6, 1e-15);
+  EXPECT_NEAR(pads[1].height_m, 1.0e-6, 1e-18);
+  EXPECT_DOUBLE_EQ(ReliefHeight(o, 0, 0), 1.0e-6);
+  EXPECT_DOUBLE_EQ(ReliefHeight(o, 30e-6, 20e-6), 1.5e-6);
+  EXPECT_DOUBLE_EQ(ReliefHeight(o, 15e-6, 0), 0.0);          // between pads
+  EXPECT_NEAR(ReliefHeight(o, 10.25e-6, 0), 0.5e-6, 1e-18);  // half way down the wall
+  EXPECT_DOUBLE_EQ(ReliefHeight(o, 0, 30e-6), 0.0);          // beyond |y| = 25 um
+  // Every top vertex lies on the analytic surface.
+  for (const Eigen::Vector3d& v : m.vertices) {
+    if (v.z() > -o.thickness_m / 2) {
+      EXPECT_NEAR(v.z(), ReliefHeight(o, v.x(), v.y()), 1e-15);
+    }
+  }
+}
+
+TEST(Generators, ReliefSphereAndGroove) {
+  ReliefOptions o;
+  o.kind = ReliefKind::kSphere;
+  EXPECT_NEAR(ReliefHeight(o, 0, 0), 10e-6, 1e-15);  // R + c = 20 - 10 um
+  EXPECT_NEAR(ReliefHeight(o, 12e-6, 9e-6), -10e-6 + std::sqrt(400e-12 - 225e-12), 1e-15);
+  EXPECT_EQ(ReliefHeight(o, 18e-6, 0), 0.0);  // outside the cap's 17.3 um base radius
+  const TriangleMesh sphere = MakeRelief(o);
+  ExpectClosedOutward(sphere);
+  // Volume: the plate plus the cap, pi h^2 (3R - h) / 3; the grid's chords lose a little.
+  const double cap = kPi * 100e-12 * (60e-6 - 10e-6) / 3;
+  EXPECT_NEAR(SignedVolume(sphere) - 100e-6 * 100e-6 * 20e-6, cap, 0.002 * cap);
+  o.kind = ReliefKind::kGroove;
+  EXPECT_NEAR(GrooveDepth(o), 10e-6 * std::sqrt(2.0), 1e-9);  // tan 54.7356 deg = sqrt 2
+  EXPECT_NEAR(ReliefHeight(o, 5e-6, 0), -5e-6 * std::sqrt(2.0), 1e-9);
+  EXPECT_EQ(ReliefHeight(o, 11e-6, 0), 0.0);
+  const TriangleMesh groove = MakeRelief(o);
+  ExpectClosedOutward(groove);
+  // The groove's cross-section is width x depth / 2, over the 100 um length.
+  EXPECT_NEAR(100e-6 * 100e-6 * 20e-6 - SignedVolume(groove), 20e-6 * GrooveDepth(o) / 2 * 100e-6, 1e-21);
+  ReliefOptions bad;
+  bad.kind = ReliefKind::kGroove;
+  bad.groove_width_m = 40e-6;  // 28 um deep, the plate is 20 um thick
+  EXPECT_THROW(MakeRelief(bad), InvalidArgument);
+  bad = ReliefOptions();
+  bad.sphere_centre_z_m = -25e-6;
+  EXPECT_THROW(MakeRelief(bad), InvalidArgument);
+}
+
 }  // namespace
 }  // namespace semvis

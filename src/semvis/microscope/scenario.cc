@@ -408,9 +408,35 @@ std::vector<GeneratedBody> Generate(const Node& body, const std::string& generat
     const double points = (std::ceil(o.size_x_m / o.spacing_m) + 1) * (std::ceil(o.size_y_m / o.spacing_m) + 1);
     CheckGeneratorSize(options, 2 * points, points * std::max(o.bumps, 1), limits, used_triangles);
     out.push_back({"", MakeSpecimen(o), 0});
+  } else if (generator == "relief") {
+    ReliefOptions o;
+    if (has) {
+      static const std::pair<const char*, ReliefKind> kKinds[] = {
+          {"flat", ReliefKind::kFlat}, {"steps", ReliefKind::kSteps},
+          {"sphere", ReliefKind::kSphere}, {"groove", ReliefKind::kGroove}};
+      const std::string kind = options.String("kind", "steps");
+      const auto it = std::find_if(std::begin(kKinds), std::end(kKinds),
+                                   [&](const auto& k) { return kind == k.first; });
+      if (it == std::end(kKinds)) options.At("kind").Fail("expected flat, steps, sphere or groove");
+      o.kind = it->second;
+      // The cap height (> 0) stands for the signed centre height in the file.
+      double cap_m = o.sphere_radius_m + o.sphere_centre_z_m;
+      json rest = options.value();
+      if (rest.is_object()) rest.erase("kind");
+      ParseFields(Node(rest, options.path(), options.source()),
+                  {{"size_um", &o.size_m, kUm}, {"thickness_um", &o.thickness_m, kUm},
+                   {"spacing_um", &o.spacing_m, kUm}, {"step_height_um", &o.step_height_m, kUm},
+                   {"sphere_radius_um", &o.sphere_radius_m, kUm}, {"sphere_cap_height_um", &cap_m, kUm},
+                   {"groove_width_um", &o.groove_width_m, kUm}, {"groove_wall_deg", &o.groove_wall_deg, 1.0}});
+      o.sphere_centre_z_m = cap_m - o.sphere_radius_m;
+      CheckOptions(options, o, "relief");
+    }
+    const double cells = std::pow(std::ceil(o.size_m / o.spacing_m) + 1, 2);
+    CheckGeneratorSize(options, 2 * cells, cells * 3, limits, used_triangles);
+    out.push_back({"", MakeRelief(o), 0});
   } else {
     body.At("generator").Fail("expected one of gripper, cantilever, probe, sphere, pollen, "
-                              "specimen; got \"" + generator + "\"");
+                              "specimen, relief; got \"" + generator + "\"");
   }
   return out;
 }

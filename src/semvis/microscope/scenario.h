@@ -40,8 +40,10 @@
 // the fields of trajectory.h in file units (width_um, speed_um_s, angle0_deg, rate_deg_s,
 // deg_per_um, rate_um_s, step_um, ...). `stl` is relative to the scenario file's folder.
 // Generators: gripper (two bodies NAME_left and NAME_right; `opening` moves them apart along
-// the model x axis), cantilever, probe, sphere, pollen, specimen; `options` take the
-// generators' fields with _um for lengths (gap_um, length_um, diameter_um, ...).
+// the model x axis), cantilever, probe, sphere, pollen, specimen, relief; `options` take the
+// generators' fields with _um for lengths (gap_um, length_um, diameter_um, ...); relief takes
+// kind ("flat" | "steps" | "sphere" | "groove"), groove_wall_deg, and sphere_cap_height_um
+// (radius + centre z) for the centre height.
 #pragma once
 
 #include <cstdint>
