@@ -26,7 +26,14 @@ const out_dir = path.resolve(Arg('--out', 'web_test_out'));
 fs.mkdirSync(out_dir, { recursive: true });
 
 const results = [];
+// --skip REGEX leaves out the checks whose names match (development only: the run then fails).
+const skip = Arg('--skip') ? new RegExp(Arg('--skip')) : null;
 async function Check(name, fn) {
+  if (skip && skip.test(name)) {
+    results.push({ name, ok: false, skipped: true });
+    console.log(`SKIP ${name}`);
+    return;
+  }
   const t0 = Date.now();
   try {
     await fn();
@@ -108,7 +115,7 @@ async function Main() {
       await shot('04_reconverged');
     });
 
-    await Check('rotate a body with the wheel while dragging: the outline turns 10 deg', async () => {
+    await Check('rotate a body with the wheel while dragging: the pose turns 10 deg', async () => {
       await page.click('#pause');
       await WaitFor(async () => !(await state()).running, 5000, 'the session to pause');
       const before = await state();
@@ -121,8 +128,8 @@ async function Main() {
       const sent = await page.evaluate(() => window.semvisView.last_reset);
       assert(sent.result.ok && sent.rotate_deg === 10 && Math.hypot(...sent.shift_px) < 0.5, `sent ${JSON.stringify(sent)}`);
       const after = await state();
-      const turned = TurnDeg(before.bodies[0].outline, after.bodies[0].outline);
-      assert(Math.abs(turned - 10) < 1, `the outline turned ${turned.toFixed(2)} deg, not 10 (clockwise)`);
+      const turned = TurnDeg(before.bodies[0].pose.rotation, after.bodies[0].pose.rotation);
+      assert(Math.abs(turned - 10) < 0.01, `the pose turned ${turned.toFixed(3)} deg about the optical axis, not 10 (clockwise)`);
       // Back to the tracked pose, through reset_pose with a pose.
       const res = await Fetch(`${server.url}/api/control`, { method: 'POST',
         body: JSON.stringify({ action: 'reset_pose', body: before.bodies[0].index, pose: before.bodies[0].pose }) });
@@ -273,19 +280,11 @@ function GrabPoint(page, index) {
   }, index);
 }
 
-// The in-plane rotation (deg, clockwise on the image) that best maps outline a onto outline b
-// (the same polylines, point for point), about their centroids.
-function TurnDeg(a, b) {
-  const pa = a.flat(), pb = b.flat();
-  assert.strictEqual(pa.length, pb.length, 'the outline changed its points');
-  const ca = Centre(a), cb = Centre(b);
-  let cross = 0, dot = 0;
-  for (let i = 0; i < pa.length; ++i) {
-    const x = [pa[i][0] - ca[0], pa[i][1] - ca[1]], y = [pb[i][0] - cb[0], pb[i][1] - cb[1]];
-    cross += x[0] * y[1] - x[1] * y[0];
-    dot += x[0] * y[0] + x[1] * y[1];
-  }
-  return Math.atan2(cross, dot) * 180 / Math.PI;
+// The angle (deg) of R_b R_a^T about the camera's z axis: clockwise on the image (u right,
+// v down) for a rotation that turns x toward y.
+function TurnDeg(Ra, Rb) {
+  const M = (i, j) => Rb[i][0] * Ra[j][0] + Rb[i][1] * Ra[j][1] + Rb[i][2] * Ra[j][2];
+  return Math.atan2(M(1, 0), M(0, 0)) * 180 / Math.PI;
 }
 
 function Centre(outline) {
@@ -318,6 +317,12 @@ function CheckSavedSession(dir, s) {
 
 const t0 = Date.now();
 Main().then(() => {
+  const skipped = results.filter((r) => r.skipped).length;
+  if (skipped) {
+    console.log(`web viewer: ${skipped} checks skipped (--skip): not a pass`);
+    process.exitCode = 1;
+    return;
+  }
   console.log(`web viewer: ${results.length} checks passed in ${((Date.now() - t0) / 1000).toFixed(1)} s; screenshots in ${out_dir}`);
 }, (e) => {
   console.log(`web viewer: FAILED after ${results.filter((r) => r.ok).length} checks: ${e.message}`);

@@ -57,6 +57,7 @@ const Server = {
     const child = spawn(cmd, args, { stdio: ['ignore', log, log] });
     let exited = null;
     child.on('exit', (code, signal) => { exited = { code, signal }; });
+    child.on('error', (e) => { exited = { code: e.message, signal: null }; });
     const url = `http://127.0.0.1:${port}`;
     // Ready once it prints "serving http://ADDR:PORT/[?token=T]".
     let token = '';
