@@ -69,7 +69,7 @@ struct DenseOptions {
   // Sub-pixel refinement: Gauss-Newton on the SSD of the pre-filtered images over a
   // (2r+1)^2 window; sigma_d^2 = residual variance / sum of squared x gradients.
   int refine_radius_px = 3;
-  int refine_iterations = 2;
+  int refine_iterations = 1;  // more diverge: each window mixes its neighbours' updates
   double max_refine_step_px = 1.0;  // a larger total change rejects the pixel
   double max_disparity_sigma_px = 0.5;
 
@@ -117,6 +117,7 @@ struct DenseResult {
   double mean_consistency_px = 0.0;  // over the pairs' fused measurements
   long measurements = 0;             // refined pixels over all pairs
   long inconsistent = 0;             // measurements no other pair confirmed
+  long redundant = 0;                // measurements confirmed only by ones already in a point
   double fusion_seconds = 0.0;
   bool ok() const { return status == DenseStatus::kOk; }
 };

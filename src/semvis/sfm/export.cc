@@ -50,6 +50,8 @@ std::string CamerasJsonText(const Reconstruction& rec,
   nlohmann::json j;
   j["units"] = rec.units;
   j["world_unit_m"] = rec.world_unit_m;
+  j["camera_model"] = rec.camera_model;
+  if (rec.camera_model == "perspective") j["focal_length_px"] = rec.focal_length_px;
   j["rms_px"] = rec.rms_px;
   j["affine_rms_px"] = rec.affine_rms_px;
   j["orthonormality_rms"] = rec.orthonormality_rms;
@@ -71,6 +73,8 @@ std::string CamerasJsonText(const Reconstruction& rec,
     }
     frame["rotation"] = r;
     frame["translation_px"] = {f.translation_px.x(), f.translation_px.y()};
+    if (rec.camera_model == "perspective")
+      frame["translation"] = {f.translation.x(), f.translation.y(), f.translation.z()};
     frame["scale"] = f.scale;
     frame["angle_deg"] = f.angle_rad * kDeg;
     frame["observations"] = f.observations;

@@ -4,10 +4,13 @@
 // see cameras.json "units"), red green blue (uchar, the grey value of the images),
 // reprojection_error (float, RMS over the point's observations, pixels), track_length (int,
 // frames).
-// cameras.json: {"units", "world_unit_m", "rms_px", "axis", "axis_rms_deg", "frames": [{"image",
-// "rotation" (camera_from_world, row-major 3x3), "translation_px" [u, v], "scale" (pixels per
-// world unit), "angle_deg" (about the fitted axis, from the first frame), "observations",
-// "rms_px"}], plus the outlier rounds and stage statistics}.
+// cameras.json: {"units", "world_unit_m", "camera_model" ("scaled orthographic" or
+// "perspective"; older files lack it: scaled orthographic), "focal_length_px" (perspective),
+// "rms_px", "axis", "axis_rms_deg", "frames": [{"image", "file" (the image path as given),
+// "rotation" (camera_from_world, row-major 3x3), "translation_px" [u, v], "translation" [x, y, z]
+// (perspective: p = R X + T, world units), "scale" (pixels per world unit), "angle_deg" (about the
+// fitted axis, from the first frame), "observations", "rms_px"}], plus the outlier rounds and
+// stage statistics}.
 // mesh.ply: PLY (binary little-endian or ASCII), vertex x y z (double, world units), face
 // vertex_indices (uchar count, int indices), counter-clockwise seen from outside.
 //
