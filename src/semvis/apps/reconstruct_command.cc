@@ -1,12 +1,15 @@
 // `semvis reconstruct [--camera parallel|perspective|auto] [--pixel-size M] [--focal-length PX]
-// [--window W] [--no-mesh] [--mesh-points N] [--no-report] [--ascii-mesh] -o DIR IMAGES...`:
-// structure from motion of an SEM series (thesis secs. 5.1, 5.3; sfm/pipeline.h). Writes,
-// atomically:
+// [--window W] [--threads N] [--no-mesh] [--mesh-points N] [--no-report] [--ascii-mesh] -o DIR
+// IMAGES...`: structure from motion of an SEM series (thesis secs. 5.1, 5.3; sfm/pipeline.h).
+// Writes, each file atomically and as soon as it is ready, in this order:
 //   DIR/points.ply, DIR/cameras.json         (sfm/export.h)
 //   DIR/colmap/{cameras,images,points3D}.txt  COLMAP text model (sfm/export.h)
 //   DIR/mesh.ply                              Poisson surface (sfm/surface_mesh.h), unless --no-mesh
 //   DIR/report/*.png, DIR/report/report.md    figures and summary (sfm/report.h), unless --no-report
-// and one JSON summary line to stdout; progress and notes go to stderr.
+// (the first three again after the mesh when the depth order it settles mirrors the cloud),
+// and one JSON summary line to stdout; progress and notes go to stderr. The same images and
+// options give the same files, byte for byte, for any --threads. When the surface cannot be
+// made (or its budget is spent), mesh.ply is absent and the summary's "mesh" says why.
 // Scale: --pixel-size, else the pixel size in the first image's SEM metadata, else pixels.
 // perspective: the affine result refined as pinhole cameras (sfm/pipeline.h), focal
 // length from --focal-length, else from the first image's magnification and working distance.
@@ -72,10 +75,9 @@ struct Outputs {
   bool report = true;  // report/
 };
 
-void WriteOutputs(const std::filesystem::path& dir, const Reconstruction& rec,
-                  const std::vector<std::string>& paths, int width, int height,
-                  const SurfaceMeshResult& mesh, const DepthOrder& depth_order,
-                  const Outputs& outputs) {
+// points.ply, cameras.json and colmap/, each atomically.
+void WriteSparseOutputs(const std::filesystem::path& dir, const Reconstruction& rec,
+                        const std::vector<std::string>& paths, int width, int height) {
   CreateDirectories(dir);
   WritePointsPly(dir / "points.ply", rec);
   WriteCamerasJson(dir / "cameras.json", rec, paths);
@@ -84,34 +86,29 @@ void WriteOutputs(const std::filesystem::path& dir, const Reconstruction& rec,
   colmap_options.image_height = height;
   const ColmapModel colmap = MakeColmapModel(rec, &rec.observations, paths, colmap_options);
   WriteColmapModel(dir / "colmap", colmap);
-  if (mesh.ok) {
-    WriteMeshPly(dir / "mesh.ply", mesh.mesh,
-                 outputs.ascii_mesh ? PlyFormat::kAscii : PlyFormat::kBinary);
-    LogInfo("mesh: " + std::to_string(mesh.triangles) + " triangles" +
-            (mesh.watertight ? ", closed" : ", not closed"));
+}
+
+void WriteReportOutputs(const std::filesystem::path& dir, const Reconstruction& rec,
+                        const std::vector<std::string>& paths, const SurfaceMeshResult& mesh,
+                        const DepthOrder& depth_order, const Outputs& outputs) {
+  LogInfo("drawing the report");
+  ReportExtras extras;
+  extras.observations = &rec.observations;
+  extras.image_names = paths;
+  // Figs. 5.14 and 5.15 by matplotlib (python_plots.h); the raster figures without Python.
+  extras.draw_figure = [](const std::string& kind, const std::filesystem::path& data,
+                          const std::filesystem::path& png) {
+    PythonPlotRequest figure;
+    figure.kind = kind;
+    figure.inputs = {data};
+    figure.output = png;
+    return DrawWithPython(figure);
+  };
+  if (outputs.mesh) {
+    extras.mesh = &mesh;
+    extras.depth_order = &depth_order;
   }
-  LogInfo("wrote points.ply, cameras.json, colmap/" + std::string(mesh.ok ? ", mesh.ply" : "") +
-          " to " + dir.string());
-  if (outputs.report) {
-    LogInfo("drawing the report");
-    ReportExtras extras;
-    extras.observations = &rec.observations;
-    extras.image_names = paths;
-    // Figs. 5.14 and 5.15 by matplotlib (python_plots.h); the raster figures without Python.
-    extras.draw_figure = [](const std::string& kind, const std::filesystem::path& data,
-                            const std::filesystem::path& png) {
-      PythonPlotRequest figure;
-      figure.kind = kind;
-      figure.inputs = {data};
-      figure.output = png;
-      return DrawWithPython(figure);
-    };
-    if (outputs.mesh) {
-      extras.mesh = &mesh;
-      extras.depth_order = &depth_order;
-    }
-    WriteReport(dir / "report", rec, ReportOptions{}, extras);
-  }
+  WriteReport(dir / "report", rec, ReportOptions{}, extras);
 }
 
 // The one JSON line on stdout.
@@ -198,6 +195,12 @@ int RunReconstruct(int argc, char** argv) {
   app.add_option("--max-akaze", features.max_akaze,
                  "strongest AKAZE keypoints kept per image (0: all)")
       ->capture_default_str();
+  int threads = 0;
+  app.add_option("--threads", threads,
+                 "worker threads for features, matching and least-squares matching (0: all "
+                 "cores); the result does not depend on it. Bundle adjustment runs on 1 thread "
+                 "(Ceres' parallel sums are not reproducible)")
+      ->capture_default_str();
   app.add_flag("--no-mesh", no_mesh, "do not compute DIR/mesh.ply");
   app.add_option("--mesh-points", mesh_options.max_points,
                  "thin the cloud to at most N points (grid) before the Poisson surface; 0: all")
@@ -213,6 +216,7 @@ int RunReconstruct(int argc, char** argv) {
   if (const auto exit_code = Parse(app, argc, argv)) return *exit_code;
 
   SEMVIS_CHECK(window >= 1, "--window must be >= 1, got " << window);
+  SEMVIS_CHECK(threads >= 0, "--threads must be >= 0, got " << threads);
   SEMVIS_CHECK(mesh_options.Check(), "--mesh-points must be 0 or at least "
                                          << mesh_options.min_points << ", got "
                                          << mesh_options.max_points);
@@ -237,6 +241,11 @@ int RunReconstruct(int argc, char** argv) {
                "--max-sift and --max-akaze must be >= 0, got " << features.max_sift << ", "
                                                                << features.max_akaze);
   options.features = features;
+  if (threads > 0) {
+    options.features.threads = threads;
+    options.matching.threads = threads;
+    options.refinement.threads = threads;
+  }
   const double metadata_pixel_size_m = first_metadata.pixel_size_m;
   options.camera = camera == "auto"          ? CameraChoice::kAuto
                    : camera == "perspective" ? CameraChoice::kPerspective
@@ -282,21 +291,32 @@ int RunReconstruct(int argc, char** argv) {
   SEMVIS_CHECK(!rec.no_overlap, rec.message);
   SEMVIS_CHECK_RUNTIME(rec.ok, "reconstruction failed: " << rec.message);
 
-  // Mesh and depth order first: resolving the depth reversal changes every output.
+  // Outputs as each is ready, so that a stop during meshing leaves the sparse result. The
+  // depth order, settled by the mesh, may mirror the reconstruction: then they are rewritten.
+  const std::filesystem::path dir(out_dir);
+  const int width = images[0].width(), height = images[0].height();
+  WriteSparseOutputs(dir, rec, paths, width, height);
+  LogInfo("wrote points.ply, cameras.json, colmap/ to " + dir.string());
   SurfaceMeshResult mesh;
   DepthOrder depth_order;
   if (!no_mesh) {
     LogInfo("meshing " + std::to_string(rec.points.size()) + " points (Poisson)");
     mesh = MeshReconstruction(rec, mesh_options);
     if (mesh.ok) {
-      depth_order = ResolveDepthReversal(rec, mesh.mesh, images[0].width(), images[0].height());
+      const Eigen::Vector3d first_point = rec.points.front().position;
+      depth_order = ResolveDepthReversal(rec, mesh.mesh, width, height);
+      if (rec.points.front().position != first_point) {
+        WriteSparseOutputs(dir, rec, paths, width, height);
+        LogInfo("rewrote points.ply, cameras.json, colmap/ with the depth order resolved");
+      }
+      WriteMeshPly(dir / "mesh.ply", mesh.mesh,
+                   ascii_mesh ? PlyFormat::kAscii : PlyFormat::kBinary);
+      LogInfo("wrote mesh.ply: " + std::to_string(mesh.triangles) + " triangles" +
+              (mesh.watertight ? ", closed" : ", not closed"));
     }
   }
-
-  const std::filesystem::path dir(out_dir);
   const Outputs outputs{ascii_mesh, !no_mesh, !no_report};
-  WriteOutputs(dir, rec, paths, images[0].width(), images[0].height(), mesh, depth_order,
-               outputs);
+  if (outputs.report) WriteReportOutputs(dir, rec, paths, mesh, depth_order, outputs);
   std::printf("%s\n", Summary(dir, rec, paths.size(), mesh, depth_order, outputs).dump().c_str());
   return kExitOk;
 }

@@ -446,19 +446,21 @@ ObservationRefinementResult RefineObservations(const Reconstruction& rec,
   for (int k = 0; k < points; ++k) positions[k] = rec.points[k].position;
   const std::vector<Eigen::Vector3d> normals = EstimateNormals(positions, options.normal_neighbours);
 
-  // Each worker writes only the columns of its own points, so the output needs no lock.
+  // Each worker writes only the columns of its own points, so the output needs no lock. The
+  // counts and the shift sum are kept per chunk of points and summed in chunk order, so they
+  // do not depend on which worker took which chunk (a per-worker floating sum did).
   const int workers = std::min(options.threads, std::max(1, points / 256));
-  std::vector<Counts> counts(workers);
+  constexpr int kChunk = 64;
+  std::vector<Counts> counts((points + kChunk - 1) / kChunk);
   std::vector<std::uint8_t> unconfirmed(points, 0);  // per point; each worker writes its own
   std::atomic<int> next{0};
-  constexpr int kChunk = 64;
-  const auto work = [&](int worker) {
+  const auto work = [&](int) {
     Scratch scratch;
     scratch.patch = MakePatch(options.half_width_px);
     for (int begin = next.fetch_add(kChunk); begin < points; begin = next.fetch_add(kChunk)) {
       for (int k = begin; k < std::min(points, begin + kChunk); ++k) {
         RefinePoint(rec, images, normals[k], k, options, scratch, result.observations,
-                    unconfirmed, counts[worker]);
+                    unconfirmed, counts[begin / kChunk]);
       }
     }
   };

@@ -46,7 +46,11 @@ enum class CameraChoice {
 struct BundleSettings {
   double loss_scale_px = 1.0;  // where the Huber loss leaves the quadratic
   int max_iterations = 50;
-  int threads = 2;
+  // Ceres sums residuals, gradients and the Schur complement in the order its threads finish
+  // (each thread's share is taken dynamically), so more than 1 thread gives results that
+  // differ in the last digits from run to run; 1 keeps Reconstruct reproducible (issue 17).
+  // Brassica's two BAs take 0.1 s; the 100-frame bench series' final BA a few seconds.
+  int threads = 1;
   bool Check() const { return loss_scale_px > 0 && max_iterations >= 1 && threads >= 1; }
 };
 
