@@ -22,6 +22,9 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(TIFF REQUIRED)
+# core/image_codecs.cc decodes PNG and JPEG itself, to check sizes first and keep the messages.
+find_package(PNG REQUIRED)
+find_package(JPEG REQUIRED)
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d)
 find_package(Ceres 2.1 REQUIRED)  # sfm/bundle_adjustment.cc
 # CGAL 5.5 is header-only; only sfm/surface_mesh.cc includes it (see src/semvis/sfm/CMakeLists.txt).

@@ -28,8 +28,8 @@ semvis_fuzz_library(NAME semvis_fuzz_camera
 # SEM files: sem_tiff.cc reads non-TIFF images through core/image_io.cc (OpenCV, not
 # instrumented; the fuzzer feeds TIFF bytes only).
 semvis_fuzz_library(NAME semvis_fuzz_sem_files
-  SRCS core/image_io.cc microscope/sem_metadata.cc microscope/sem_tiff.cc
-  DEPS semvis_fuzz_mesh TIFF::TIFF ${OpenCV_LIBS})
+  SRCS core/image_io.cc core/image_codecs.cc microscope/sem_metadata.cc microscope/sem_tiff.cc
+  DEPS semvis_fuzz_mesh TIFF::TIFF PNG::PNG JPEG::JPEG ${OpenCV_LIBS})
 target_include_directories(semvis_fuzz_sem_files SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 semvis_fuzz_library(NAME semvis_fuzz_render SRCS render/bvh.cc render/raster.cc
   DEPS semvis_fuzz_camera)
@@ -60,6 +60,7 @@ endfunction()
 
 semvis_add_fuzzer(NAME stl DEPS semvis_fuzz_mesh)
 semvis_add_fuzzer(NAME sem_tiff DEPS semvis_fuzz_sem_files)
+semvis_add_fuzzer(NAME image DEPS semvis_fuzz_sem_files)
 semvis_add_fuzzer(NAME sem_metadata DEPS semvis_fuzz_sem_files)
 semvis_add_fuzzer(NAME camera_json DEPS semvis_fuzz_camera)
 semvis_add_fuzzer(NAME pose_json DEPS semvis_fuzz_camera)

@@ -3,8 +3,8 @@
 # input kept in fuzz/regressions/<target>/, then fuzzes each target over a copy of its seed
 # corpus fuzz/corpus/<target>/ with -rss_limit_mb=1024 and -timeout=10.
 #
-#   scripts/fuzz.sh                    every target for 12 s (what `make test` runs, ~2.5 min)
-#   scripts/fuzz.sh --all              every target for 600 s (the campaign, ~100 min)
+#   scripts/fuzz.sh                    every target for 12 s (what `make test` runs, ~2.7 min)
+#   scripts/fuzz.sh --all              every target for 600 s (the campaign, ~110 min)
 #   scripts/fuzz.sh --target ply       one target (default 12 s)
 #   scripts/fuzz.sh --seconds N        seconds per target, with any of the above
 #   scripts/fuzz.sh --replay           build and replay the regressions only
@@ -18,7 +18,7 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${SEMVIS_FUZZ_BUILD_DIR:-$root/build-fuzz}"
 jobs="${SEMVIS_FUZZ_BUILD_JOBS:-$(nproc)}"
-targets=(stl sem_tiff sem_metadata camera_json pose_json scenario tracker_options constraints
+targets=(stl sem_tiff image sem_metadata camera_json pose_json scenario tracker_options constraints
          measurement_matrix ply)
 seconds=""
 selected=()
@@ -52,7 +52,7 @@ fi
 # keep each run fast. TIFF needs room for an IFD, tags and a strip.
 max_len() {
   case "$1" in
-    sem_tiff) echo 16384 ;;
+    sem_tiff|image) echo 16384 ;;
     ply|measurement_matrix) echo 8192 ;;
     *) echo 4096 ;;
   esac

@@ -8,7 +8,7 @@ packages=(
   build-essential cmake ccache pkg-config git
   libeigen3-dev nlohmann-json3-dev libcli11-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  libtiff-dev libpng-dev libopencv-dev libceres-dev libcgal-dev
+  libtiff-dev libpng-dev libjpeg-dev libopencv-dev libceres-dev libcgal-dev
   clang libclang-rt-14-dev
   pybind11-dev python3-dev python3-numpy python3-pytest python3-matplotlib
   python3-opencv  # bench/pollen3d_baseline.py (affine rectification + SGBM, issue 17)

@@ -23,6 +23,7 @@
 #include "semvis/core/check.h"
 #include "semvis/core/file.h"
 #include "semvis/core/log.h"
+#include "semvis/live/live_io.h"
 #include "semvis/live/live_session.h"
 #include "semvis/microscope/scan_faults.h"
 #include "semvis/microscope/scenario.h"
@@ -62,39 +63,6 @@ class LineFile {
   std::ofstream out_;
   bool committed_ = false;
 };
-
-// `truth`: camera_from_model of every body at the frame's time (the simulator's).
-std::string PoseLine(const LiveStep& step, const LivePose& pose, const std::vector<SE3>& truth) {
-  std::string line = TrackLineJson(step.frame.index, pose.body, pose.result);
-  nlohmann::json extra = {{"t_s", step.frame.t_s}};
-  if (pose.has_truth) {
-    extra["error_px"] = pose.error_px;
-    extra["error_m"] = pose.error_m;
-  }
-  if (pose.body >= 0 && pose.body < static_cast<int>(truth.size())) {
-    extra["truth"] = PoseToJsonValue(truth[pose.body]);
-  }
-  // TrackLineJson is one JSON object; append the fields before its closing brace.
-  const std::string e = extra.dump();
-  line.pop_back();
-  return line + "," + e.substr(1);
-}
-
-std::string FrameLine(const LiveFrame& f) {
-  nlohmann::json regions = nlohmann::json::array();
-  for (const ScanRegion& r : f.regions) regions.push_back({r.u0, r.v0, r.width, r.height});
-  nlohmann::json j = {{"frame", f.index},       {"kind", LiveScanKindName(f.kind)},
-                      {"t_s", f.t_s},           {"start_s", f.start_s},
-                      {"scan_s", f.scan_s},     {"cycle_s", f.cycle_s},
-                      {"compute_s", f.compute_s}, {"target_hz", f.target_hz},
-                      {"estimated_hz", f.estimated_hz}, {"measured_hz", f.measured_hz},
-                      {"regions", regions}};
-  if (!f.fault.empty()) j["fault"] = f.fault;
-  if (!f.plan_status.empty()) j["plan"] = f.plan_status;
-  if (!f.event.empty()) j["event"] = f.event;
-  if (!f.detail.empty()) j["detail"] = f.detail;
-  return j.dump();
-}
 
 }  // namespace
 
@@ -211,7 +179,7 @@ int RunLive(int argc, char** argv) {
 
   bool warned = false;
   const LiveSummary summary = RunLiveSession(session, controller, [&](const LiveStep& step) {
-    std::string frame_line = FrameLine(step.frame);
+    std::string frame_line = LiveFrameLineJson(step.frame);
     if (injector && !injector->last_injected().empty()) {  // what the injector did, reported or not
       nlohmann::json kinds = nlohmann::json::array();
       for (ScanFaultKind k : injector->last_injected()) kinds.push_back(ScanFaultKindName(k));
@@ -220,7 +188,7 @@ int RunLive(int argc, char** argv) {
     }
     frames_file.Write(frame_line);
     const std::vector<SE3> true_poses = step.poses.empty() ? std::vector<SE3>{} : truth(step.frame.t_s);
-    for (const LivePose& pose : step.poses) poses_file.Write(PoseLine(step, pose, true_poses));
+    for (const LivePose& pose : step.poses) poses_file.Write(LivePoseLineJson(step, pose, true_poses));
     if (!warned && !session.target_reachable()) {
       std::ostringstream message;
       message.precision(3);

@@ -5,10 +5,15 @@ semvis_add_library(NAME core
   DEPS Eigen3::Eigen)
 
 semvis_add_library(NAME image_io
-  SRCS image_io.cc
+  SRCS image_io.cc image_codecs.cc
   DEPS semvis::core
-  PRIVATE_DEPS ${OpenCV_LIBS})
+  PRIVATE_DEPS ${OpenCV_LIBS} PNG::PNG JPEG::JPEG)
 target_include_directories(semvis_image_io SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 
 semvis_add_test(MODULE core NAME core SRCS check_test.cc file_test.cc image_test.cc
   DEPS semvis::image_io)
+semvis_add_test(MODULE core NAME image_codecs SRCS image_codecs_test.cc
+  DEPS semvis::image_io ${OpenCV_LIBS})
+if(TARGET test_core_image_codecs)
+  target_include_directories(test_core_image_codecs SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+endif()

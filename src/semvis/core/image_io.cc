@@ -1,12 +1,15 @@
 #include "semvis/core/image_io.h"
 
 #include <algorithm>
+#include <charconv>
+#include <cstdlib>
 #include <cstring>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "semvis/core/file.h"
+#include "semvis/core/image_codecs.h"
 
 namespace semvis {
 namespace {
@@ -31,18 +34,83 @@ void Encode(const std::filesystem::path& path, const cv::Mat& mat) {
 
 }  // namespace
 
-GrayImage ReadGrayImage(const std::filesystem::path& path) {
-  const std::string bytes = ReadFile(path, 1ull << 30);
-  SEMVIS_CHECK_IO(!bytes.empty(), path.string() << ": empty file");
-  cv::Mat raw(1, static_cast<int>(bytes.size()), CV_8UC1, const_cast<char*>(bytes.data()));
-  cv::Mat mat;
-  try {
-    mat = cv::imdecode(raw, cv::IMREAD_ANYDEPTH | cv::IMREAD_ANYCOLOR);
-  } catch (const cv::Exception& e) {
-    SEMVIS_CHECK_IO(false, path.string() << ": cannot decode image: " << e.what());
+std::int64_t DefaultMaxImagePixels() {
+  static const std::int64_t limit = [] {
+    const char* text = std::getenv("SEMVIS_MAX_IMAGE_PIXELS");
+    if (!text || !*text) return kDefaultMaxImagePixels;
+    std::int64_t value = 0;
+    const char* end = text + std::strlen(text);
+    const auto [ptr, ec] = std::from_chars(text, end, value);
+    SEMVIS_CHECK(ec == std::errc() && ptr == end && value > 0,
+                 "SEMVIS_MAX_IMAGE_PIXELS: expected a positive integer, got \"" << text << "\"");
+    return value;
+  }();
+  return limit;
+}
+
+void CheckImageSize(std::int64_t width, std::int64_t height, std::int64_t max_pixels,
+                    std::string_view source) {
+  SEMVIS_CHECK_IO(width > 0 && height > 0, source << ": bad image size " << width << "x" << height);
+  SEMVIS_CHECK_IO(width <= kMaxSemImageSide && height <= kMaxSemImageSide &&
+                      width * height <= max_pixels,
+                  source << ": image of " << width << "x" << height << " px is over the limit of "
+                         << max_pixels << " px, " << kMaxSemImageSide
+                         << " px a side (SEMVIS_MAX_IMAGE_PIXELS raises it)");
+}
+
+namespace {
+
+// Our decoders' output as a Mat (RGB order for colour) with the EXIF orientation applied as
+// cv::imdecode applies it.
+cv::Mat ToMat(DecodedImage& decoded, int exif_orientation) {
+  const int depth = decoded.bit_depth == 16 ? CV_16U : CV_8U;
+  cv::Mat mat(decoded.height, decoded.width, CV_MAKETYPE(depth, decoded.channels),
+              decoded.samples.data());
+  cv::Mat turned;
+  switch (exif_orientation) {
+    case 2: cv::flip(mat, turned, 1); return turned;
+    case 3: cv::flip(mat, turned, -1); return turned;
+    case 4: cv::flip(mat, turned, 0); return turned;
+    case 5: cv::transpose(mat, turned); return turned;
+    default: break;
   }
-  SEMVIS_CHECK_IO(!mat.empty(), path.string() << ": not a readable image (PNG, PGM, TIFF, JPEG)");
-  if (mat.channels() == 3) {
+  if (exif_orientation < 6 || exif_orientation > 8) return mat;
+  cv::transpose(mat, turned);
+  cv::Mat out;
+  cv::flip(turned, out, exif_orientation == 6 ? 1 : exif_orientation == 7 ? -1 : 0);
+  return out;
+}
+
+}  // namespace
+
+GrayImage ReadGrayImage(const std::filesystem::path& path, std::int64_t max_pixels) {
+  return DecodeGrayImage(ReadFile(path, 1ull << 30), path.string(), max_pixels);
+}
+
+GrayImage DecodeGrayImage(std::string bytes, std::string_view source, std::int64_t max_pixels) {
+  SEMVIS_CHECK_IO(!bytes.empty(), source << ": empty file");
+  const ImageHeader header = PeekImageHeader(bytes, source);
+  CheckImageSize(header.width, header.height, max_pixels, source);
+  cv::Mat mat;
+  DecodedImage decoded;
+  bool rgb_order = false;
+  if (header.format == ImageFormat::kPng || header.format == ImageFormat::kJpeg) {
+    decoded = header.format == ImageFormat::kPng ? DecodePng(bytes, source) : DecodeJpeg(bytes, source);
+    mat = ToMat(decoded, header.format == ImageFormat::kJpeg ? header.exif_orientation : 1);
+    rgb_order = true;
+  } else {
+    // PNM and plain TIFF (SEM TIFFs are read by microscope/sem_tiff.h), size checked above.
+    cv::Mat raw(1, static_cast<int>(bytes.size()), CV_8UC1, bytes.data());
+    try {
+      mat = cv::imdecode(raw, cv::IMREAD_ANYDEPTH | cv::IMREAD_ANYCOLOR);
+    } catch (const cv::Exception& e) {
+      SEMVIS_CHECK_IO(false, source << ": cannot decode image: " << e.what());
+    }
+  }
+  SEMVIS_CHECK_IO(!mat.empty(), source << ": not a readable image (PNG, PGM, TIFF, JPEG)");
+  if (rgb_order && mat.channels() == 3) {
+    cv::cvtColor(mat, mat, cv::COLOR_RGB2GRAY);
+  } else if (mat.channels() == 3) {
     cv::cvtColor(mat, mat, cv::COLOR_BGR2GRAY);
   } else if (mat.channels() == 4) {
     cv::cvtColor(mat, mat, cv::COLOR_BGRA2GRAY);
@@ -53,7 +121,7 @@ GrayImage ReadGrayImage(const std::filesystem::path& path) {
   } else if (mat.depth() == CV_16U) {
     out.bit_depth = 16;
   } else {
-    SEMVIS_CHECK_IO(false, path.string() << ": unsupported pixel type (expected 8 or 16 bit)");
+    SEMVIS_CHECK_IO(false, source << ": unsupported pixel type (expected 8 or 16 bit)");
   }
   out.pixels.Resize(mat.cols, mat.rows);
   for (int v = 0; v < mat.rows; ++v) {

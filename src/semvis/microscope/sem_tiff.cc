@@ -133,17 +133,6 @@ std::string Context(const std::string& source, const TiffMessages& messages) {
   return messages.error.empty() ? source : source + " (" + messages.error + ")";
 }
 
-// Width x height against the pixel limit, before any pixel buffer exists.
-void CheckImageSize(uint32_t width, uint32_t height, std::int64_t max_pixels,
-                    const std::string& source) {
-  SEMVIS_CHECK_IO(width > 0 && height > 0, source << ": bad image size " << width << "x" << height);
-  const std::int64_t pixels = static_cast<std::int64_t>(width) * height;
-  SEMVIS_CHECK_IO(width <= kMaxSemImageSide && height <= kMaxSemImageSide && pixels <= max_pixels,
-                  source << ": image of " << width << "x" << height << " px is over the limit of "
-                         << max_pixels << " px, " << kMaxSemImageSide
-                         << " px a side (SEMVIS_MAX_IMAGE_PIXELS raises it)");
-}
-
 // Pixels by scanline for the common layouts; nullopt-like false for anything else.
 bool ReadScanlines(TIFF* tif, const std::string& path, TiffMessages& messages,
                    std::int64_t max_pixels, SemImage& image) {
@@ -276,23 +265,6 @@ std::filesystem::path TempPathFor(const std::filesystem::path& path) {
                                std::to_string(::getpid()) + "-" + std::to_string(counter++));
 }
 
-}  // namespace
-
-std::int64_t DefaultMaxImagePixels() {
-  static const std::int64_t limit = [] {
-    const char* text = std::getenv("SEMVIS_MAX_IMAGE_PIXELS");
-    if (!text || !*text) return kDefaultMaxImagePixels;
-    std::int64_t value = 0;
-    const char* end = text + std::strlen(text);
-    const auto [ptr, ec] = std::from_chars(text, end, value);
-    SEMVIS_CHECK(ec == std::errc() && ptr == end && value > 0,
-                 "SEMVIS_MAX_IMAGE_PIXELS: expected a positive integer, got \"" << text << "\"");
-    return value;
-  }();
-  return limit;
-}
-
-namespace {
 
 SemImage ReadOpenTiff(TIFF* tif, const std::string& source, TiffMessages& messages,
                       std::int64_t max_pixels) {

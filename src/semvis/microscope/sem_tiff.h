@@ -13,6 +13,7 @@
 #include <string_view>
 
 #include "semvis/core/image.h"
+#include "semvis/core/image_io.h"
 #include "semvis/microscope/sem_metadata.h"
 
 namespace semvis {
@@ -23,14 +24,9 @@ struct SemImage {
   SemMetadata metadata;  // width/height are the stored image's
 };
 
-// Size limits for reading, checked on the header before any pixel is decoded: at most
-// max_pixels pixels (default kDefaultMaxImagePixels = 16384 x 16384, 512 MB as 16-bit; the
-// environment variable SEMVIS_MAX_IMAGE_PIXELS sets another, read once) and kMaxSemImageSide
-// pixels a side; libtiff's own single allocations are capped at 8 bytes a pixel + 16 MB.
-inline constexpr std::int64_t kDefaultMaxImagePixels = std::int64_t{1} << 28;
-inline constexpr std::uint32_t kMaxSemImageSide = 1u << 16;
-// SEMVIS_MAX_IMAGE_PIXELS when set (InvalidArgument unless a positive integer), else the default.
-std::int64_t DefaultMaxImagePixels();
+// Size limits for reading: those of core/image_io.h (kDefaultMaxImagePixels,
+// SEMVIS_MAX_IMAGE_PIXELS, kMaxSemImageSide), checked on the header before any pixel is decoded;
+// libtiff's own single allocations are capped at 8 bytes a pixel + 16 MB.
 
 // Throws IoError naming the file when it is missing, not an image, over the size limits, or
 // truncated / corrupt. Malformed metadata values are skipped (the field stays unknown, the
