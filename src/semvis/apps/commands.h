@@ -16,6 +16,7 @@ int RunPlot(int argc, char** argv);
 int RunForce(int argc, char** argv);
 int RunFactorize(int argc, char** argv);
 int RunReconstruct(int argc, char** argv);
+int RunDense(int argc, char** argv);
 int RunCalibrate(int argc, char** argv);
 int RunDrift(int argc, char** argv);
 int RunOpticsFit(int argc, char** argv);

@@ -30,6 +30,7 @@ constexpr Command kCommands[] = {
     {"simulate", semvis::apps::RunSimulate, "render a scenario with the simulated SEM: TIFF frames, ground truth"},
     {"factorize", semvis::apps::RunFactorize, "missing-data matrix factorization (CBC + VarPro) of a measurement matrix"},
     {"reconstruct", semvis::apps::RunReconstruct, "3D point cloud from an SEM tilt/rotation series (features, tracks, factorization)"},
+    {"dense", semvis::apps::RunDense, "dense point cloud from a reconstruct result: rectified pairs, SGBM, multi-view fusion"},
     {"calibrate", semvis::apps::RunCalibrate, "target-free calibration (f, regime, residual map) from one tilt series (sec. 3.4)"},
     {"drift", semvis::apps::RunDrift, "drift of one field over a time series: rate, linearity, uniformity, correction (sec. 3.5)"},
     {"optics-fit", semvis::apps::RunOpticsFit, "lambda and d_o of eq. 3.7 from calibrations at several (M, d_w), with intervals"},

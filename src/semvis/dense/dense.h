@@ -43,10 +43,10 @@ struct DenseOptions {
   // Pair selection: frames i < j (in series order) at most max_frame_gap apart, with the angle
   // between their viewing directions in [min_baseline_deg, max_baseline_deg]; each frame is the
   // left image of at most max_pairs_per_frame pairs (the nearest first).
-  double min_baseline_deg = 3.0;
+  double min_baseline_deg = 2.5;
   double max_baseline_deg = 15.0;
   int max_frame_gap = 2;
-  int max_pairs_per_frame = 1;
+  int max_pairs_per_frame = 2;
 
   DensePrefilter prefilter = DensePrefilter::kLocalNormalization;
   int prefilter_radius_px = 7;
