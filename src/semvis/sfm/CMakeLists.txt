@@ -44,7 +44,10 @@ semvis_add_test(MODULE sfm NAME export SRCS export_test.cc DEPS semvis::sfm nloh
 if(TARGET semvis_microscope)
   semvis_add_test(MODULE sfm NAME pipeline SRCS pipeline_test.cc
     DEPS semvis::sfm semvis::microscope nlohmann_json::nlohmann_json)
+  semvis_add_test(MODULE sfm NAME reproducible SRCS reproducible_test.cc
+    DEPS semvis::sfm semvis::microscope)
 endif()
 
 semvis_add_benchmark(NAME factorization SRCS factorization_bench.cc DEPS semvis::sfm)
 semvis_add_benchmark(NAME bundle_adjustment SRCS bundle_adjustment_bench.cc DEPS semvis::sfm)
+semvis_add_benchmark(NAME surface_mesh SRCS surface_mesh_bench.cc DEPS semvis::sfm)
