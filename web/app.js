@@ -233,7 +233,10 @@ async function LoadImage(url, frame) {
         if (view.bitmap) view.bitmap.close();
         view.bitmap = bitmap;
         view.bitmap_frame = frame;
-        view.dirty = true;
+        // Drawn at once rather than on the next animation frame: that wait (8 ms on average at
+        // 60 Hz) would add to the latency, and the animation frame redraws it anyway.
+        DrawLive();
+        NoteDrawn();
       } else {
         bitmap.close();
       }
@@ -286,6 +289,15 @@ function DrawLive() {
   }
 }
 
+// The newest image is on the canvas now (the browser shows it at its next composite, within
+// one display frame); frames skipped over keep no drawn_ms.
+function NoteDrawn() {
+  if (view.bitmap_frame <= view.drawn_frame) return;
+  const shown = stats.frames.findLast((f) => f.frame === view.bitmap_frame);
+  if (shown && shown.drawn_ms === undefined) shown.drawn_ms = Date.now();
+  view.drawn_frame = view.bitmap_frame;
+}
+
 function RenderLoop(now) {
   const running = view.state && view.state.running;
   if (view.dirty || running || view.drag) {
@@ -295,13 +307,7 @@ function RenderLoop(now) {
     stats.redraw_times.push(now);
     while (stats.redraw_times.length && stats.redraw_times[0] < now - 1000) stats.redraw_times.shift();
     stats.fps = stats.redraw_times.length;
-    if (view.bitmap_frame > view.drawn_frame) {
-      const drawn_ms = Date.now();
-      // The shown frame's image reached the screen now; frames skipped over keep no drawn_ms.
-      const shown = stats.frames.findLast((f) => f.frame === view.bitmap_frame);
-      if (shown && shown.drawn_ms === undefined) shown.drawn_ms = drawn_ms;
-      view.drawn_frame = view.bitmap_frame;
-    }
+    NoteDrawn();
   }
   if (view.plots_dirty) {
     DrawPlots();

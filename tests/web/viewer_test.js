@@ -55,7 +55,10 @@ async function Main() {
   const page = await browser.newPage({ viewport: { width: 1400, height: 1300 } });
   const console_errors = [];
   page.on('pageerror', (e) => console_errors.push(e.message));
-  page.on('console', (m) => { if (m.type() === 'error') console_errors.push(m.text()); });
+  // Script errors; not the browser's line for each 4xx response, which the bad-value checks cause.
+  page.on('console', (m) => {
+    if (m.type() === 'error' && !m.text().startsWith('Failed to load resource')) console_errors.push(m.text());
+  });
   const shot = (name) => page.screenshot({ path: path.join(out_dir, `${name}.png`) });
   const state = () => Fetch(`${server.url}/api/state`).then((r) => r.json());
   try {
