@@ -31,3 +31,16 @@ if(TARGET semvis_live)
   target_compile_options(semvis_live_eval PRIVATE ${SEMVIS_WARNINGS})
   target_compile_definitions(semvis_live_eval PRIVATE SEMVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
+
+# Issue 17 dense accuracy on simulated relief (docs/dense_results.md): step heights, sphere
+# radius, groove walls, surface distance, dense / sparse points. With the dense layer when it is
+# built (it must come before eval in src/semvis/CMakeLists.txt), else on the sparse points.
+if(TARGET semvis_sfm AND TARGET semvis_microscope AND TARGET semvis_metrology)
+  add_executable(semvis_dense_eval dense_eval.cc)
+  target_link_libraries(semvis_dense_eval PRIVATE semvis::sfm semvis::microscope semvis::render semvis::metrology)
+  if(TARGET semvis_dense)
+    target_link_libraries(semvis_dense_eval PRIVATE semvis::dense)
+    target_compile_definitions(semvis_dense_eval PRIVATE SEMVIS_EVAL_WITH_DENSE)
+  endif()
+  target_compile_options(semvis_dense_eval PRIVATE ${SEMVIS_WARNINGS})
+endif()

@@ -14,21 +14,45 @@ struct Cell {
   double x, y, z;  // plane x, y and height, metres
 };
 
-std::vector<Cell> RegionCells(const HeightMap& map, const PixelRegion& r) {
-  std::vector<Cell> cells;
+std::vector<Eigen::Vector2i> RegionPixels(const PixelRegion& r) {
+  std::vector<Eigen::Vector2i> pixels;
   for (int v = r.v0; v <= r.v1; ++v) {
-    for (int u = r.u0; u <= r.u1; ++u) {
-      const float z = map.height_m(u, v);
-      if (!std::isfinite(z)) continue;
-      const Eigen::Vector2d xy = map.PlaneXy(u, v);
-      cells.push_back({xy.x(), xy.y(), z});
-    }
+    for (int u = r.u0; u <= r.u1; ++u) pixels.emplace_back(u, v);
+  }
+  return pixels;
+}
+
+// The cells with data among `pixels`; throws when a pixel leaves the map.
+std::vector<Cell> ValidCells(const HeightMap& map, const std::vector<Eigen::Vector2i>& pixels,
+                             const char* name) {
+  std::vector<Cell> cells;
+  for (const Eigen::Vector2i& p : pixels) {
+    SEMVIS_CHECK(map.height_m.Contains(p.x(), p.y()), name << " pixel " << p.x() << "," << p.y()
+                                                           << " leaves the " << map.height_m.width()
+                                                           << " x " << map.height_m.height() << " map");
+    const float z = map.height_m(p.x(), p.y());
+    if (!std::isfinite(z)) continue;
+    const Eigen::Vector2d xy = map.PlaneXy(p.x(), p.y());
+    cells.push_back({xy.x(), xy.y(), z});
   }
   return cells;
 }
 
 bool Overlap(const PixelRegion& a, const PixelRegion& b) {
   return a.u0 <= b.u1 && b.u0 <= a.u1 && a.v0 <= b.v1 && b.v0 <= a.v1;
+}
+
+bool Overlap(std::vector<Eigen::Vector2i> a, std::vector<Eigen::Vector2i> b) {
+  const auto less = [](const Eigen::Vector2i& p, const Eigen::Vector2i& q) {
+    return p.y() < q.y() || (p.y() == q.y() && p.x() < q.x());
+  };
+  std::sort(a.begin(), a.end(), less);
+  std::sort(b.begin(), b.end(), less);
+  for (std::size_t i = 0, j = 0; i < a.size() && j < b.size();) {
+    if (a[i] == b[j]) return true;
+    less(a[i], b[j]) ? ++i : ++j;
+  }
+  return false;
 }
 
 }  // namespace
@@ -45,7 +69,11 @@ void CheckRegion(const HeightMap& map, const PixelRegion& r, const std::string& 
 
 Roughness MeasureRoughness(const HeightMap& map, const PixelRegion& region) {
   CheckRegion(map, region, "region");
-  const std::vector<Cell> cells = RegionCells(map, region);
+  return MeasureRoughness(map, RegionPixels(region));
+}
+
+Roughness MeasureRoughness(const HeightMap& map, const std::vector<Eigen::Vector2i>& pixels) {
+  const std::vector<Cell> cells = ValidCells(map, pixels, "region");
   SEMVIS_CHECK(cells.size() >= 3, "region has " << cells.size() << " cells with data, need at least 3");
   // Centred coordinates keep the normal equations well conditioned at micrometre scales.
   Eigen::Vector3d mean = Eigen::Vector3d::Zero();
@@ -85,7 +113,13 @@ StepHeight MeasureStepHeight(const HeightMap& map, const PixelRegion& a, const P
   CheckRegion(map, a, "region A");
   CheckRegion(map, b, "region B");
   SEMVIS_CHECK(!Overlap(a, b), "regions A and B overlap");
-  const std::vector<Cell> ca = RegionCells(map, a), cb = RegionCells(map, b);
+  return MeasureStepHeight(map, RegionPixels(a), RegionPixels(b));
+}
+
+StepHeight MeasureStepHeight(const HeightMap& map, const std::vector<Eigen::Vector2i>& a,
+                             const std::vector<Eigen::Vector2i>& b) {
+  SEMVIS_CHECK(!Overlap(a, b), "regions A and B overlap");
+  const std::vector<Cell> ca = ValidCells(map, a, "region A"), cb = ValidCells(map, b, "region B");
   SEMVIS_CHECK(ca.size() >= 3, "region A has " << ca.size() << " cells with data, need at least 3");
   SEMVIS_CHECK(cb.size() >= 3, "region B has " << cb.size() << " cells with data, need at least 3");
   const std::size_t n = ca.size() + cb.size();

@@ -35,6 +35,8 @@ struct Roughness {
 
 // Throws InvalidArgument for a bad region or fewer than 3 valid cells in it.
 Roughness MeasureRoughness(const HeightMap& map, const PixelRegion& region);
+// The same over any set of pixels (u, v) of the map; a pixel outside it throws.
+Roughness MeasureRoughness(const HeightMap& map, const std::vector<Eigen::Vector2i>& pixels);
 
 // ISO 5436-1 style step height between a reference region A and a region B: one plane slope
 // fitted to both regions jointly with an offset each, z = a x + b y + c_A [in A] + c_B [in B],
@@ -51,6 +53,9 @@ struct StepHeight {
 // Throws InvalidArgument for a bad region, overlapping regions, or fewer than 3 valid cells in
 // either region (or too few in both for the slope).
 StepHeight MeasureStepHeight(const HeightMap& map, const PixelRegion& a, const PixelRegion& b);
+// The same over any two disjoint sets of pixels (regions that are not rectangles).
+StepHeight MeasureStepHeight(const HeightMap& map, const std::vector<Eigen::Vector2i>& a,
+                             const std::vector<Eigen::Vector2i>& b);
 
 struct ProfileSample {
   double distance_m = 0;  // along the line from `from`

@@ -79,6 +79,24 @@ TEST(MeasureStepHeight, TiltedStepWithNoise) {
   EXPECT_EQ(s.pixels_a, 40 * 70);
 }
 
+TEST(MeasureStepHeight, PixelSetsEqualRectangles) {
+  std::mt19937_64 rng(9);
+  std::normal_distribution<double> noise(0, 20e-9);
+  const HeightMap map = MakeMap(60, 40, [&](double x, double) { return (x > 0 ? 300e-9 : 0.0) + noise(rng); });
+  std::vector<Eigen::Vector2i> a, b;
+  for (int v = 2; v <= 37; ++v) {
+    for (int u = 2; u <= 44; ++u) a.emplace_back(u, v);
+    for (int u = 52; u <= 57; ++u) b.emplace_back(u, v);
+  }
+  const StepHeight sets = MeasureStepHeight(map, a, b);
+  const StepHeight rects = MeasureStepHeight(map, {2, 2, 44, 37}, {52, 2, 57, 37});
+  EXPECT_DOUBLE_EQ(sets.height_m, rects.height_m);
+  EXPECT_NEAR(sets.height_m, 300e-9, 3 * sets.height_sigma_m);
+  b.push_back(a.front());
+  EXPECT_THROW(MeasureStepHeight(map, a, b), InvalidArgument);
+  EXPECT_THROW(MeasureRoughness(map, std::vector<Eigen::Vector2i>{{0, 0}, {1, 0}, {60, 0}}), InvalidArgument);
+}
+
 TEST(MeasureStepHeight, BadRegions) {
   const HeightMap map = MakeMap(50, 50, [](double, double) { return 0.0; });
   EXPECT_THROW(MeasureStepHeight(map, {0, 0, 10, 10}, {5, 5, 20, 20}), InvalidArgument);   // overlap
