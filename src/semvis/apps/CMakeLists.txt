@@ -35,6 +35,11 @@ if(SEMVIS_BUILD_TESTS)
   endif()
   # `semvis profile`: a float TIFF from Pillow, profile / Sa, Sq / step height, bad input exit 2.
   add_test(NAME apps/profile_cli COMMAND bash ${PROJECT_SOURCE_DIR}/tests/cli/profile_cli_test.sh $<TARGET_FILE:semvis>)
+  # `semvis dense`: bad input (exit 2, one line, no dense.ply), a stopped run, and the real brassica and
+  # pollen-a series: >= 300,000 points at a mean reprojection consistency <= 0.5 px (issue 17).
+  add_test(NAME apps/dense_cli COMMAND bash ${PROJECT_SOURCE_DIR}/tests/cli/dense_cli_test.sh $<TARGET_FILE:semvis>
+           ${PROJECT_SOURCE_DIR})
+  set_tests_properties(apps/dense_cli PROPERTIES TIMEOUT 600)
   # `semvis calibrate`: bad input (exit 2, one line, no calib.json) and a simulated tilt series.
   add_test(NAME apps/calibrate_cli COMMAND bash ${PROJECT_SOURCE_DIR}/tests/cli/calibrate_cli_test.sh
            $<TARGET_FILE:semvis> ${PROJECT_SOURCE_DIR})

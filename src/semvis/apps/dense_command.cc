@@ -129,10 +129,6 @@ int RunDense(int argc, char** argv) {
                (dir / "cameras.json").string() << ": " << in.reconstruction.frames.size()
                                                << " usable frame(s); dense matching needs 2");
   const std::vector<ImageU8> images = ReadFrameImages(dir, in, image_paths);
-  LogInfo("dense: " + std::to_string(in.reconstruction.frames.size()) + " frames of " +
-          std::to_string(images[in.reconstruction.frames[0].image_index].width()) + "x" +
-          std::to_string(images[in.reconstruction.frames[0].image_index].height()) + ", prefilter " +
-          prefilter);
   const DenseResult result = RunDense(in.reconstruction, images, o);
   SEMVIS_CHECK(result.status != DenseStatus::kTooFewFrames && result.status != DenseStatus::kNoBaseline,
                dir_arg << ": " << result.reason);
@@ -141,7 +137,11 @@ int RunDense(int argc, char** argv) {
   if (!no_report) WriteDenseReport(dir / "report", in.reconstruction, result);
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  LogInfo("wrote " + std::to_string(result.points.size()) + " points to " + out_path.string());
+  const ImageU8& first = images[in.reconstruction.frames[0].image_index];
+  LogInfo("dense: " + std::to_string(in.reconstruction.frames.size()) + " frames of " +
+          std::to_string(first.width()) + "x" + std::to_string(first.height()) + ", prefilter " +
+          prefilter + ": wrote " + std::to_string(result.points.size()) + " points to " +
+          out_path.string());
   std::printf("%s\n", Summary(result, out_path, seconds).dump().c_str());
   return kExitOk;
 }
