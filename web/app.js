@@ -34,11 +34,13 @@ function ShowMessage(text, is_error) {
 
 // Posts one control message; the server's one-line reason is shown on HTTP 400.
 async function Control(msg) {
+  const t0 = performance.now();
   try {
     const res = await Api('/api/control', {
       method: 'POST', headers: { 'Content-Type': 'application/json' }, body: JSON.stringify(msg),
     });
     const text = (await res.text()).trim();
+    stats.controls.push({ action: msg.action, status: res.status, ms: performance.now() - t0 });
     if (!res.ok) {
       // The server's reason names the action and the field already.
       ShowMessage(text || `${msg.action}: HTTP ${res.status}`, true);
@@ -62,6 +64,7 @@ const stats = {
   redraw_times: [],  // performance.now() of the last second's redraws
   redraws: 0,
   fps: 0,
+  controls: [],      // {action, status, ms}: each control's round trip
   Record(entry) {
     this.frames.push(entry);
     if (this.frames.length > kStatsKeep) this.frames.splice(0, this.frames.length - kStatsKeep);

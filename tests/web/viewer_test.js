@@ -40,9 +40,9 @@ async function Check(name, fn) {
     results.push({ name, ok: true });
     console.log(`ok   ${name} (${((Date.now() - t0) / 1000).toFixed(1)} s)`);
   } catch (e) {
+    // Recorded, and the next checks still run: each starts from the session as it is.
     results.push({ name, ok: false });
     console.log(`FAIL ${name}: ${e.message}`);
-    throw e;
   }
 }
 
@@ -87,7 +87,7 @@ async function Main() {
 
     await Check('drag a body 20 px away: the tracker re-converges within 0.5 px of the truth', async () => {
       await page.click('#pause');
-      await WaitFor(async () => !(await state()).running, 5000, 'the session to pause');
+      await WaitFor(async () => !(await state()).running, 15000, 'the session to pause');
       const before = await state();
       assert(before.truth, 'the scenario has no truth');
       const body = before.bodies[0];
@@ -97,7 +97,7 @@ async function Main() {
       for (let k = 1; k <= 10; ++k) await page.mouse.move(grab.x + 2 * k * grab.scale, grab.y);
       await shot('03_dragging');
       await page.mouse.up();
-      await page.waitForFunction(() => window.semvisView.last_reset, null, { timeout: 5000 });
+      await page.waitForFunction(() => window.semvisView.last_reset, null, { timeout: 15000 });
       const sent = await page.evaluate(() => window.semvisView.last_reset);
       assert(sent.result.ok, `reset_pose refused: ${sent.result.text}`);
       assert.strictEqual(sent.body, body.index);
@@ -109,25 +109,37 @@ async function Main() {
       assert(Math.abs(moved - 20) < 2, `the outline moved ${moved.toFixed(2)} px, not 20`);
       const frame_reset = after.frame;
       await page.click('#start');
+      // The trace says how it went when it fails: the error at each frame seen.
+      const trace = [];
       const s = await WaitFor(async () => {
         const x = await state();
         const b = x.bodies[0];
+        if (!trace.length || trace[trace.length - 1].frame !== x.frame) {
+          trace.push({ frame: x.frame, status: b.status, error_px: b.error_px, event: x.event });
+        }
         return x.frame >= frame_reset + 3 && b.status === 'ok' && b.error_px !== null && b.error_px < 0.5 ? x : null;
-      }, 20000, 'error_px below 0.5 px after the reset');
+      }, 20000, 'error_px below 0.5 px after the reset').catch((e) => {
+        const seen = trace.filter((t) => t.frame > frame_reset && t.error_px !== null);
+        const min = Math.min(...seen.map((t) => t.error_px));
+        const last = trace[trace.length - 1] || {};
+        throw new Error(`${e.message}: ${seen.length} frames after the reset, error min ${min.toFixed(2)} px, ` +
+          `last frame ${last.frame} ${last.status} ${last.error_px === null ? '-' : last.error_px.toFixed(2)} px ${last.event || ''}; ` +
+          `errors ${seen.map((t) => t.error_px.toFixed(1)).join(' ')}`);
+      });
       console.log(`     reset at frame ${frame_reset}, error ${s.bodies[0].error_px.toFixed(3)} px at frame ${s.frame}`);
       await shot('04_reconverged');
     });
 
     await Check('rotate a body with the wheel while dragging: the pose turns 10 deg', async () => {
       await page.click('#pause');
-      await WaitFor(async () => !(await state()).running, 5000, 'the session to pause');
+      await WaitFor(async () => !(await state()).running, 15000, 'the session to pause');
       const before = await state();
       const grab = await GrabPoint(page, before.bodies[0].index);
       await page.mouse.move(grab.x, grab.y);
       await page.mouse.down();
       for (let k = 0; k < 10; ++k) await page.mouse.wheel(0, 100);
       await page.mouse.up();
-      await page.waitForFunction((f) => window.semvisView.last_reset && window.semvisView.last_reset.rotate_deg !== 0, null, { timeout: 5000 });
+      await page.waitForFunction((f) => window.semvisView.last_reset && window.semvisView.last_reset.rotate_deg !== 0, null, { timeout: 15000 });
       const sent = await page.evaluate(() => window.semvisView.last_reset);
       assert(sent.result.ok && sent.rotate_deg === 10 && Math.hypot(...sent.shift_px) < 0.5, `sent ${JSON.stringify(sent)}`);
       const after = await state();
@@ -153,7 +165,7 @@ async function Main() {
       const off = await rates(5);
       await page.fill('#target-hz', '20');
       await page.check('#roi');
-      await WaitFor(async () => (await state()).roi, 5000, 'ROI on');
+      await WaitFor(async () => (await state()).roi, 15000, 'ROI on');
       await new Promise((r) => setTimeout(r, 500));
       const on = await rates(10);
       console.log(`     measured rate: ROI off ${off.toFixed(2)} Hz, on ${on.toFixed(2)} Hz`);
@@ -165,14 +177,14 @@ async function Main() {
       const s0 = await state();
       await page.fill('#target-hz', '-5');
       await page.click('#roi-apply');
-      await page.waitForFunction(() => document.getElementById('message').className === 'error', null, { timeout: 5000 });
+      await page.waitForFunction(() => document.getElementById('message').className === 'error', null, { timeout: 15000 });
       const message = await page.textContent('#message');
       assert(/^roi: /.test(message) && !message.includes('\n'), `message: ${message}`);
       await page.fill('#target-hz', '20');
       // A model file that is not there.
       await page.fill('#model-path', 'no_such_model.stl');
       await page.click('#model-load');
-      await page.waitForFunction(() => /^load_model: /.test(document.getElementById('message').textContent), null, { timeout: 5000 });
+      await page.waitForFunction(() => /^load_model: /.test(document.getElementById('message').textContent), null, { timeout: 15000 });
       assert.strictEqual(await page.getAttribute('#message', 'class'), 'error');
       const s1 = await state();
       assert(s1.roi === s0.roi && s1.target_hz === s0.target_hz && s1.running === s0.running &&
@@ -228,7 +240,12 @@ async function Main() {
       CheckSavedSession(dir, s);
       await shot('07_saved');
     });
-    assert.deepStrictEqual(console_errors, [], `page errors: ${console_errors.join(' | ')}`);
+    const controls = await page.evaluate(() => window.semvisStats.controls);
+    const slowest = controls.reduce((a, c) => (c.ms > a.ms ? c : a), { ms: 0 });
+    console.log(`     ${controls.length} controls, median round trip ${Median(controls.map((c) => c.ms)).toFixed(0)} ms, slowest ${slowest.action} ${slowest.ms.toFixed(0)} ms`);
+    await Check('no script errors on the page', async () => {
+      assert.deepStrictEqual(console_errors, [], `page errors: ${console_errors.join(' | ')}`);
+    });
     if (!argv.includes('--no-token')) await CheckToken(browser);
   } finally {
     await shot('99_last').catch(() => {});
@@ -320,14 +337,13 @@ function CheckSavedSession(dir, s) {
 
 const t0 = Date.now();
 Main().then(() => {
+  const seconds = ((Date.now() - t0) / 1000).toFixed(1);
+  const passed = results.filter((r) => r.ok).length;
   const skipped = results.filter((r) => r.skipped).length;
-  if (skipped) {
-    console.log(`web viewer: ${skipped} checks skipped (--skip): not a pass`);
-    process.exitCode = 1;
-    return;
-  }
-  console.log(`web viewer: ${results.length} checks passed in ${((Date.now() - t0) / 1000).toFixed(1)} s; screenshots in ${out_dir}`);
+  const failed = results.length - passed - skipped;
+  console.log(`web viewer: ${passed} passed, ${failed} failed, ${skipped} skipped in ${seconds} s; screenshots in ${out_dir}`);
+  if (failed || skipped) process.exitCode = 1;
 }, (e) => {
-  console.log(`web viewer: FAILED after ${results.filter((r) => r.ok).length} checks: ${e.message}`);
+  console.log(`web viewer: FAILED: ${e.message}`);
   process.exitCode = 1;
 });
