@@ -23,8 +23,13 @@ test: build
 	@cd $(BUILD_DIR) && ctest --output-on-failure -j $(JOBS)
 	@bash scripts/fuzz.sh
 
-# The demo builds only what it runs (the CLI and the Python module), not the tests and benchmarks.
-demo: configure
+# The demo installs, configures and builds only what it runs (the CLI and the Python module):
+# no test framework, benchmark, fuzzer or browser (`make test` adds them to the same build).
+demo:
+	@bash scripts/setup.sh --demo
+	@cmake -S . -B $(BUILD_DIR) -DCMAKE_BUILD_TYPE=Release -DSEMVIS_BUILD_TESTS=OFF \
+	  -DSEMVIS_BUILD_BENCHMARKS=OFF $(CMAKE_FLAGS) > $(BUILD_DIR).configure.log 2>&1 \
+	  || (cat $(BUILD_DIR).configure.log; exit 1)
 	@cmake --build $(BUILD_DIR) -j $(JOBS) --target semvis_demo_programs
 	@bash scripts/demo.sh $(BUILD_DIR)
 
