@@ -85,10 +85,8 @@ async function Main() {
       await shot('02_running');
     });
 
-    await Check('drag a body 20 px away: the tracker re-converges within 0.5 px of the truth', async () => {
-      await page.click('#pause');
-      await WaitFor(async () => !(await state()).running, 15000, 'the session to pause');
-      const before = await state();
+    await Check('drag a body 20 px away: the tracker re-converges within 0.5 px of the truth (3 frames)', async () => {
+      const before = await PauseAndSync(page, state);
       assert(before.truth, 'the scenario has no truth');
       const body = before.bodies[0];
       const grab = await GrabPoint(page, body.index);
@@ -117,8 +115,11 @@ async function Main() {
         if (!trace.length || trace[trace.length - 1].frame !== x.frame) {
           trace.push({ frame: x.frame, status: b.status, error_px: b.error_px, event: x.event });
         }
-        return x.frame >= frame_reset + 3 && b.status === 'ok' && b.error_px !== null && b.error_px < 0.5 ? x : null;
-      }, 20000, 'error_px below 0.5 px after the reset').catch((e) => {
+        // Converged: three frames in a row ok and within 0.5 px (one frame's dip is not a lock).
+        const last3 = trace.slice(-3);
+        return last3.length === 3 && last3[0].frame > frame_reset &&
+          last3.every((t) => t.status === 'ok' && t.error_px !== null && t.error_px < 0.5) ? x : null;
+      }, 20000, 'error_px below 0.5 px in three frames in a row after the reset').catch((e) => {
         const seen = trace.filter((t) => t.frame > frame_reset && t.error_px !== null);
         const min = Math.min(...seen.map((t) => t.error_px));
         const last = trace[trace.length - 1] || {};
@@ -131,9 +132,7 @@ async function Main() {
     });
 
     await Check('rotate a body with the wheel while dragging: the pose turns 10 deg', async () => {
-      await page.click('#pause');
-      await WaitFor(async () => !(await state()).running, 15000, 'the session to pause');
-      const before = await state();
+      const before = await PauseAndSync(page, state);
       const grab = await GrabPoint(page, before.bodies[0].index);
       await page.mouse.move(grab.x, grab.y);
       await page.mouse.down();
@@ -153,6 +152,7 @@ async function Main() {
     });
 
     await Check('ROI on: the measured rate rises', async () => {
+      if (!(await state()).running) await page.click('#start');
       const rates = async (n) => {
         const seen = new Map();
         await WaitFor(async () => {
@@ -283,6 +283,19 @@ async function CheckToken(browser) {
       await server.Stop();
     }
   });
+}
+
+// Pauses the session from the page and waits until the page shows the server's last frame (its
+// outlines are what a drag picks); returns that state.
+async function PauseAndSync(page, state) {
+  await page.click('#pause');
+  const s = await WaitFor(async () => {
+    const x = await state();
+    return x.running ? null : x;
+  }, 15000, 'the session to pause');
+  await page.waitForFunction((f) => window.semvisView.state && !window.semvisView.state.running &&
+    window.semvisView.state.frame === f, s.frame, { timeout: 15000 });
+  return s;
 }
 
 // A point in the middle of the body's longest outline segment, in page pixels, and the page
