@@ -593,8 +593,8 @@ function AddCameras(cameras) {
     const ax = new THREE.Vector3(R[0][0], R[0][1], R[0][2]);
     const ay = new THREE.Vector3(R[1][0], R[1][1], R[1][2]);
     const az = new THREE.Vector3(R[2][0], R[2][1], R[2][2]);
-    const eye = sphere.center.clone().addScaledVector(az, -2.2 * r);
-    const w = 0.35 * r, depth = 0.6 * r;
+    const eye = sphere.center.clone().addScaledVector(az, -1.6 * r);
+    const w = 0.3 * r, depth = 0.4 * r;
     const corner = (sx, sy, d) => eye.clone().addScaledVector(ax, sx * w).addScaledVector(ay, sy * w).addScaledVector(az, d);
     const near = [[-1, -1], [1, -1], [1, 1], [-1, 1]].map(([sx, sy]) => corner(sx, sy, 0));
     const far = [[-1, -1], [1, -1], [1, 1], [-1, 1]].map(([sx, sy]) => corner(sx, sy, depth));
@@ -615,7 +615,7 @@ function FrameView() {
   const sphere = recon.points.geometry.boundingSphere;
   recon.controls.target.copy(sphere.center);
   // Obliquely from the front (the cameras look along +z), so that the frusta show in depth.
-  const from = new THREE.Vector3(0.8, -0.5, -1).normalize().multiplyScalar(3.5 * (sphere.radius || 1));
+  const from = new THREE.Vector3(0.8, -0.5, -1).normalize().multiplyScalar(4.5 * (sphere.radius || 1));
   recon.camera.position.copy(sphere.center).add(from);
   recon.camera.up.set(0, -1, 0);  // image v points down
   recon.camera.near = 0.01 * (sphere.radius || 1);

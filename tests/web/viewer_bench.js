@@ -64,6 +64,8 @@ async function Main() {
       latency_ms: { median: Median(latency), p90: Quantile(latency, 0.9), max: Math.max(...latency) },
       // Medians from the scan's end: the push received, the image fetched, decoded.
       stages_ms: { event: stage('event_ms'), fetched: stage('fetched_ms'), decoded: stage('decoded_ms') },
+      // The page's own share: the push received -> the overlay drawn.
+      page_ms: { median: Median(drawn.map((f) => f.drawn_ms - f.event_ms)), p90: Quantile(drawn.map((f) => f.drawn_ms - f.event_ms), 0.9) },
       redraw_fps: { median: Median(fps), min: Math.min(...fps) }, seconds,
     }));
   } finally {
