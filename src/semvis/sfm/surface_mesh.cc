@@ -11,8 +11,8 @@
 #include "semvis/sfm/surface_mesh.h"
 
 #include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
-#include <CGAL/Poisson_reconstruction_function.h>
 #include <CGAL/Orthogonal_k_neighbor_search.h>
+#include <CGAL/Poisson_reconstruction_function.h>
 #include <CGAL/Random.h>
 #include <CGAL/Search_traits_3.h>
 #include <CGAL/Search_traits_adapter.h>
@@ -21,7 +21,6 @@
 #include <CGAL/jet_estimate_normals.h>
 #include <CGAL/mst_orient_normals.h>
 #include <CGAL/property_map.h>
-#include <CGAL/remove_outliers.h>
 
 #include <poll.h>
 #include <signal.h>
@@ -69,15 +68,15 @@ struct Normalisation {
 
 // Checks the input: sizes, finite coordinates, not degenerate.
 void CheckCloud(const std::vector<Eigen::Vector3d>& points,
-                         const std::vector<Eigen::Vector3d>& toward_viewer,
-                         const SurfaceMeshOptions& options) {
+                const std::vector<Eigen::Vector3d>& toward_viewer,
+                const SurfaceMeshOptions& options) {
   SEMVIS_CHECK(options.Check(), "ReconstructSurfaceMesh: invalid SurfaceMeshOptions");
-  SEMVIS_CHECK(static_cast<int>(points.size()) >= options.min_points,
-               "surface mesh: needs at least " << options.min_points << " points, got "
-                                               << points.size());
+  SEMVIS_CHECK(
+      static_cast<int>(points.size()) >= options.min_points,
+      "surface mesh: needs at least " << options.min_points << " points, got " << points.size());
   SEMVIS_CHECK(toward_viewer.empty() || toward_viewer.size() == points.size(),
-               "surface mesh: " << toward_viewer.size() << " view directions for "
-                                << points.size() << " points");
+               "surface mesh: " << toward_viewer.size() << " view directions for " << points.size()
+                                << " points");
   for (std::size_t i = 0; i < points.size(); ++i) {
     SEMVIS_CHECK(points[i].allFinite(), "surface mesh: point " << i << " is not finite");
   }
@@ -87,9 +86,9 @@ void CheckCloud(const std::vector<Eigen::Vector3d>& points,
   Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
   for (const Eigen::Vector3d& p : points) scatter += (p - centre) * (p - centre).transpose();
   scatter /= static_cast<double>(points.size());
-  const Eigen::Vector3d variances = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(scatter)
-                                        .eigenvalues()
-                                        .cwiseMax(0.0);  // ascending
+  const Eigen::Vector3d variances =
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(scatter).eigenvalues().cwiseMax(
+          0.0);  // ascending
   SEMVIS_CHECK(variances(2) > 0, "surface mesh: all " << points.size() << " points coincide");
   SEMVIS_CHECK(std::sqrt(variances(1) / variances(2)) > kMinFlatness,
                "surface mesh: the points lie on a line (no surface to mesh)");
@@ -159,9 +158,9 @@ int EstimateOrientedNormals(std::vector<PointNormal>& cloud,
       cloud, options.normal_neighbours,
       CGAL::parameters::point_map(point_map).normal_map(normal_map));
   if (toward_viewer_of.empty()) {
-    const auto unoriented = CGAL::mst_orient_normals(
-        cloud, options.normal_neighbours,
-        CGAL::parameters::point_map(point_map).normal_map(normal_map));
+    const auto unoriented =
+        CGAL::mst_orient_normals(cloud, options.normal_neighbours,
+                                 CGAL::parameters::point_map(point_map).normal_map(normal_map));
     const int removed = static_cast<int>(cloud.end() - unoriented);
     cloud.erase(unoriented, cloud.end());
     return removed;
@@ -348,14 +347,18 @@ TriangleMesh PoissonLevelSet(const Poisson& function) {
     // Outward: from the inside vertices' centroid toward the outside ones'.
     Eigen::Vector3d out_dir = Eigen::Vector3d::Zero();
     for (int v : outside) {
-      out_dir += Eigen::Vector3d(position[v]->x(), position[v]->y(), position[v]->z()) / outside.size();
+      out_dir +=
+          Eigen::Vector3d(position[v]->x(), position[v]->y(), position[v]->z()) / outside.size();
     }
     for (int v : inside) {
-      out_dir -= Eigen::Vector3d(position[v]->x(), position[v]->y(), position[v]->z()) / inside.size();
+      out_dir -=
+          Eigen::Vector3d(position[v]->x(), position[v]->y(), position[v]->z()) / inside.size();
     }
     const auto add = [&](int a, int b, int d) {
-      const Eigen::Vector3d n = (mesh.vertices[b] - mesh.vertices[a]).cross(mesh.vertices[d] - mesh.vertices[a]);
-      mesh.triangles.push_back(n.dot(out_dir) >= 0 ? Eigen::Vector3i(a, b, d) : Eigen::Vector3i(a, d, b));
+      const Eigen::Vector3d n =
+          (mesh.vertices[b] - mesh.vertices[a]).cross(mesh.vertices[d] - mesh.vertices[a]);
+      mesh.triangles.push_back(n.dot(out_dir) >= 0 ? Eigen::Vector3i(a, b, d)
+                                                   : Eigen::Vector3i(a, d, b));
     };
     if (inside.size() == 2) {
       // Crossings on the edges i0-o0, i0-o1, i1-o1, i1-o0 form a quadrilateral, in this order.
@@ -441,17 +444,20 @@ PoissonOutcome Deserialise(const std::string& bytes) {
   std::int64_t sizes[5];
   SEMVIS_CHECK_RUNTIME(bytes.size() >= sizeof sizes, "surface mesh: truncated result");
   std::memcpy(sizes, bytes.data(), sizeof sizes);
-  const std::size_t expected = sizeof sizes + sizes[0] + sizes[1] * 3 * sizeof(double) +
-                               sizes[2] * 3 * sizeof(int);
+  const std::size_t expected =
+      sizeof sizes + sizes[0] + sizes[1] * 3 * sizeof(double) + sizes[2] * 3 * sizeof(int);
   SEMVIS_CHECK_RUNTIME(bytes.size() == expected, "surface mesh: result of " << bytes.size()
-                                                     << " bytes, expected " << expected);
+                                                                            << " bytes, expected "
+                                                                            << expected);
   const char* p = bytes.data() + sizeof sizes;
   o.failure.assign(p, sizes[0]);
   p += sizes[0];
   o.mesh.vertices.resize(sizes[1]);
-  for (Eigen::Vector3d& v : o.mesh.vertices) std::memcpy(v.data(), p, 3 * sizeof(double)), p += 3 * sizeof(double);
+  for (Eigen::Vector3d& v : o.mesh.vertices)
+    std::memcpy(v.data(), p, 3 * sizeof(double)), p += 3 * sizeof(double);
   o.mesh.triangles.resize(sizes[2]);
-  for (Eigen::Vector3i& t : o.mesh.triangles) std::memcpy(t.data(), p, 3 * sizeof(int)), p += 3 * sizeof(int);
+  for (Eigen::Vector3i& t : o.mesh.triangles)
+    std::memcpy(t.data(), p, 3 * sizeof(int)), p += 3 * sizeof(int);
   o.delaunay_vertices = sizes[3];
   o.components_dropped = static_cast<int>(sizes[4]);
   return o;
@@ -494,8 +500,10 @@ long AddressSpaceBytes() {
 
 // Runs `work` in a child process with at most `memory_mb` of address space more than this
 // process holds (RLIMIT_AS, so an allocation past it fails inside the child) and `seconds`
-// of wall time (then it is killed): a stage that runs away stops with a reason, and this
-// process keeps its memory. Returns the child's bytes, or an empty optional and `why`.
+// of CPU time (RLIMIT_CPU: SIGXCPU ends it): a stage that runs away stops with a reason, and
+// this process keeps its memory. CPU time, not wall time, so that a loaded machine does not
+// change the outcome; a wall limit of 4 x seconds + 10 s only catches a child that waits.
+// Returns the child's bytes, or an empty optional and `why`.
 std::optional<std::string> RunBounded(const std::function<std::string()>& work, double seconds,
                                       double memory_mb, std::string* why) {
   int fds[2];
@@ -503,7 +511,8 @@ std::optional<std::string> RunBounded(const std::function<std::string()>& work, 
     *why = std::string("cannot create a pipe for the meshing process: ") + std::strerror(errno);
     return std::nullopt;
   }
-  const long limit = memory_mb > 0 ? AddressSpaceBytes() + static_cast<long>(memory_mb * 1048576.0) : 0;
+  const long limit =
+      memory_mb > 0 ? AddressSpaceBytes() + static_cast<long>(memory_mb * 1048576.0) : 0;
   std::fflush(nullptr);
   const pid_t pid = fork();
   if (pid < 0) {
@@ -517,6 +526,12 @@ std::optional<std::string> RunBounded(const std::function<std::string()>& work, 
     if (limit > 0) {
       const rlimit rl{static_cast<rlim_t>(limit), static_cast<rlim_t>(limit)};
       setrlimit(RLIMIT_AS, &rl);
+    }
+    if (seconds > 0) {
+      // The child's CPU clock starts at zero; the hard limit (SIGKILL) one second later.
+      const auto cpu = static_cast<rlim_t>(std::ceil(seconds));
+      const rlimit rl{cpu, cpu + 1};
+      setrlimit(RLIMIT_CPU, &rl);
     }
     std::string bytes;
     char status = 'k';
@@ -542,8 +557,8 @@ std::optional<std::string> RunBounded(const std::function<std::string()>& work, 
   }
   close(fds[1]);
   std::string bytes;
-  const auto deadline =
-      std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds > 0 ? seconds : 1e9);
+  const auto deadline = std::chrono::steady_clock::now() +
+                        std::chrono::duration<double>(seconds > 0 ? 4 * seconds + 10 : 1e9);
   bool timed_out = false;
   char buffer[1 << 16];
   for (;;) {
@@ -569,7 +584,10 @@ std::optional<std::string> RunBounded(const std::function<std::string()>& work, 
   }
   std::ostringstream reason;
   if (timed_out) {
-    reason << "stopped at the mesh time budget of " << seconds << " s";
+    reason << "the meshing process did not finish within " << 4 * seconds + 10
+           << " s of wall time (stopped)";
+  } else if (WIFSIGNALED(status) && (WTERMSIG(status) == SIGXCPU || WTERMSIG(status) == SIGKILL)) {
+    reason << "stopped at the mesh CPU-time budget of " << seconds << " s";
   } else if (WIFSIGNALED(status)) {
     reason << "the meshing process ended on signal " << WTERMSIG(status) << " ("
            << strsignal(WTERMSIG(status)) << ")";
@@ -623,9 +641,10 @@ SurfaceMeshResult ReconstructSurfaceMesh(const std::vector<Eigen::Vector3d>& poi
   result.outliers_outside_extent = inliers.outside_extent;
   std::vector<char> keep(points.size(), 0);
   for (std::size_t u = 0; u < unique.size(); ++u) keep[unique_index[u]] = inliers.keep[u];
-  SEMVIS_CHECK_RUNTIME(static_cast<int>(unique.size()) - result.outliers_removed >= options.min_points / 2,
-                       "surface mesh: only " << unique.size() - result.outliers_removed << " of "
-                                             << points.size() << " points left after outlier removal");
+  SEMVIS_CHECK_RUNTIME(
+      static_cast<int>(unique.size()) - result.outliers_removed >= options.min_points / 2,
+      "surface mesh: only " << unique.size() - result.outliers_removed << " of " << points.size()
+                            << " points left after outlier removal");
   const Normalisation n = NormaliseKept(points, keep);
 
   // The view direction travels with its point through the thinning via the index in the
@@ -638,8 +657,9 @@ SurfaceMeshResult ReconstructSurfaceMesh(const std::vector<Eigen::Vector3d>& poi
   }
   // The mean distance to the k nearest neighbours over-estimates the spacing by about
   // sqrt(k / 6) on a surface; the thinning only needs a first guess.
-  ThinCloud(cloud, options.max_points,
-            inliers.median_neighbour_distance / n.scale * std::sqrt(6.0 / options.outlier_neighbours));
+  ThinCloud(
+      cloud, options.max_points,
+      inliers.median_neighbour_distance / n.scale * std::sqrt(6.0 / options.outlier_neighbours));
   result.thinned_points = static_cast<int>(cloud.size());
   std::vector<Eigen::Vector3d> toward_viewer_of;
   if (!toward_viewer.empty()) {
@@ -657,8 +677,9 @@ SurfaceMeshResult ReconstructSurfaceMesh(const std::vector<Eigen::Vector3d>& poi
                            n.scale;
   LogInfo("surface mesh: Poisson on " + std::to_string(cloud.size()) + " of " +
           std::to_string(points.size()) + " points (" + std::to_string(result.outliers_removed) +
-          " outliers, " + std::to_string(inliers.outside_extent) + " of them outside the extent, and " +
-          std::to_string(result.duplicates_removed) + " duplicates removed" +
+          " outliers, " + std::to_string(inliers.outside_extent) +
+          " of them outside the extent, and " + std::to_string(result.duplicates_removed) +
+          " duplicates removed" +
           (options.max_points > 0 ? ", thinned to at most " + std::to_string(options.max_points)
                                   : std::string()) +
           ")");
@@ -666,9 +687,9 @@ SurfaceMeshResult ReconstructSurfaceMesh(const std::vector<Eigen::Vector3d>& poi
   PoissonOutcome outcome;
   if (options.budget_seconds > 0 || options.budget_memory_mb > 0) {
     std::string why;
-    const std::optional<std::string> bytes = RunBounded(
-        [&] { return Serialise(SolvePoisson(cloud, options.min_component_fraction)); },
-        options.budget_seconds, options.budget_memory_mb, &why);
+    const std::optional<std::string> bytes =
+        RunBounded([&] { return Serialise(SolvePoisson(cloud, options.min_component_fraction)); },
+                   options.budget_seconds, options.budget_memory_mb, &why);
     if (!bytes) {
       result.message = why;
       return result;
@@ -696,15 +717,18 @@ SurfaceMeshResult ReconstructSurfaceMesh(const std::vector<Eigen::Vector3d>& poi
   result.area = SurfaceArea(result.mesh);
   result.volume = SignedVolume(result.mesh);
   result.ok = true;
-  if (!result.watertight) result.message = "the mesh is not closed (it reaches the Poisson domain's hull)";
+  if (!result.watertight)
+    result.message = "the mesh is not closed (it reaches the Poisson domain's hull)";
   return result;
 }
 
 std::vector<Eigen::Vector3d> EstimateNormals(const std::vector<Eigen::Vector3d>& points,
                                              int neighbours) {
-  SEMVIS_CHECK(neighbours >= 3, "EstimateNormals: neighbours must be at least 3, got " << neighbours);
-  SEMVIS_CHECK(static_cast<int>(points.size()) > neighbours,
-               "EstimateNormals: needs more than " << neighbours << " points, got " << points.size());
+  SEMVIS_CHECK(neighbours >= 3,
+               "EstimateNormals: neighbours must be at least 3, got " << neighbours);
+  SEMVIS_CHECK(static_cast<int>(points.size()) > neighbours, "EstimateNormals: needs more than "
+                                                                 << neighbours << " points, got "
+                                                                 << points.size());
   std::vector<PointNormal> cloud;
   cloud.reserve(points.size());
   for (const Eigen::Vector3d& p : points) cloud.push_back({Point(p.x(), p.y(), p.z()), Vector()});
@@ -740,9 +764,9 @@ std::vector<double> LocalPlaneDistances(const std::vector<Eigen::Vector3d>& poin
                                         int neighbours) {
   SEMVIS_CHECK(neighbours >= 3,
                "LocalPlaneDistances: neighbours must be at least 3, got " << neighbours);
-  SEMVIS_CHECK(static_cast<int>(points.size()) > neighbours,
-               "LocalPlaneDistances: needs more than " << neighbours << " points, got "
-                                                       << points.size());
+  SEMVIS_CHECK(static_cast<int>(points.size()) > neighbours, "LocalPlaneDistances: needs more than "
+                                                                 << neighbours << " points, got "
+                                                                 << points.size());
   using Search = CGAL::Orthogonal_k_neighbor_search<CGAL::Search_traits_3<Kernel>>;
   std::vector<Point> cloud;
   cloud.reserve(points.size());
@@ -780,14 +804,15 @@ std::vector<Eigen::Vector3d> TowardViewerDirections(const Reconstruction& recons
   const int frames = static_cast<int>(reconstruction.frames.size());
   const int points = static_cast<int>(reconstruction.points.size());
   SEMVIS_CHECK(observations.w.rows() == 2 * frames && observations.w.cols() == points,
-               "view directions: the observation mask is " << observations.w.rows() << "x"
-                   << observations.w.cols() << ", the reconstruction has " << frames
-                   << " frames and " << points << " points (needs " << 2 * frames << "x"
-                   << points << ")");
+               "view directions: the observation mask is "
+                   << observations.w.rows() << "x" << observations.w.cols()
+                   << ", the reconstruction has " << frames << " frames and " << points
+                   << " points (needs " << 2 * frames << "x" << points << ")");
   std::vector<Eigen::Vector3d> toward(points, Eigen::Vector3d::Zero());
   for (int f = 0; f < frames; ++f) {
     // Camera z points into the scene (x right, y down), so the viewer is at -z.
-    const Eigen::Vector3d to_camera = -reconstruction.frames[f].camera_from_world.row(2).transpose();
+    const Eigen::Vector3d to_camera =
+        -reconstruction.frames[f].camera_from_world.row(2).transpose();
     for (int p = 0; p < points; ++p) {
       if (observations.w(2 * f, p) != 0) toward[p] += to_camera;
     }

@@ -24,7 +24,12 @@ void BM_SurfaceMesh(benchmark::State& state) {
   state.counters["triangles"] = result.triangles;
   state.counters["ok"] = result.ok;
 }
-BENCHMARK(BM_SurfaceMesh)->Arg(10000)->Arg(100000)->Arg(1000000)->Unit(benchmark::kSecond)->Iterations(1);
+BENCHMARK(BM_SurfaceMesh)
+    ->Arg(10000)
+    ->Arg(100000)
+    ->Arg(1000000)
+    ->Unit(benchmark::kSecond)
+    ->Iterations(1);
 
 }  // namespace
 }  // namespace semvis

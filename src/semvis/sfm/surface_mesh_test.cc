@@ -29,8 +29,7 @@ std::vector<Eigen::Vector3d> NoisySphere(int points, double noise_fraction, int 
   std::uniform_real_distribution<double> uniform(-1.5 * kRadius, 1.5 * kRadius);
   std::vector<Eigen::Vector3d> cloud;
   for (int i = 0; i < points; ++i) {
-    const Eigen::Vector3d dir =
-        Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+    const Eigen::Vector3d dir = Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
     cloud.push_back(dir * kRadius * (1.0 + noise_fraction * normal(rng)));
   }
   for (int i = 0; i < outliers; ++i) cloud.emplace_back(uniform(rng), uniform(rng), uniform(rng));
@@ -91,7 +90,8 @@ int VerticesFarFrom(const TriangleMesh& mesh, const std::vector<Eigen::Vector3d>
   int far = 0;
   for (std::size_t v = 0; v < mesh.vertices.size(); v += 7) {
     double best = 1e300;
-    for (const Eigen::Vector3d& p : cloud) best = std::min(best, (p - mesh.vertices[v]).squaredNorm());
+    for (const Eigen::Vector3d& p : cloud)
+      best = std::min(best, (p - mesh.vertices[v]).squaredNorm());
     far += best > distance * distance;
   }
   return far;
@@ -113,11 +113,12 @@ TEST(SurfaceMesh, GrainOnSubstrateWithFarPointsGivesTheGrainAndTheSubstrate) {
     const GrainCloud cloud = GrainOnSubstrate(c.grain, c.substrate, c.far, c.seed, 250.0, c.noise);
     const SurfaceMeshResult result =
         ReconstructSurfaceMesh(cloud.points, cloud.toward_viewer, SurfaceMeshOptions{});
-    std::printf("grain %d substrate %d far %d: ok %d (%s); %d outliers (%d outside the extent), "
-                "%d points to Poisson, %ld Delaunay vertices, %d triangles, %d parts dropped\n",
-                c.grain, c.substrate, c.far, result.ok, result.message.c_str(),
-                result.outliers_removed, result.outliers_outside_extent, result.thinned_points,
-                result.delaunay_vertices, result.triangles, result.components_dropped);
+    std::printf(
+        "grain %d substrate %d far %d: ok %d (%s); %d outliers (%d outside the extent), "
+        "%d points to Poisson, %ld Delaunay vertices, %d triangles, %d parts dropped\n",
+        c.grain, c.substrate, c.far, result.ok, result.message.c_str(), result.outliers_removed,
+        result.outliers_outside_extent, result.thinned_points, result.delaunay_vertices,
+        result.triangles, result.components_dropped);
     ASSERT_TRUE(result.ok) << result.message;
     // Nearly all far points go (those that land near the grain or substrate may stay, and
     // rightly), and at most 1% of the real ones.
@@ -147,8 +148,10 @@ TEST(SurfaceMesh, SameCloudGivesTheSameMeshInAndOutOfProcess) {
   const GrainCloud cloud = GrainOnSubstrate(4000, 1000, 200, 5);
   SurfaceMeshOptions in_process;
   in_process.budget_seconds = in_process.budget_memory_mb = 0;
-  const SurfaceMeshResult a = ReconstructSurfaceMesh(cloud.points, cloud.toward_viewer, SurfaceMeshOptions{});
-  const SurfaceMeshResult b = ReconstructSurfaceMesh(cloud.points, cloud.toward_viewer, SurfaceMeshOptions{});
+  const SurfaceMeshResult a =
+      ReconstructSurfaceMesh(cloud.points, cloud.toward_viewer, SurfaceMeshOptions{});
+  const SurfaceMeshResult b =
+      ReconstructSurfaceMesh(cloud.points, cloud.toward_viewer, SurfaceMeshOptions{});
   const SurfaceMeshResult c = ReconstructSurfaceMesh(cloud.points, cloud.toward_viewer, in_process);
   ASSERT_TRUE(a.ok) << a.message;
   ASSERT_GT(a.triangles, 1000);
@@ -169,7 +172,8 @@ TEST(SurfaceMesh, SpentMemoryBudgetStopsWithTheReason) {
   const GrainCloud cloud = GrainOnSubstrate(4000, 1000, 0, 6);
   SurfaceMeshOptions options;
   options.budget_memory_mb = 1;  // far below what the Delaunay refinement needs
-  const SurfaceMeshResult result = ReconstructSurfaceMesh(cloud.points, cloud.toward_viewer, options);
+  const SurfaceMeshResult result =
+      ReconstructSurfaceMesh(cloud.points, cloud.toward_viewer, options);
   EXPECT_FALSE(result.ok);
   EXPECT_THAT(result.message, HasSubstr("memory budget of 1 MB"));
   EXPECT_TRUE(result.mesh.triangles.empty());
@@ -202,8 +206,8 @@ TEST(SurfaceMesh, RepeatedPointsAreRemovedBeforePoisson) {
   Reconstruction rec;
   MeasurementMatrix observations;
   SeriesAround(cloud, &rec, &observations);
-  const SurfaceMeshResult result =
-      ReconstructSurfaceMesh(cloud, TowardViewerDirections(rec, observations), SurfaceMeshOptions{});
+  const SurfaceMeshResult result = ReconstructSurfaceMesh(
+      cloud, TowardViewerDirections(rec, observations), SurfaceMeshOptions{});
   EXPECT_EQ(result.duplicates_removed, 40);
   ExpectSphereMesh(result);
 }
@@ -227,8 +231,7 @@ std::vector<Eigen::Vector3d> NoisyBumpySphere(int points, double noise_fraction,
   std::normal_distribution<double> normal(0.0, 1.0);
   std::vector<Eigen::Vector3d> cloud;
   for (int i = 0; i < points; ++i) {
-    const Eigen::Vector3d dir =
-        Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+    const Eigen::Vector3d dir = Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
     cloud.push_back(dir * BumpyRadius(dir) * (1.0 + noise_fraction * normal(rng)));
   }
   return cloud;
@@ -275,10 +278,11 @@ TEST(SurfaceMesh, ThinnedCloudGivesNearlyTheSameSurface) {
     return total / r.mesh.vertices.size();
   };
   const double full_truth = truth_error(full), thin_truth = truth_error(thin);
-  std::printf("full: %d points, %d triangles; thinned: %d points, %d triangles; thin to full "
-              "max %.4f r mean %.4f r; to truth: full %.4f r, thin %.4f r\n",
-              full.thinned_points, full.triangles, thin.thinned_points, thin.triangles,
-              worst / kRadius, mean / kRadius, full_truth / kRadius, thin_truth / kRadius);
+  std::printf(
+      "full: %d points, %d triangles; thinned: %d points, %d triangles; thin to full "
+      "max %.4f r mean %.4f r; to truth: full %.4f r, thin %.4f r\n",
+      full.thinned_points, full.triangles, thin.thinned_points, thin.triangles, worst / kRadius,
+      mean / kRadius, full_truth / kRadius, thin_truth / kRadius);
   // The worst vertex is a crossing on a long edge of Poisson's coarser tetrahedra (CGAL's
   // surface mesher, before issue 17, resampled the same function: 0.02 r); the mean is 0.0025 r.
   EXPECT_LT(worst, 0.035 * kRadius);
@@ -386,7 +390,8 @@ TEST(EstimateNormals, SphereNormalsAreRadial) {
   double worst = 0;
   for (std::size_t i = 0; i < points.size(); ++i) {
     EXPECT_NEAR(normals[i].norm(), 1.0, 1e-9);
-    worst = std::max(worst, std::acos(std::min(1.0, std::abs(normals[i].dot(points[i].normalized())))));
+    worst =
+        std::max(worst, std::acos(std::min(1.0, std::abs(normals[i].dot(points[i].normalized())))));
   }
   EXPECT_LT(worst * 180 / std::numbers::pi, 8.0);
 }

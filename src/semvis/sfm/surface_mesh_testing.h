@@ -20,9 +20,8 @@ struct GrainCloud {
   std::vector<Eigen::Vector3d> toward_viewer;
 };
 
-inline GrainCloud GrainOnSubstrate(int grain_points, int substrate_points, int far,
-                                   unsigned seed, double grain_radius = 250.0,
-                                   double noise = 0.5) {
+inline GrainCloud GrainOnSubstrate(int grain_points, int substrate_points, int far, unsigned seed,
+                                   double grain_radius = 250.0, double noise = 0.5) {
   std::mt19937_64 rng(seed);
   std::normal_distribution<double> normal;
   std::uniform_real_distribution<double> unit(-1.0, 1.0);
