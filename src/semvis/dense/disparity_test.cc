@@ -3,76 +3,16 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <random>
-#include <vector>
-#include <algorithm>
 
 #include "semvis/dense/dense_test_util.h"
 
 namespace semvis {
 namespace {
 
-// A rectified pair of a tilted textured plane: disparity d(x, y) = d0 + gx x + gy y in a's
-// pixels; b (optionally with a gain and offset ramp, as charging makes) shows at x - d what a
-// shows at x.
-struct PlanePair {
-  RectifiedPair pair;
-  double d0 = 3.0, gx = 0.02, gy = -0.01;
-  double Truth(int x, int y) const { return d0 + gx * x + gy * y; }
-};
-
-PlanePair MakePlanePair(int w, int h, double noise, bool charging, const DenseOptions& options) {
-  PlanePair out;
-  const testing::Texture texture(3);
-  std::mt19937 rng(11);
-  std::normal_distribution<double> gauss(0.0, noise);
-  ImageU8 a(w, h), b(w, h);
-  for (int y = 0; y < h; ++y) {
-    for (int x = 0; x < w; ++x) {
-      a(x, y) = testing::ToGrey(texture(x, y) + gauss(rng));
-      const double xa = (x + out.d0 + out.gy * y) / (1 - out.gx);  // where a shows it
-      const double gain = charging ? 0.6 + 0.8 * x / w : 1.0;
-      const double offset = charging ? 30.0 * y / h - 15.0 : 0.0;
-      b(x, y) = testing::ToGrey(gain * (texture(xa, y) - 128) + 128 + offset + gauss(rng));
-    }
-  }
-  const FilteredImage fa = FilterImage(a, options), fb = FilterImage(b, options);
-  out.pair.a = fa.sgbm;
-  out.pair.b = fb.sgbm;
-  out.pair.a_normalized = fa.normalized;
-  out.pair.b_normalized = fb.normalized;
-  out.pair.a_mask = ImageU8(w, h, 255);
-  out.pair.b_mask = ImageU8(w, h, 255);
-  return out;
-}
-
-struct Errors {
-  double mean_abs = 0, median_abs = 0, rms = 0, coverage = 0;
-};
-
-Errors Measure(const PlanePair& p, const DisparityMap& m, int margin) {
-  Errors e;
-  long n = 0, inside = 0;
-  std::vector<double> abs_errors;
-  for (int y = margin; y < m.disparity.height() - margin; ++y) {
-    for (int x = margin + 32; x < m.disparity.width() - margin; ++x) {
-      ++inside;
-      const float d = m.disparity(x, y);
-      if (!std::isfinite(d)) continue;
-      const double err = d - p.Truth(x, y);
-      e.mean_abs += std::abs(err);
-      abs_errors.push_back(std::abs(err));
-      e.rms += err * err;
-      ++n;
-    }
-  }
-  e.mean_abs /= n;
-  e.rms = std::sqrt(e.rms / n);
-  e.coverage = static_cast<double>(n) / inside;
-  std::nth_element(abs_errors.begin(), abs_errors.begin() + n / 2, abs_errors.end());
-  e.median_abs = abs_errors[n / 2];
-  return e;
-}
+using testing::Errors;
+using testing::MakePlanePair;
+using testing::Measure;
+using testing::PlanePair;
 
 // Noise 3 grey levels on a texture of 30 (SNR 10): 7 x 7 windows give about 0.06 px.
 TEST(Disparity, TiltedPlaneWithinATenthOfAPixel) {
