@@ -97,18 +97,19 @@ int VerticesFarFrom(const TriangleMesh& mesh, const std::vector<Eigen::Vector3d>
   return far;
 }
 
-// Before issue 17's fix the cloud G=8000, S=1000, F=300 at 0.2 px noise failed inside CGAL's
-// mesher after 66 s and 1.2 GB ("... is already inserted on surface"), and the others gave
-// unclosed meshes of 19k-155k triangles whose size changed with the far points' seed: the mean
-// k-NN spacing, set by the far points, scaled every tolerance. Now the far points go and the
-// mesh lies on the grain and the substrate.
+// Before issue 17's fix the second case (grain 8000, substrate 1000, far 300, seed 17, noise
+// 0.2) failed inside CGAL's mesher after 66 s and 1.2 GB ("... is already inserted on
+// surface"), and clouds like the others gave unclosed meshes of 19k-155k triangles whose size
+// changed with the far points' seed: the mean k-NN spacing, set by the far points that the 2%
+// cap kept, scaled every tolerance. Now the far points go and the mesh lies on the grain and
+// the substrate.
 TEST(SurfaceMesh, GrainOnSubstrateWithFarPointsGivesTheGrainAndTheSubstrate) {
   struct Case {
     int grain, substrate, far;
     unsigned seed;
     double noise;
   };
-  for (const Case c : {Case{6000, 3000, 300, 1, 0.5}, Case{8000, 1000, 300, 2, 0.2},
+  for (const Case c : {Case{6000, 3000, 300, 1, 0.5}, Case{8000, 1000, 300, 17, 0.2},
                        Case{8000, 1000, 600, 3, 0.2}}) {
     const GrainCloud cloud = GrainOnSubstrate(c.grain, c.substrate, c.far, c.seed, 250.0, c.noise);
     const SurfaceMeshResult result =
