@@ -35,12 +35,14 @@ function ShowMessage(text, is_error) {
 // Posts one control message; the server's one-line reason is shown on HTTP 400.
 async function Control(msg) {
   const t0 = performance.now();
+  const entry = { action: msg.action, status: null, ms: null, sent_ms: Date.now() };
+  stats.controls.push(entry);
   try {
     const res = await Api('/api/control', {
       method: 'POST', headers: { 'Content-Type': 'application/json' }, body: JSON.stringify(msg),
     });
     const text = (await res.text()).trim();
-    stats.controls.push({ action: msg.action, status: res.status, ms: performance.now() - t0 });
+    Object.assign(entry, { status: res.status, ms: performance.now() - t0, text });
     if (!res.ok) {
       // The server's reason names the action and the field already.
       ShowMessage(text || `${msg.action}: HTTP ${res.status}`, true);
@@ -51,6 +53,7 @@ async function Control(msg) {
     RefreshState();
     return { ok: true, status: res.status, text };
   } catch (e) {
+    Object.assign(entry, { status: 0, ms: performance.now() - t0, text: e.message });
     ShowMessage(`${msg.action}: ${e.message}`, true);
     return { ok: false, status: 0, text: e.message };
   }
@@ -64,7 +67,7 @@ const stats = {
   redraw_times: [],  // performance.now() of the last second's redraws
   redraws: 0,
   fps: 0,
-  controls: [],      // {action, status, ms}: each control's round trip
+  controls: [],      // {action, status, ms, text, sent_ms}: each control (status null while pending)
   Record(entry) {
     this.frames.push(entry);
     if (this.frames.length > kStatsKeep) this.frames.splice(0, this.frames.length - kStatsKeep);

@@ -14,6 +14,7 @@
 'use strict';
 const assert = require('assert');
 const fs = require('fs');
+const { spawnSync } = require('child_process');
 const path = require('path');
 const { Browser, Server, WaitFor, Median, Fetch } = require('./viewer_util');
 
@@ -75,7 +76,7 @@ async function Main() {
 
     await Check('start: the frame counter advances and every body is ok', async () => {
       const f0 = Number(await page.textContent('#frame')) || 0;
-      await page.click('#start');
+      await ClickOk(page, '#start');
       await page.waitForFunction((f) => Number(document.getElementById('frame').textContent) >= f + 10 &&
         [...document.querySelectorAll('#bodies tbody tr td:nth-child(3)')].every((c) => c.textContent === 'ok'),
       f0, { timeout: 20000 });
@@ -94,8 +95,10 @@ async function Main() {
       await page.mouse.down();
       for (let k = 1; k <= 10; ++k) await page.mouse.move(grab.x + 2 * k * grab.scale, grab.y);
       await shot('03_dragging');
+      const n = await page.evaluate(() => window.semvisStats.controls.length);
       await page.mouse.up();
-      await page.waitForFunction(() => window.semvisView.last_reset, null, { timeout: 15000 });
+      await WaitForControl(page, n);
+      await page.waitForFunction(() => window.semvisView.last_reset, null, { timeout: 5000 });
       const sent = await page.evaluate(() => window.semvisView.last_reset);
       assert(sent.result.ok, `reset_pose refused: ${sent.result.text}`);
       assert.strictEqual(sent.body, body.index);
@@ -106,7 +109,7 @@ async function Main() {
       const moved = Centre(after.bodies[0].outline)[0] - Centre(body.outline)[0];
       assert(Math.abs(moved - 20) < 2, `the outline moved ${moved.toFixed(2)} px, not 20`);
       const frame_reset = after.frame;
-      await page.click('#start');
+      await ClickOk(page, '#start');
       // The trace says how it went when it fails: the error at each frame seen.
       const trace = [];
       const s = await WaitFor(async () => {
@@ -137,8 +140,11 @@ async function Main() {
       await page.mouse.move(grab.x, grab.y);
       await page.mouse.down();
       for (let k = 0; k < 10; ++k) await page.mouse.wheel(0, 100);
+      const n = await page.evaluate(() => window.semvisStats.controls.length);
       await page.mouse.up();
-      await page.waitForFunction((f) => window.semvisView.last_reset && window.semvisView.last_reset.rotate_deg !== 0, null, { timeout: 15000 });
+      const reply = await WaitForControl(page, n);
+      assert.strictEqual(reply.action, 'reset_pose', `the release sent ${reply.action}`);
+      await page.waitForFunction(() => window.semvisView.last_reset && window.semvisView.last_reset.rotate_deg !== 0, null, { timeout: 5000 });
       const sent = await page.evaluate(() => window.semvisView.last_reset);
       assert(sent.result.ok && sent.rotate_deg === 10 && Math.hypot(...sent.shift_px) < 0.5, `sent ${JSON.stringify(sent)}`);
       const after = await state();
@@ -148,11 +154,11 @@ async function Main() {
       const res = await Fetch(`${server.url}/api/control`, { method: 'POST',
         body: JSON.stringify({ action: 'reset_pose', body: before.bodies[0].index, pose: before.bodies[0].pose }) });
       assert(res.ok, `reset_pose with a pose: ${await res.text()}`);
-      await page.click('#start');
+      await ClickOk(page, '#start');
     });
 
     await Check('ROI on: the measured rate rises', async () => {
-      if (!(await state()).running) await page.click('#start');
+      if (!(await state()).running) await ClickOk(page, '#start');
       const rates = async (n) => {
         const seen = new Map();
         await WaitFor(async () => {
@@ -164,7 +170,10 @@ async function Main() {
       };
       const off = await rates(5);
       await page.fill('#target-hz', '20');
+      const n = await page.evaluate(() => window.semvisStats.controls.length);
       await page.check('#roi');
+      const reply = await WaitForControl(page, n);
+      assert.strictEqual(reply.status, 200, `roi on: ${reply.text}`);
       await WaitFor(async () => (await state()).roi, 15000, 'ROI on');
       await new Promise((r) => setTimeout(r, 500));
       const on = await rates(10);
@@ -176,16 +185,17 @@ async function Main() {
     await Check('bad control values: the 400 reason shown, the session unaffected', async () => {
       const s0 = await state();
       await page.fill('#target-hz', '-5');
-      await page.click('#roi-apply');
-      await page.waitForFunction(() => document.getElementById('message').className === 'error', null, { timeout: 15000 });
+      const bad_rate = await ClickControl(page, '#roi-apply');
       const message = await page.textContent('#message');
-      assert(/^roi: /.test(message) && !message.includes('\n'), `message: ${message}`);
+      assert.strictEqual(bad_rate.status, 400, `roi -5 Hz: ${bad_rate.status}`);
+      assert(/^roi: /.test(message) && !message.includes('\n') && message === bad_rate.text, `message: ${message}`);
+      assert.strictEqual(await page.getAttribute('#message', 'class'), 'error');
       await page.fill('#target-hz', '20');
       // A model file that is not there.
       await page.fill('#model-path', 'no_such_model.stl');
-      await page.click('#model-load');
-      await page.waitForFunction(() => /^load_model: /.test(document.getElementById('message').textContent), null, { timeout: 15000 });
-      assert.strictEqual(await page.getAttribute('#message', 'class'), 'error');
+      const bad_model = await ClickControl(page, '#model-load');
+      assert(bad_model.status === 400 && /^load_model: /.test(bad_model.text), `load_model: ${bad_model.status} ${bad_model.text}`);
+      assert.strictEqual(await page.textContent('#message'), bad_model.text);
       const s1 = await state();
       assert(s1.roi === s0.roi && s1.target_hz === s0.target_hz && s1.running === s0.running &&
         s1.frame >= s0.frame, 'a bad value changed the session');
@@ -227,16 +237,34 @@ async function Main() {
       await page.locator('#recon-panel').screenshot({ path: path.join(out_dir, '06_reconstruction.png') });
     });
 
+    await Check('load a model (STL): the body is tracked with it', async () => {
+      if (argv.includes('--mock')) throw new Error('the mock server loads no models');
+      // The gripper's left arm as `semvis model` writes it: the scenario's own generator.
+      fs.mkdirSync(path.join(out_dir, 'models'), { recursive: true });
+      const made = spawnSync(Arg('--semvis'), ['model', 'gripper', '-o', path.join(out_dir, 'models', 'gripper.stl')], { encoding: 'utf8' });
+      assert.strictEqual(made.status, 0, `semvis model: ${made.stderr}`);
+      if (!(await state()).running) await ClickOk(page, '#start');
+      await page.selectOption('#model-body', '0');
+      await page.fill('#model-path', 'models/gripper_left.stl');
+      const f0 = (await state()).frame;
+      const reply = await ClickControl(page, '#model-load');
+      assert.strictEqual(reply.status, 200, `load_model: ${reply.text}`);
+      assert.strictEqual(await page.textContent('#message'), 'load_model: ok');
+      await WaitFor(async () => {
+        const x = await state();
+        return x.frame >= f0 + 5 && x.bodies[0].status === 'ok' && x.bodies[0].error_px < 1.5;
+      }, 20000, 'body 0 ok within 1.5 px on the loaded model');
+    });
+
     await Check('save the session: the files are written', async () => {
       // Relative to the server's --data-dir (out_dir).
       const dir = path.join(out_dir, 'saved_session');
       fs.rmSync(dir, { recursive: true, force: true });
       const s = await state();
       await page.fill('#save-dir', 'saved_session');
-      await page.click('#save');
-      await page.waitForFunction(() => /^save: /.test(document.getElementById('message').textContent), null, { timeout: 10000 });
-      const message = await page.textContent('#message');
-      assert.strictEqual(message, 'save: ok', message);
+      const reply = await ClickControl(page, '#save');
+      assert.strictEqual(reply.status, 200, `save: ${reply.text}`);
+      assert.strictEqual(await page.textContent('#message'), 'save: ok');
       CheckSavedSession(dir, s);
       await shot('07_saved');
     });
@@ -261,7 +289,7 @@ async function CheckToken(browser) {
     const server = await Server.Start({
       mock: argv.includes('--mock'), semvis: Arg('--semvis'), scenario: Arg('--scenario'),
       log: path.join(out_dir, 'server_bind.log'),
-      extra: argv.includes('--mock') ? ['--token', 'mocktoken'] : ['--bind', '0.0.0.0'],
+      extra: argv.includes('--mock') ? ['--token', '0123456789abcdef0123456789abcdef'] : ['--bind', '0.0.0.0'],
     });
     try {
       assert(/^\w{16,}$/.test(server.token), `no token printed (${server.token})`);
@@ -285,10 +313,36 @@ async function CheckToken(browser) {
   });
 }
 
+// Clicks `selector`, which sends one control, and waits for the server's reply; returns the
+// page's record of it ({action, status, ms, text}). A reply slower than 15 s is a failure.
+async function ClickControl(page, selector) {
+  const n = await page.evaluate(() => window.semvisStats.controls.length);
+  await page.click(selector);
+  return WaitForControl(page, n);
+}
+
+async function ClickOk(page, selector) {
+  const reply = await ClickControl(page, selector);
+  assert.strictEqual(reply.status, 200, `${reply.action}: ${reply.status} ${reply.text}`);
+  return reply;
+}
+
+async function WaitForControl(page, n) {
+  try {
+    await page.waitForFunction((k) => window.semvisStats.controls.length > k &&
+      window.semvisStats.controls[k].status !== null, n, { timeout: 15000 });
+  } catch (e) {
+    const pending = await page.evaluate((k) => window.semvisStats.controls[k], n);
+    throw new Error(pending ? `${pending.action}: no reply after 15 s` : 'the page sent no control');
+  }
+  return page.evaluate((k) => window.semvisStats.controls[k], n);
+}
+
 // Pauses the session from the page and waits until the page shows the server's last frame (its
 // outlines are what a drag picks); returns that state.
 async function PauseAndSync(page, state) {
-  await page.click('#pause');
+  const reply = await ClickControl(page, '#pause');
+  assert.strictEqual(reply.status, 200, `pause: ${reply.text}`);
   const s = await WaitFor(async () => {
     const x = await state();
     return x.running ? null : x;
@@ -298,19 +352,36 @@ async function PauseAndSync(page, state) {
   return s;
 }
 
-// A point in the middle of the body's longest outline segment, in page pixels, and the page
+// A point on the body's outline inside the image (20 px from its border), as far as can be from
+// the other bodies' outlines (so that the press picks this body), in page pixels; and the page
 // pixels per image pixel.
 function GrabPoint(page, index) {
   return page.evaluate((i) => {
-    const b = window.semvisView.state.bodies.find((x) => x.index === i);
-    let best = null, best_len = 0;
-    for (const pl of b.outline) for (let k = 1; k < pl.length; ++k) {
-      const len = Math.hypot(pl[k][0] - pl[k - 1][0], pl[k][1] - pl[k - 1][1]);
-      if (len > best_len) { best_len = len; best = [(pl[k][0] + pl[k - 1][0]) / 2, (pl[k][1] + pl[k - 1][1]) / 2]; }
-    }
     const c = document.getElementById('live'), r = c.getBoundingClientRect();
+    const bodies = window.semvisView.state.bodies;
+    const segments = (b) => b.outline.flatMap((pl) => pl.slice(1).map((p, k) => [pl[k], p]));
+    const others = bodies.filter((b) => b.index !== i).flatMap(segments);
+    const Distance = (p, [a, b]) => {
+      const ab = [b[0] - a[0], b[1] - a[1]], ap = [p[0] - a[0], p[1] - a[1]];
+      const len2 = ab[0] * ab[0] + ab[1] * ab[1];
+      const t = len2 > 0 ? Math.max(0, Math.min(1, (ap[0] * ab[0] + ap[1] * ab[1]) / len2)) : 0;
+      return Math.hypot(ap[0] - t * ab[0], ap[1] - t * ab[1]);
+    };
+    let best = null, best_score = -1;
+    for (const [a, b] of segments(bodies.find((x) => x.index === i))) {
+      for (let k = 1; k < 8; ++k) {
+        const p = [a[0] + (b[0] - a[0]) * k / 8, a[1] + (b[1] - a[1]) * k / 8];
+        if (p[0] < 20 || p[1] < 20 || p[0] > c.width - 20 || p[1] > c.height - 20) continue;
+        const score = Math.min(100, ...others.map((sg) => Distance(p, sg)));
+        if (score > best_score) { best_score = score; best = p; }
+      }
+    }
+    if (!best) return null;
     return { x: r.left + best[0] * r.width / c.width, y: r.top + best[1] * r.height / c.height, scale: r.width / c.width };
-  }, index);
+  }, index).then((g) => {
+    assert(g, `body ${index} has no outline inside the image`);
+    return g;
+  });
 }
 
 // The angle (deg) of R_b R_a^T about the camera's z axis: clockwise on the image (u right,
