@@ -767,32 +767,21 @@ std::vector<double> LocalPlaneDistances(const std::vector<Eigen::Vector3d>& poin
   SEMVIS_CHECK(static_cast<int>(points.size()) > neighbours, "LocalPlaneDistances: needs more than "
                                                                  << neighbours << " points, got "
                                                                  << points.size());
-  using Search = CGAL::Orthogonal_k_neighbor_search<CGAL::Search_traits_3<Kernel>>;
   std::vector<Point> cloud;
   cloud.reserve(points.size());
   for (const Eigen::Vector3d& p : points) cloud.emplace_back(p.x(), p.y(), p.z());
-  const Search::Tree tree(cloud.begin(), cloud.end());
+  const Neighbours nb = FindNeighbours(cloud, neighbours);
   std::vector<double> distances(points.size());
   for (std::size_t i = 0; i < points.size(); ++i) {
-    // One neighbour more: the query point itself comes back first.
-    const Search search(tree, cloud[i], neighbours + 1);
     Eigen::Vector3d mean = Eigen::Vector3d::Zero();
     Eigen::Matrix3d second = Eigen::Matrix3d::Zero();
-    int n = 0;
-    bool skipped_self = false;
-    for (const auto& [q, squared_distance] : search) {
-      if (!skipped_self && squared_distance == 0) {
-        skipped_self = true;
-        continue;
-      }
-      if (n == neighbours) break;
-      const Eigen::Vector3d x(q.x(), q.y(), q.z());
+    for (int m = 0; m < neighbours; ++m) {
+      const Eigen::Vector3d& x = points[nb.index[i * neighbours + m]];
       mean += x;
       second += x * x.transpose();
-      ++n;
     }
-    mean /= n;
-    const Eigen::Matrix3d covariance = second / n - mean * mean.transpose();
+    mean /= neighbours;
+    const Eigen::Matrix3d covariance = second / neighbours - mean * mean.transpose();
     const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eigen(covariance);
     distances[i] = std::abs(eigen.eigenvectors().col(0).dot(points[i] - mean));
   }
