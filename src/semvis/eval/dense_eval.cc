@@ -8,7 +8,8 @@
 //           truth 0.5 / 1.0 / 1.5 um; bar: 1% or 0.2 px of disparity at the widest pair baseline,
 //           whichever is larger;
 //   sphere: a sphere fitted (algebraic, then Gauss-Newton on the geometric distance, 3-sigma
-//           trimming) to the points more than 0.5 um above the reference plane; truth 20 um;
+//           trimming) to the points within 85% of the cap's base radius (aligned model
+//           position); truth 20 um;
 //   groove: the walls' angle to the reference plane (planes fitted to the cells 1 um clear of
 //           the rims and the bottom); truth 54.74 deg;
 //   all:    the mean distance of the points to the true surface after a similarity alignment
@@ -16,7 +17,7 @@
 //           subsample of the evaluated cloud) over the object size (the diagonal of the aligned
 //           cloud's bounding box in the model frame); the bar is 0.3%; dense / sparse points
 //           (bar 50x).
-// The truth surface is the generator's mesh: its vertices lie on the analytic ReliefHeight and
+// The truth surface is the generators' meshes (all bodies, in body 0's frame): its vertices lie on the analytic ReliefHeight and
 // its chords deviate from it by at most s^2 / 8R = 1.6 nm on the sphere (s = 0.5 um).
 //
 //   semvis_dense_eval [--only NAME] [--sparse] [--frames N] [--out DIR]
@@ -40,6 +41,7 @@
 #include "semvis/eval/eval_util.h"
 #include "semvis/eval/sim_series.h"
 #include "semvis/mesh/generators.h"
+#include "semvis/mesh/mesh.h"
 #include "semvis/metrology/height_map.h"
 #include "semvis/metrology/height_map_io.h"
 #include "semvis/metrology/surface_metrics.h"
@@ -120,7 +122,9 @@ struct CaseResult {
   std::vector<Line> lines;
 };
 
-// Sphere fit: algebraic (|x|^2 = 2 c.x + d), then Gauss-Newton on |x - c| - r, trimmed at 3 sigma.
+// Sphere fit, robust: rounds of an algebraic fit (|x|^2 = 2 c.x + d) and Gauss-Newton on
+// |x - c| - r over the kept points, then keeping those within 3 robust sigmas (1.4826 MAD of all
+// residuals): stray dense points would otherwise pull the algebraic start off.
 struct SphereFit {
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();
   double radius = 0, rms = 0;
@@ -130,28 +134,32 @@ struct SphereFit {
 SphereFit FitSphere(const std::vector<Eigen::Vector3d>& x) {
   SphereFit fit;
   if (x.size() < 10) return fit;
-  Eigen::MatrixXd a(x.size(), 4);
-  Eigen::VectorXd b(x.size());
-  const Eigen::Vector3d mean = [&] {
-    Eigen::Vector3d m = Eigen::Vector3d::Zero();
-    for (const auto& p : x) m += p;
-    return Eigen::Vector3d(m / x.size());
-  }();
-  for (std::size_t k = 0; k < x.size(); ++k) {
-    const Eigen::Vector3d p = x[k] - mean;
-    a.row(k) << 2 * p.x(), 2 * p.y(), 2 * p.z(), 1;
-    b(k) = p.squaredNorm();
-  }
-  const Eigen::Vector4d s = a.colPivHouseholderQr().solve(b);
-  Eigen::Vector3d c = s.head<3>();
-  double r = std::sqrt(std::max(0.0, s(3) + c.squaredNorm()));
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const auto& p : x) mean += p;
+  mean /= static_cast<double>(x.size());
   std::vector<char> keep(x.size(), 1);
-  for (int round = 0; round < 3; ++round) {
+  Eigen::Vector3d c = Eigen::Vector3d::Zero();
+  double r = 0;
+  for (int round = 0; round < 5; ++round) {
+    std::vector<int> kept;
+    for (std::size_t k = 0; k < x.size(); ++k) {
+      if (keep[k]) kept.push_back(static_cast<int>(k));
+    }
+    if (kept.size() < 10) break;
+    Eigen::MatrixXd a(kept.size(), 4);
+    Eigen::VectorXd b(kept.size());
+    for (std::size_t i = 0; i < kept.size(); ++i) {
+      const Eigen::Vector3d p = x[kept[i]] - mean;
+      a.row(i) << 2 * p.x(), 2 * p.y(), 2 * p.z(), 1;
+      b(i) = p.squaredNorm();
+    }
+    const Eigen::Vector4d s = a.colPivHouseholderQr().solve(b);
+    c = s.head<3>();
+    r = std::sqrt(std::max(0.0, s(3) + c.squaredNorm()));
     for (int it = 0; it < 10; ++it) {
       Eigen::Matrix4d jtj = Eigen::Matrix4d::Zero();
       Eigen::Vector4d jtr = Eigen::Vector4d::Zero();
-      for (std::size_t k = 0; k < x.size(); ++k) {
-        if (!keep[k]) continue;
+      for (int k : kept) {
         const Eigen::Vector3d d = x[k] - mean - c;
         const double n = d.norm();
         if (n == 0) continue;
@@ -165,17 +173,20 @@ SphereFit FitSphere(const std::vector<Eigen::Vector3d>& x) {
       r += step(3);
       if (step.norm() < 1e-12 * r) break;
     }
+    std::vector<double> e(x.size());
+    for (std::size_t k = 0; k < x.size(); ++k) e[k] = std::abs((x[k] - mean - c).norm() - r);
+    const double sigma = 1.4826 * Percentile(e, 0.5);
     double sq = 0;
     int n = 0;
     for (std::size_t k = 0; k < x.size(); ++k) {
-      if (!keep[k]) continue;
-      const double e = (x[k] - mean - c).norm() - r;
-      sq += e * e;
-      ++n;
+      keep[k] = e[k] <= 3 * sigma;
+      if (keep[k]) {
+        sq += e[k] * e[k];
+        ++n;
+      }
     }
     fit.rms = std::sqrt(sq / std::max(1, n));
     fit.points = n;
-    for (std::size_t k = 0; k < x.size(); ++k) keep[k] = std::abs((x[k] - mean - c).norm() - r) <= 3 * fit.rms;
   }
   fit.centre = c + mean;
   fit.radius = r;
@@ -239,11 +250,17 @@ void MeasureSteps(const HeightMap& map, const std::vector<MapCell>& cells, doubl
   }
 }
 
-void MeasureSphere(const HeightMap& map, const std::vector<Eigen::Vector3d>& points, CaseResult& out) {
+// The points whose aligned model position lies within 85% of the cap's base radius.
+void MeasureSphere(const HeightMap& map, const std::vector<Eigen::Vector3d>& points, const Alignment& a,
+                   CaseResult& out) {
   const ReliefOptions relief = CaseRelief(Kind::kSphere);
+  const double base = std::sqrt(std::pow(relief.sphere_radius_m, 2) - std::pow(relief.sphere_centre_z_m, 2));
+  const Eigen::Matrix3d mirror = Eigen::Vector3d(1, 1, -1).asDiagonal();
   std::vector<Eigen::Vector3d> cap;
   for (const Eigen::Vector3d& p : points) {
-    if ((map.plane_from_world * p).z() > 0.5e-6) cap.push_back(p);
+    const Eigen::Vector3d w = a.mirrored ? Eigen::Vector3d(mirror * p) : p;
+    const Eigen::Vector3d m = a.scale * a.model_from_world * w + a.translation;
+    if (m.head<2>().norm() < 0.85 * base) cap.push_back(p);
   }
   const SphereFit fit = FitSphere(cap);
   Line line{out.name, "sphere radius", "-", Um(relief.sphere_radius_m, "%.3f"), "-", "1%", false};
@@ -299,7 +316,17 @@ CaseResult RunCase(const Case& c, const Options& options) {
   out.name = c.name;
   ScenarioOverrides overrides;
   if (options.frames > 0) overrides.frames = options.frames;
-  const SimulatedSeries series = SimulatePollenSeries(ReadScenario(c.scenario, overrides), false);
+  const Scenario scenario = ReadScenario(c.scenario, overrides);
+  const SimulatedSeries series = SimulatePollenSeries(scenario, false);
+  // The truth: every body's mesh in body 0's model frame (the grain and its plate move together).
+  std::vector<TriangleMesh> parts;
+  const SE3 model_from_world = scenario.scene.bodies[0].trajectory.Pose(0).Inverse();
+  for (const SceneBody& body : scenario.scene.bodies) {
+    TriangleMesh part = *body.mesh;
+    Transform(model_from_world * body.trajectory.Pose(0), &part);
+    parts.push_back(std::move(part));
+  }
+  const TriangleMesh truth_mesh = Merge(parts);
   if (c.kind != Kind::kPollen) {
     const TriangleMesh truth = MakeRelief([&] {
       ReliefOptions o = CaseRelief(c.kind);
@@ -334,7 +361,7 @@ CaseResult RunCase(const Case& c, const Options& options) {
   // A nearly planar relief leaves the affine depth reversal to the stage's tilt sense: the
   // occlusion test puts every point in front either way. The truth stands in for the operator,
   // who knows which way the stage tilted; the reversal is reported.
-  const Bvh bvh(*series.mesh);
+  const Bvh bvh(truth_mesh);
   const std::optional<Alignment> sparse_alignment = eval::AlignByRays(series, rec, bvh);
   if (!sparse_alignment) {
     out.reason = "fewer than 10 sparse points see the truth mesh";
@@ -367,7 +394,7 @@ CaseResult RunCase(const Case& c, const Options& options) {
 
   // Alignment to the truth (for the surface distance and to classify cells by model position).
   std::optional<Alignment> alignment = eval::AlignByRays(series, rec, bvh);
-  const eval::SurfaceDistance surface(*series.mesh, 2e-6);
+  const eval::SurfaceDistance surface(truth_mesh, 2e-6);
   eval::RefineOnSurface(Subsample(points, 20000), surface, *alignment);
   out.alignment_scale = alignment->scale;
   const Eigen::Matrix3d mirror = Eigen::Vector3d(1, 1, -1).asDiagonal();
@@ -403,7 +430,7 @@ CaseResult RunCase(const Case& c, const Options& options) {
   // 0.2 px of disparity at the widest baseline beta: a height of 0.2 p / sin(beta).
   const double bar_floor = 0.2 * series.pixel_size_m / std::sin(out.max_baseline_deg / kDegPerRad);
   if (c.kind == Kind::kSteps) MeasureSteps(map.map, cells, bar_floor, out);
-  if (c.kind == Kind::kSphere) MeasureSphere(map.map, points, out);
+  if (c.kind == Kind::kSphere) MeasureSphere(map.map, points, *alignment, out);
   if (c.kind == Kind::kGroove) MeasureGroove(map.map, cells, out);
   const double fraction = out.mean_distance_m / out.object_size_m;
   out.lines.push_back({out.name, "mean surface distance / object size",
