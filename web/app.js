@@ -179,6 +179,12 @@ async function ReadEvents() {
   for (;;) {
     try {
       const res = await Api('/api/events', { headers: { Accept: 'text/event-stream' } });
+      if (res.status === 404) {
+        // `semvis serve --open DIR` alone: a reconstruction to browse, no session to watch.
+        $('connection').textContent = 'no session';
+        ShowMessage((await res.text()).trim(), false);
+        return;
+      }
       if (!res.ok) throw new Error(`events: HTTP ${res.status}`);
       $('connection').textContent = 'live';
       $('connection').className = 'live';

@@ -86,7 +86,7 @@ function State() {
   const a = session.est_angle * Math.PI / 180;
   return {
     frame: session.frame, t_s: session.t_s, running: session.running, roi: session.roi,
-    target_hz: session.target_hz, measured_hz: Rate(), estimated_hz: Rate() * 1.05,
+    target_hz: session.target_hz, measured_hz: Rate(), estimated_hz: Rate() * 1.05, kind: session.roi ? 'roi' : 'full',
     image: { width: kSize, height: kSize }, truth: true,
     bodies: [{
       index: 0, name: 'square', status: err < 15 ? 'ok' : 'lost', reason: err < 15 ? '' : 'few samples',

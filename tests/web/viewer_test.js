@@ -86,6 +86,110 @@ async function Main() {
       await shot('02_running');
     });
 
+    await Check('ROI on: the measured rate rises (and off again)', async () => {
+      if (!(await state()).running) await ClickOk(page, '#start');
+      const rates = async (n) => {
+        const seen = new Map();
+        await WaitFor(async () => {
+          const x = await state();
+          if (x.running) seen.set(x.frame, x.measured_hz);
+          return seen.size >= n;
+        }, 20000, `${n} frames`, 30);
+        return Median([...seen.values()]);
+      };
+      const off = await rates(5);
+      await page.fill('#target-hz', '20');
+      const n = await page.evaluate(() => window.semvisStats.controls.length);
+      await page.check('#roi');
+      const reply = await WaitForControl(page, n);
+      assert.strictEqual(reply.status, 200, `roi on: ${reply.text}`);
+      await WaitFor(async () => (await state()).roi, 15000, 'ROI on');
+      await new Promise((r) => setTimeout(r, 500));
+      const on = await rates(10);
+      console.log(`     measured rate: ROI off ${off.toFixed(2)} Hz, on ${on.toFixed(2)} Hz`);
+      assert(on > 1.5 * off, `ROI on ${on.toFixed(2)} Hz is not above 1.5 x ${off.toFixed(2)} Hz`);
+      await shot('05_roi');
+      // And off again: the checks after this one run on full frames.
+      const m = await page.evaluate(() => window.semvisStats.controls.length);
+      await page.uncheck('#roi');
+      const off_reply = await WaitForControl(page, m);
+      assert.strictEqual(off_reply.status, 200, `roi off: ${off_reply.text}`);
+      await WaitFor(async () => { const x = await state(); return !x.roi && x.kind === 'full'; }, 15000, 'full frames after ROI off');
+    });
+
+    await Check('rotate a body with the wheel while dragging: the pose turns 10 deg', async () => {
+      const before = await PauseAndSync(page, state);
+      const grab = await GrabPoint(page, before.bodies[0].index);
+      await page.mouse.move(grab.x, grab.y);
+      await page.mouse.down();
+      for (let k = 0; k < 10; ++k) await page.mouse.wheel(0, 100);
+      const n = await page.evaluate(() => window.semvisStats.controls.length);
+      await page.mouse.up();
+      const reply = await WaitForControl(page, n);
+      assert.strictEqual(reply.action, 'reset_pose', `the release sent ${reply.action}`);
+      await page.waitForFunction(() => window.semvisView.last_reset && window.semvisView.last_reset.rotate_deg !== 0, null, { timeout: 5000 });
+      const sent = await page.evaluate(() => window.semvisView.last_reset);
+      assert(sent.result.ok && sent.rotate_deg === 10 && Math.hypot(...sent.shift_px) < 0.5, `sent ${JSON.stringify(sent)}`);
+      const after = await state();
+      const turned = TurnDeg(before.bodies[0].pose.rotation, after.bodies[0].pose.rotation);
+      assert(Math.abs(turned - 10) < 0.01, `the pose turned ${turned.toFixed(3)} deg about the optical axis, not 10 (clockwise)`);
+      // Back to the tracked pose, through reset_pose with a pose.
+      const res = await Fetch(`${server.url}/api/control`, { method: 'POST',
+        body: JSON.stringify({ action: 'reset_pose', body: before.bodies[0].index, pose: before.bodies[0].pose }) });
+      assert(res.ok, `reset_pose with a pose: ${await res.text()}`);
+      await ClickOk(page, '#start');
+    });
+
+    await Check('bad control values: the 400 reason shown, the session unaffected', async () => {
+      const s0 = await state();
+      await page.fill('#target-hz', '-5');
+      const bad_rate = await ClickControl(page, '#roi-apply');
+      const message = await page.textContent('#message');
+      assert.strictEqual(bad_rate.status, 400, `roi -5 Hz: ${bad_rate.status}`);
+      assert(/^roi: /.test(message) && !message.includes('\n') && message === bad_rate.text, `message: ${message}`);
+      assert.strictEqual(await page.getAttribute('#message', 'class'), 'error');
+      await page.fill('#target-hz', '20');
+      // A model file that is not there.
+      await page.fill('#model-path', 'no_such_model.stl');
+      const bad_model = await ClickControl(page, '#model-load');
+      assert(bad_model.status === 400 && /^load_model: /.test(bad_model.text), `load_model: ${bad_model.status} ${bad_model.text}`);
+      assert.strictEqual(await page.textContent('#message'), bad_model.text);
+      const s1 = await state();
+      assert(s1.roi === s0.roi && s1.target_hz === s0.target_hz && s1.running === s0.running &&
+        s1.frame >= s0.frame, 'a bad value changed the session');
+    });
+
+    await Check('load a model (STL): the body is tracked with it', async () => {
+      if (argv.includes('--mock')) throw new Error('the mock server loads no models');
+      // The gripper's left arm as `semvis model` writes it: the scenario's own generator.
+      fs.mkdirSync(path.join(out_dir, 'models'), { recursive: true });
+      const made = spawnSync(Arg('--semvis'), ['model', 'gripper', '-o', path.join(out_dir, 'models', 'gripper.stl')], { encoding: 'utf8' });
+      assert.strictEqual(made.status, 0, `semvis model: ${made.stderr}`);
+      if (!(await state()).running) await ClickOk(page, '#start');
+      await page.selectOption('#model-body', '0');
+      await page.fill('#model-path', 'models/gripper_left.stl');
+      const f0 = (await state()).frame;
+      const reply = await ClickControl(page, '#model-load');
+      assert.strictEqual(reply.status, 200, `load_model: ${reply.text}`);
+      assert.strictEqual(await page.textContent('#message'), 'load_model: ok');
+      await WaitFor(async () => {
+        const x = await state();
+        return x.frame >= f0 + 5 && x.bodies[0].status === 'ok' && x.bodies[0].error_px < 1.5;
+      }, 20000, 'body 0 ok within 1.5 px on the loaded model');
+    });
+
+    await Check('save the session: the files are written', async () => {
+      // Relative to the server's --data-dir (out_dir).
+      const dir = path.join(out_dir, 'saved_session');
+      fs.rmSync(dir, { recursive: true, force: true });
+      const s = await state();
+      await page.fill('#save-dir', 'saved_session');
+      const reply = await ClickControl(page, '#save');
+      assert.strictEqual(reply.status, 200, `save: ${reply.text}`);
+      assert.strictEqual(await page.textContent('#message'), 'save: ok');
+      CheckSavedSession(dir, s);
+      await shot('07_saved');
+    });
     await Check('drag a body 20 px away: the tracker re-converges within 0.5 px of the truth (3 frames)', async () => {
       const before = await PauseAndSync(page, state);
       assert(before.truth, 'the scenario has no truth');
@@ -134,73 +238,6 @@ async function Main() {
       await shot('04_reconverged');
     });
 
-    await Check('rotate a body with the wheel while dragging: the pose turns 10 deg', async () => {
-      const before = await PauseAndSync(page, state);
-      const grab = await GrabPoint(page, before.bodies[0].index);
-      await page.mouse.move(grab.x, grab.y);
-      await page.mouse.down();
-      for (let k = 0; k < 10; ++k) await page.mouse.wheel(0, 100);
-      const n = await page.evaluate(() => window.semvisStats.controls.length);
-      await page.mouse.up();
-      const reply = await WaitForControl(page, n);
-      assert.strictEqual(reply.action, 'reset_pose', `the release sent ${reply.action}`);
-      await page.waitForFunction(() => window.semvisView.last_reset && window.semvisView.last_reset.rotate_deg !== 0, null, { timeout: 5000 });
-      const sent = await page.evaluate(() => window.semvisView.last_reset);
-      assert(sent.result.ok && sent.rotate_deg === 10 && Math.hypot(...sent.shift_px) < 0.5, `sent ${JSON.stringify(sent)}`);
-      const after = await state();
-      const turned = TurnDeg(before.bodies[0].pose.rotation, after.bodies[0].pose.rotation);
-      assert(Math.abs(turned - 10) < 0.01, `the pose turned ${turned.toFixed(3)} deg about the optical axis, not 10 (clockwise)`);
-      // Back to the tracked pose, through reset_pose with a pose.
-      const res = await Fetch(`${server.url}/api/control`, { method: 'POST',
-        body: JSON.stringify({ action: 'reset_pose', body: before.bodies[0].index, pose: before.bodies[0].pose }) });
-      assert(res.ok, `reset_pose with a pose: ${await res.text()}`);
-      await ClickOk(page, '#start');
-    });
-
-    await Check('ROI on: the measured rate rises', async () => {
-      if (!(await state()).running) await ClickOk(page, '#start');
-      const rates = async (n) => {
-        const seen = new Map();
-        await WaitFor(async () => {
-          const x = await state();
-          if (x.running) seen.set(x.frame, x.measured_hz);
-          return seen.size >= n;
-        }, 20000, `${n} frames`, 30);
-        return Median([...seen.values()]);
-      };
-      const off = await rates(5);
-      await page.fill('#target-hz', '20');
-      const n = await page.evaluate(() => window.semvisStats.controls.length);
-      await page.check('#roi');
-      const reply = await WaitForControl(page, n);
-      assert.strictEqual(reply.status, 200, `roi on: ${reply.text}`);
-      await WaitFor(async () => (await state()).roi, 15000, 'ROI on');
-      await new Promise((r) => setTimeout(r, 500));
-      const on = await rates(10);
-      console.log(`     measured rate: ROI off ${off.toFixed(2)} Hz, on ${on.toFixed(2)} Hz`);
-      assert(on > 1.5 * off, `ROI on ${on.toFixed(2)} Hz is not above 1.5 x ${off.toFixed(2)} Hz`);
-      await shot('05_roi');
-    });
-
-    await Check('bad control values: the 400 reason shown, the session unaffected', async () => {
-      const s0 = await state();
-      await page.fill('#target-hz', '-5');
-      const bad_rate = await ClickControl(page, '#roi-apply');
-      const message = await page.textContent('#message');
-      assert.strictEqual(bad_rate.status, 400, `roi -5 Hz: ${bad_rate.status}`);
-      assert(/^roi: /.test(message) && !message.includes('\n') && message === bad_rate.text, `message: ${message}`);
-      assert.strictEqual(await page.getAttribute('#message', 'class'), 'error');
-      await page.fill('#target-hz', '20');
-      // A model file that is not there.
-      await page.fill('#model-path', 'no_such_model.stl');
-      const bad_model = await ClickControl(page, '#model-load');
-      assert(bad_model.status === 400 && /^load_model: /.test(bad_model.text), `load_model: ${bad_model.status} ${bad_model.text}`);
-      assert.strictEqual(await page.textContent('#message'), bad_model.text);
-      const s1 = await state();
-      assert(s1.roi === s0.roi && s1.target_hz === s0.target_hz && s1.running === s0.running &&
-        s1.frame >= s0.frame, 'a bad value changed the session');
-    });
-
     await Check('the reconstruction: nonzero points in the 3D view, a click lists a track', async () => {
       const info = await Fetch(`${server.url}/api/recon`).then((r) => r.json());
       await page.click('#recon-load');
@@ -237,74 +274,52 @@ async function Main() {
       await page.locator('#recon-panel').screenshot({ path: path.join(out_dir, '06_reconstruction.png') });
     });
 
-    await Check('load a model (STL): the body is tracked with it', async () => {
-      if (argv.includes('--mock')) throw new Error('the mock server loads no models');
-      // The gripper's left arm as `semvis model` writes it: the scenario's own generator.
-      fs.mkdirSync(path.join(out_dir, 'models'), { recursive: true });
-      const made = spawnSync(Arg('--semvis'), ['model', 'gripper', '-o', path.join(out_dir, 'models', 'gripper.stl')], { encoding: 'utf8' });
-      assert.strictEqual(made.status, 0, `semvis model: ${made.stderr}`);
-      if (!(await state()).running) await ClickOk(page, '#start');
-      await page.selectOption('#model-body', '0');
-      await page.fill('#model-path', 'models/gripper_left.stl');
-      const f0 = (await state()).frame;
-      const reply = await ClickControl(page, '#model-load');
-      assert.strictEqual(reply.status, 200, `load_model: ${reply.text}`);
-      assert.strictEqual(await page.textContent('#message'), 'load_model: ok');
-      await WaitFor(async () => {
-        const x = await state();
-        return x.frame >= f0 + 5 && x.bodies[0].status === 'ok' && x.bodies[0].error_px < 1.5;
-      }, 20000, 'body 0 ok within 1.5 px on the loaded model');
-    });
-
-    await Check('save the session: the files are written', async () => {
-      // Relative to the server's --data-dir (out_dir).
-      const dir = path.join(out_dir, 'saved_session');
-      fs.rmSync(dir, { recursive: true, force: true });
-      const s = await state();
-      await page.fill('#save-dir', 'saved_session');
-      const reply = await ClickControl(page, '#save');
-      assert.strictEqual(reply.status, 200, `save: ${reply.text}`);
-      assert.strictEqual(await page.textContent('#message'), 'save: ok');
-      CheckSavedSession(dir, s);
-      await shot('07_saved');
-    });
     const controls = await page.evaluate(() => window.semvisStats.controls);
     const slowest = controls.reduce((a, c) => (c.ms > a.ms ? c : a), { ms: 0 });
     console.log(`     ${controls.length} controls, median round trip ${Median(controls.map((c) => c.ms)).toFixed(0)} ms, slowest ${slowest.action} ${slowest.ms.toFixed(0)} ms`);
     await Check('no script errors on the page', async () => {
       assert.deepStrictEqual(console_errors, [], `page errors: ${console_errors.join(' | ')}`);
     });
-    if (!argv.includes('--no-token')) await CheckToken(browser);
   } finally {
     await shot('99_last').catch(() => {});
-    await browser.close();
     await server.Stop();
+  }
+  try {
+    // With the session's server stopped, so that its loop does not slow this one down.
+    if (!argv.includes('--no-token')) await CheckToken(browser);
+  } finally {
+    await browser.close();
   }
 }
 
-// --bind 0.0.0.0 (not loopback): the server prints a token; the page without it gets 401, the
-// page loaded with ?token=T runs (its fetches, images and event stream authorised).
+// --bind 0.0.0.0 (not loopback), the reconstruction only (it starts in a moment): the server
+// prints a token; requests and the page without it get 401; the page loaded with ?token=T
+// loads its scripts (the cookie) and the reconstruction (the bearer header).
 async function CheckToken(browser) {
   await Check('--bind: a token is required, and the page works with it', async () => {
+    const mock = argv.includes('--mock');
     const server = await Server.Start({
-      mock: argv.includes('--mock'), semvis: Arg('--semvis'), scenario: Arg('--scenario'),
+      mock, semvis: Arg('--semvis'), open_only: !mock, recon: Arg('--recon'),
       log: path.join(out_dir, 'server_bind.log'),
-      extra: argv.includes('--mock') ? ['--token', '0123456789abcdef0123456789abcdef'] : ['--bind', '0.0.0.0'],
+      extra: mock ? ['--token', '0123456789abcdef0123456789abcdef'] : ['--bind', '0.0.0.0'],
     });
     try {
       assert(/^\w{16,}$/.test(server.token), `no token printed (${server.token})`);
-      const bare = await Fetch(`${server.url}/api/state`);
-      assert.strictEqual(bare.status, 401, 'state without the token');
-      const wrong = await Fetch(`${server.url}/api/state`, { headers: { Authorization: 'Bearer 0123' } });
-      assert.strictEqual(wrong.status, 401, 'state with a wrong token');
+      const bare = await Fetch(`${server.url}/api/recon`);
+      assert.strictEqual(bare.status, 401, 'recon without the token');
+      const wrong = await Fetch(`${server.url}/api/recon`, { headers: { Authorization: 'Bearer 0123' } });
+      assert.strictEqual(wrong.status, 401, 'recon with a wrong token');
+      const info = await Fetch(`${server.url}/api/recon`, { headers: { Authorization: `Bearer ${server.token}` } }).then((r) => r.json());
       const context = await browser.newContext();
       const page = await context.newPage();
       const refused = await page.goto(`${server.url}/`);
       assert.strictEqual(refused.status(), 401, 'the page without the token');
       await page.goto(`${server.url}/?token=${server.token}`);
-      await page.waitForFunction(() => document.getElementById('connection').textContent === 'live', null, { timeout: 10000 });
-      await page.click('#step');
-      await page.waitForFunction(() => window.semvisStats.frames.some((f) => f.drawn_ms), null, { timeout: 15000 });
+      await page.waitForFunction(() => typeof THREE !== 'undefined' && THREE.OrbitControls, null, { timeout: 10000 });
+      await page.click('#recon-load');
+      await page.waitForFunction(() => /^\d+ points/.test(document.getElementById('recon-info').textContent), null, { timeout: 20000 });
+      const count = await page.evaluate(() => window.semvisRecon.count);
+      assert(count > 0 && count === info.points, `points with the token: page ${count}, server ${info.points}`);
       await page.screenshot({ path: path.join(out_dir, '08_token.png') });
       await context.close();
     } finally {

@@ -39,7 +39,8 @@ function Median(xs) {
 const Fetch = (url, init) => fetch(url, Object.assign({ cache: 'no-store' }, init));
 
 const Server = {
-  // options: {mock, semvis, scenario, recon, log, extra: [args]}. Resolves once /api/state answers.
+  // options: {mock, semvis, scenario, recon, open_only (no session: --open only), log,
+  // extra: [args]}. Resolves once the server prints its address.
   async Start(options) {
     const port = await FreePort();
     let cmd, args;
@@ -47,9 +48,10 @@ const Server = {
       cmd = process.execPath;
       args = [path.join(__dirname, 'mock_server.js'), '--port', String(port)];
     } else {
-      if (!options.semvis || !options.scenario) throw new Error('need --semvis BIN and --scenario FILE (or --mock)');
+      if (!options.semvis || !(options.scenario || options.open_only)) throw new Error('need --semvis BIN and --scenario FILE (or --mock)');
       cmd = options.semvis;
-      args = ['serve', '--port', String(port), '--scenario', options.scenario];
+      args = ['serve', '--port', String(port)];
+      if (!options.open_only) args.push('--scenario', options.scenario);
       if (options.recon) args.push('--open', options.recon);
     }
     args.push(...(options.extra || []));
