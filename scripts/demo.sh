@@ -100,3 +100,10 @@ fi
 rm -rf "$out"
 mv "$out.tmp" "$out"
 echo "demo: results in $out/"
+
+# The live viewer (issue 18, docs/viewer.md) on the demo's own session and reconstruction.
+recon="$out/reconstruction_brassica"
+[[ -d "$recon" ]] || recon="$out/reconstruction_pollen"
+echo "demo: to watch and steer the live session and turn the reconstruction in a browser, run"
+echo "  $semvis serve --scenario scenarios/gripper_rectangle.json --open $recon"
+echo "and open http://127.0.0.1:8080/ (Ctrl-C stops the server)"
