@@ -46,8 +46,7 @@ std::optional<Measurement> Sample(const PairMeasurements& p, int index, const Ei
   m.r = r;
   m.disparity = d;
   const Rectification& rect = p.rectification;
-  m.x = Triangulate(p.camera_a, p.camera_b, rect.FromRectifiedA(r),
-                    rect.FromRectifiedB(r - Eigen::Vector2d(d, 0)));
+  m.x = p.triangulate(rect.FromRectifiedA(r), rect.FromRectifiedB(r - Eigen::Vector2d(d, 0)));
   m.sigma = s;
   return m;
 }
@@ -76,11 +75,12 @@ Eigen::Vector3f Normal(const std::vector<DensePoint>& points, const std::vector<
   const int w = p.disparity.width(), h = p.disparity.height();
   const int cx = pixel % w, cy = pixel / w;
   Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  // A point holds at most one pixel of each pair's canvas, so the ids here are distinct.
   std::vector<int> near;
   for (int y = std::max(0, cy - radius); y <= std::min(h - 1, cy + radius); ++y) {
     for (int x = std::max(0, cx - radius); x <= std::min(w - 1, cx + radius); ++x) {
       const int id = ids[static_cast<std::size_t>(y) * w + x];
-      if (id >= 0 && std::find(near.begin(), near.end(), id) == near.end()) near.push_back(id);
+      if (id >= 0) near.push_back(id);
     }
   }
   if (near.size() < 5) return Eigen::Vector3f::Zero();
@@ -106,6 +106,7 @@ void TriangulatePair(PairMeasurements& pair, const Eigen::Vector3d& origin) {
                "disparity maps of " << pair.disparity.width() << "x" << pair.disparity.height()
                                     << " for a canvas of " << w << "x" << h);
   pair.origin = origin;
+  pair.triangulate = PairTriangulator(pair.camera_a, pair.camera_b);
   pair.position.assign(static_cast<std::size_t>(w) * h, Eigen::Vector3f::Constant(kNan));
   pair.position_sigma = ImageF32(w, h, kNan);
   const Rectification& rect = pair.rectification;
@@ -115,10 +116,9 @@ void TriangulatePair(PairMeasurements& pair, const Eigen::Vector3d& origin) {
       if (!std::isfinite(d)) continue;
       const Eigen::Vector2d r(x, y);
       const Eigen::Vector2d u_a = rect.FromRectifiedA(r);
-      const Eigen::Vector3d p0 =
-          Triangulate(pair.camera_a, pair.camera_b, u_a, rect.FromRectifiedB(r - Eigen::Vector2d(d, 0)));
-      const Eigen::Vector3d p1 = Triangulate(pair.camera_a, pair.camera_b, u_a,
-                                             rect.FromRectifiedB(r - Eigen::Vector2d(d + 1, 0)));
+      const Eigen::Vector3d p0 = pair.triangulate(u_a, rect.FromRectifiedB(r - Eigen::Vector2d(d, 0)));
+      const Eigen::Vector3d p1 =
+          pair.triangulate(u_a, rect.FromRectifiedB(r - Eigen::Vector2d(d + 1, 0)));
       pair.position[static_cast<std::size_t>(y) * w + x] = (p0 - origin).cast<float>();
       pair.position_sigma(x, y) = static_cast<float>((p1 - p0).norm() * pair.disparity_sigma(x, y));
     }

@@ -32,6 +32,7 @@ struct PairMeasurements {
   Rectification rectification;
   ImageF32 disparity, disparity_sigma;  // canvas; NaN: none (dense/disparity.h)
   // Filled by TriangulatePair: world positions minus `origin` and sigma_X per canvas pixel.
+  PairTriangulator triangulate;
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();
   std::vector<Eigen::Vector3f> position;
   ImageF32 position_sigma;

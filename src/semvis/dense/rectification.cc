@@ -148,10 +148,14 @@ Eigen::Vector2d Rectification::ToRectifiedB(const Eigen::Vector2d& u_b) const {
   return ApplyHomography(rectified_from_b, u_b);
 }
 Eigen::Vector2d Rectification::FromRectifiedA(const Eigen::Vector2d& r) const {
-  return ApplyHomography(rectified_from_a.inverse(), r);
+  return ApplyHomography(a_from_rectified, r);
 }
 Eigen::Vector2d Rectification::FromRectifiedB(const Eigen::Vector2d& r) const {
-  return ApplyHomography(rectified_from_b.inverse(), r);
+  return ApplyHomography(b_from_rectified, r);
+}
+void Rectification::UpdateInverses() {
+  a_from_rectified = rectified_from_a.inverse();
+  b_from_rectified = rectified_from_b.inverse();
 }
 
 Rectification RectifyPair(const ViewCamera& a, const ViewCamera& b, int width, int height,
@@ -183,6 +187,7 @@ Rectification RectifyPair(const ViewCamera& a, const ViewCamera& b, int width, i
   r.rectified_from_b = Translation(-std::floor(lo_x), -std::floor(lo_y)) * r.rectified_from_b;
   r.width = static_cast<int>(std::min(max_side, std::ceil(hi_x) - std::floor(lo_x) + 1));
   r.height = static_cast<int>(std::min(max_side, std::ceil(hi_y) - std::floor(lo_y) + 1));
+  r.UpdateInverses();
   return r;
 }
 
@@ -196,6 +201,23 @@ Eigen::Vector3d Triangulate(const ViewCamera& a, const ViewCamera& b, const Eige
   const Eigen::Matrix<double, 4, 3> m = rows.leftCols<3>();
   const Eigen::Vector4d rhs = -rows.col(3);
   return (m.transpose() * m).ldlt().solve(m.transpose() * rhs);
+}
+
+PairTriangulator::PairTriangulator(const ViewCamera& a, const ViewCamera& b)
+    : a_(a), b_(b), affine_(a.affine && b.affine) {
+  if (!affine_) return;
+  Eigen::Matrix<double, 4, 3> m;
+  m << a.P.topLeftCorner<2, 3>(), b.P.topLeftCorner<2, 3>();
+  pseudo_inverse_ = (m.transpose() * m).inverse() * m.transpose();
+  offset_ << a.P.topRightCorner<2, 1>(), b.P.topRightCorner<2, 1>();
+}
+
+Eigen::Vector3d PairTriangulator::operator()(const Eigen::Vector2d& u_a,
+                                             const Eigen::Vector2d& u_b) const {
+  if (!affine_) return Triangulate(a_, b_, u_a, u_b);
+  Eigen::Vector4d u;
+  u << u_a, u_b;
+  return pseudo_inverse_ * (u - offset_);
 }
 
 }  // namespace semvis

@@ -44,7 +44,13 @@ double BaselineAngle(const ViewCamera& a, const ViewCamera& b);
 struct Rectification {
   Eigen::Matrix3d rectified_from_a = Eigen::Matrix3d::Identity();
   Eigen::Matrix3d rectified_from_b = Eigen::Matrix3d::Identity();
+  // Their inverses, which FromRectifiedA / B use (RectifyPair sets them; call UpdateInverses
+  // after changing the two above).
+  Eigen::Matrix3d a_from_rectified = Eigen::Matrix3d::Identity();
+  Eigen::Matrix3d b_from_rectified = Eigen::Matrix3d::Identity();
   int width = 0, height = 0;  // canvas, pixels
+
+  void UpdateInverses();
 
   Eigen::Vector2d ToRectifiedA(const Eigen::Vector2d& u_a) const;
   Eigen::Vector2d ToRectifiedB(const Eigen::Vector2d& u_b) const;
@@ -61,5 +67,20 @@ Rectification RectifyPair(const ViewCamera& a, const ViewCamera& b, int width, i
 // exact for affine cameras) of the pixel u_a in a and u_b in b.
 Eigen::Vector3d Triangulate(const ViewCamera& a, const ViewCamera& b, const Eigen::Vector2d& u_a,
                             const Eigen::Vector2d& u_b);
+
+// The same for many pixels of one pair: for affine cameras the rows do not depend on the pixel,
+// so X = M^+ ([u_a; u_b] - [t_a; t_b]) with M^+ computed once.
+class PairTriangulator {
+ public:
+  PairTriangulator() = default;
+  PairTriangulator(const ViewCamera& a, const ViewCamera& b);
+  Eigen::Vector3d operator()(const Eigen::Vector2d& u_a, const Eigen::Vector2d& u_b) const;
+
+ private:
+  ViewCamera a_, b_;
+  bool affine_ = false;
+  Eigen::Matrix<double, 3, 4> pseudo_inverse_ = Eigen::Matrix<double, 3, 4>::Zero();
+  Eigen::Vector4d offset_ = Eigen::Vector4d::Zero();
+};
 
 }  // namespace semvis

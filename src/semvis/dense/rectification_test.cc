@@ -104,9 +104,15 @@ TEST(Rectification, TriangulateRecoversPoints) {
   const ViewCamera b = Affine(Rotation(4, 10), 1.03, {420, 280});
   const ViewCamera pa = Perspective(Rotation(-2.5, 0), {0, 0, 4000}, 8000, 640, 480);
   const ViewCamera pb = Perspective(Rotation(2.5, 0), {1.5, -2, 4000}, 8000, 640, 480);
+  const PairTriangulator affine(a, b), perspective(pa, pb);
   for (const Eigen::Vector3d& x : Points(50, 100)) {
     EXPECT_LT((Triangulate(a, b, a.Project(x), b.Project(x)) - x).norm(), 1e-8);
     EXPECT_LT((Triangulate(pa, pb, pa.Project(x), pb.Project(x)) - x).norm(), 1e-6);
+    EXPECT_LT((affine(a.Project(x), b.Project(x)) - x).norm(), 1e-8);
+    EXPECT_LT((perspective(pa.Project(x), pb.Project(x)) - x).norm(), 1e-6);
+    // Off the epipolar line: the least-squares point of both.
+    const Eigen::Vector2d u_b = b.Project(x) + Eigen::Vector2d(0.3, -0.2);
+    EXPECT_LT((affine(a.Project(x), u_b) - Triangulate(a, b, a.Project(x), u_b)).norm(), 1e-8);
   }
 }
 
