@@ -3,7 +3,8 @@
 //
 // Data flow: /api/events pushes one `frame` event per scan (the state JSON plus scan_end_ms and
 // frame_url); the page fetches frame_url, decodes it off the main thread (createImageBitmap)
-// and draws the newest decoded image with the bodies' outlines on the next animation frame.
+// and draws the newest decoded image at once, with the bodies' outlines over it (redrawn on
+// every animation frame while the session runs or an outline is dragged).
 // window.semvisStats records, per frame, the server's scan end and the time the image was drawn
 // (both Date.now() milliseconds on the same machine) and the redraw rate, for
 // bench/viewer_page_bench.sh.
@@ -37,6 +38,7 @@ async function Control(msg) {
   const t0 = performance.now();
   const entry = { action: msg.action, status: null, ms: null, sent_ms: Date.now() };
   stats.controls.push(entry);
+  if (stats.controls.length > kStatsKeep) stats.controls.shift();
   try {
     const res = await Api('/api/control', {
       method: 'POST', headers: { 'Content-Type': 'application/json' }, body: JSON.stringify(msg),
@@ -86,13 +88,15 @@ window.semvisStats = stats;
 const kHistory = 600;
 const view = {
   state: null,
-  history: [],            // {t_s, measured_hz, estimated_hz, target_hz, bodies: [{xyz, angles, error_px}]}
+  history: [],            // {frame, t_s, measured_hz, estimated_hz, target_hz, bodies: [{xyz, angles, ok, error_px}]}
   bitmap: null,           // the newest decoded overlay
   bitmap_frame: -1,
   drawn_frame: -1,
   image_in_flight: false,
   pending_image: null,    // {url, frame} of a frame that came while an image was loading
-  drag: null,             // {body, start: [u, v], now: [u, v], angle_deg, centre: [u, v], rotating}
+  // {body, start, now: [u, v] (image px), angle_deg, centre: [u, v], rotate_from: the pointer's
+  // angle about the centre when shift went down (null without shift), base_angle}
+  drag: null,
   dirty: true,
   plots_dirty: true,
 };
@@ -118,7 +122,7 @@ function Fixed(x, digits) {
 
 function OnState(state) {
   view.state = state;
-  $('frame').textContent = state.frame;
+  $('frame').textContent = state.frame >= 0 ? state.frame : '-';
   $('time').textContent = Fixed(state.t_s, 3);
   $('running').textContent = state.running ? 'running' : 'paused';
   $('running').className = state.running ? 'running' : '';
