@@ -18,14 +18,13 @@ def test_brassica_matches_the_cli(tmp_path):
     rec = semvis.reconstruct([str(p) for p in BRASSICA])
     print("cli", cli["points"], cli["rms_px"], "python", len(rec.points), rec.rms_px)
     assert len(rec.points) == cli["points"]
-    # Two CLI runs differ in the 11th digit of the RMS (threaded bundle adjustment): rel 1e-9.
-    assert rec.rms_px == pytest.approx(cli["rms_px"], rel=1e-9)
-    assert rec.affine_rms_px == pytest.approx(cli["affine_rms_px"], rel=1e-9)
+    # Reproducible (issue 17): the same images and options give the same result, digit for digit.
+    assert rec.rms_px == cli["rms_px"]
+    assert rec.affine_rms_px == cli["affine_rms_px"]
     assert rec.units == cli["units"] == "px"
     np.testing.assert_allclose(np.degrees(rec.cameras["angle_rad"]), cli["angles_deg"], atol=1e-4)
-    # The Poisson mesh is not repeatable to the triangle from run to run (CGAL; two CLI runs gave
-    # 23,418 and 23,050 triangles), so only its size is compared.
-    assert rec.mesh is not None and len(rec.mesh) == pytest.approx(cli["mesh"]["triangles"], rel=0.05)
+    # The mesh too (its level set no longer depends on memory addresses): the same triangles.
+    assert rec.mesh is not None and len(rec.mesh) == cli["mesh"]["triangles"]
     # The arrays agree with each other: points reproject through the cameras to the kept
     # observations with the reported RMS (of the 2D image distances).
     m, w = rec.observations
