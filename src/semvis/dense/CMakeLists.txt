@@ -10,4 +10,5 @@ semvis_add_test(MODULE dense NAME disparity SRCS disparity_test.cc DEPS semvis::
 semvis_add_test(MODULE dense NAME fusion SRCS fusion_test.cc DEPS semvis::dense)
 semvis_add_test(MODULE dense NAME dense SRCS dense_test.cc DEPS semvis::dense)
 semvis_add_test(MODULE dense NAME dense_io SRCS dense_io_test.cc DEPS semvis::dense)
+semvis_add_test(MODULE dense NAME dense_report SRCS dense_report_test.cc DEPS semvis::dense)
 semvis_add_benchmark(NAME dense SRCS dense_bench.cc DEPS semvis::dense)

@@ -3,6 +3,7 @@
 #include <Eigen/Geometry>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <numbers>
 #include <sstream>
 
@@ -64,6 +65,18 @@ std::vector<std::filesystem::path> WriteDenseReport(const std::filesystem::path&
   }
   WriteFileAtomic(dir / "dense.md", md.str());
   files.push_back(dir / "dense.md");
+  if (std::filesystem::is_regular_file(dir / "report.md")) {
+    std::string report = ReadFile(dir / "report.md");
+    const std::size_t begin = report.find(kDenseSectionBegin);
+    const std::size_t end = report.find(kDenseSectionEnd);
+    if (begin != std::string::npos && end != std::string::npos && end > begin) {
+      report.erase(begin, end + std::strlen(kDenseSectionEnd) - begin);
+    }
+    while (!report.empty() && report.back() == '\n') report.pop_back();
+    // dense.md's own heading one level down, inside the markers.
+    report += "\n\n" + std::string(kDenseSectionBegin) + "\n#" + md.str() + kDenseSectionEnd + "\n";
+    WriteFileAtomic(dir / "report.md", report);
+  }
   return files;
 }
 
