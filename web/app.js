@@ -653,6 +653,7 @@ async function OnReconClick(ev) {
   raycaster.params.Points.threshold = 1.5 * recon.points.geometry.boundingSphere.radius / 200;
   raycaster.setFromCamera(mouse, recon.camera);
   const hits = raycaster.intersectObject(recon.points);
+  recon.last_click = { x: ev.clientX, y: ev.clientY, hits: hits.length };
   if (!hits.length) return;
   hits.sort((a, b) => a.distanceToRay - b.distanceToRay);
   await ShowTrack(hits[0].index);

@@ -268,7 +268,10 @@ async function Main() {
       });
       assert(target, 'no point inside the view');
       await page.mouse.click(target.x, target.y);
-      await page.waitForSelector('#track-count', { timeout: 5000 });
+      await page.waitForSelector('#track-count', { timeout: 5000 }).catch(async () => {
+        const click = await page.evaluate(() => window.semvisRecon.last_click);
+        throw new Error(`no track listed after a click at ${target.x.toFixed(1)}, ${target.y.toFixed(1)}: ${JSON.stringify(click)}`);
+      });
       const track = await page.evaluate(() => Number(document.getElementById('track-count').textContent));
       assert(track >= 2, `the clicked point's track has ${track} observations`);
       await page.locator('#recon-panel').screenshot({ path: path.join(out_dir, '06_reconstruction.png') });
@@ -280,8 +283,14 @@ async function Main() {
     await Check('no script errors on the page', async () => {
       assert.deepStrictEqual(console_errors, [], `page errors: ${console_errors.join(' | ')}`);
     });
+    await shot('99_last');
+    await Check('the browser goes away: the session runs on', async () => {
+      if (!(await state()).running) await ClickOk(page, '#start');
+      await page.close();
+      const f0 = (await state()).frame;
+      await WaitFor(async () => (await state()).frame >= f0 + 5, 15000, '5 frames without the page');
+    });
   } finally {
-    await shot('99_last').catch(() => {});
     await server.Stop();
   }
   try {
