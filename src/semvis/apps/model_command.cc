@@ -14,6 +14,8 @@
 #include "semvis/apps/cli.h"
 #include "semvis/apps/commands.h"
 #include "semvis/core/check.h"
+#include "semvis/core/file.h"
+#include "semvis/core/paths.h"
 #include "semvis/mesh/generators.h"
 #include "semvis/mesh/model_from_mask.h"
 #include "semvis/mesh/stl.h"
@@ -62,7 +64,8 @@ int RunModel(int argc, char** argv) {
   CLI::App app(
       "Writes a CAD model as STL (metres) and prints a one-line JSON summary.\n"
       "KIND: gripper (writes FILE_left.stl and FILE_right.stl, one per arm), cantilever, probe,\n"
-      "sphere, pollen, specimen, prism (--polygon, --thickness), from-mask (--mask,\n"
+      "sphere, pollen, specimen, relief-steps, relief-sphere, relief-groove (the relief\n"
+      "specimens with analytic heights, ReliefOptions' defaults), prism (--polygon, --thickness), from-mask (--mask,\n"
       "--pixel-size, --thickness, --tolerance-px). Sizes default to the library's Options\n"
       "(see semvis/mesh/generators.h); options that a KIND does not use are an error.",
       "semvis model");
@@ -75,7 +78,7 @@ int RunModel(int argc, char** argv) {
   app.add_option("kind", kind, "model kind")
       ->required()
       ->check(CLI::IsMember({"gripper", "cantilever", "probe", "sphere", "pollen", "specimen",
-                             "prism", "from-mask"}));
+                             "relief-steps", "relief-sphere", "relief-groove", "prism", "from-mask"}));
   app.add_option("-o,--output", output, "output STL file")->required();
   app.add_flag("--ascii", ascii, "write ASCII STL (default binary)");
   app.add_option("--diameter", diameter_m, "sphere/pollen diameter, probe shank diameter (metres)");
@@ -90,7 +93,7 @@ int RunModel(int argc, char** argv) {
   app.add_option("--segments", segments, "probe: facets around the axis");
   app.add_option("--frequency", frequency, "sphere/pollen: icosphere subdivision (20 f^2 triangles)");
   app.add_option("--cells", cells, "pollen: cells of the reticulate network");
-  app.add_option("--seed", seed, "pollen/specimen: random seed");
+  app.add_option("--seed", seed, "pollen/specimen: random seed")->check(CLI::NonNegativeNumber);
   if (const auto exit_code = Parse(app, argc, argv)) return *exit_code;
 
   const std::map<std::string, std::set<std::string>> allowed = {
@@ -100,6 +103,9 @@ int RunModel(int argc, char** argv) {
       {"sphere", {"--diameter", "--frequency"}},
       {"pollen", {"--diameter", "--frequency", "--cells", "--seed"}},
       {"specimen", {"--seed"}},
+      {"relief-steps", {}},
+      {"relief-sphere", {}},
+      {"relief-groove", {}},
       {"prism", {"--polygon", "--thickness"}},
       {"from-mask", {"--mask", "--pixel-size", "--thickness", "--tolerance-px"}}};
   for (const char* name : {"--diameter", "--thickness", "--polygon", "--mask", "--pixel-size",
@@ -147,6 +153,11 @@ int RunModel(int argc, char** argv) {
     o.seed = seed;
     meshes.emplace_back(output, MakeSpecimen(o));
     extra["seed"] = seed;
+  } else if (kind.rfind("relief-", 0) == 0) {
+    ReliefOptions o;
+    o.kind = kind == "relief-steps" ? ReliefKind::kSteps : kind == "relief-sphere" ? ReliefKind::kSphere
+                                                                                    : ReliefKind::kGroove;
+    meshes.emplace_back(output, MakeRelief(o));
   } else if (kind == "prism") {
     SEMVIS_CHECK(given("--polygon") && given("--thickness"),
                  "model prism needs --polygon \"x1,y1 x2,y2 ...\" (metres) and --thickness (metres)");
@@ -168,6 +179,8 @@ int RunModel(int argc, char** argv) {
     meshes.emplace_back(output, std::move(r.mesh));
   }
 
+  // Every path is checked before the first is written: a gripper never leaves one arm.
+  for (const auto& entry : meshes) CheckOutputFile(entry.first);
   nlohmann::json files = nlohmann::json::array();
   int triangles = 0;
   for (const auto& [path, mesh] : meshes) {
