@@ -174,6 +174,33 @@ TEST(Scenario, BodyTextureIsParsedAndChecked) {
   EXPECT_DOUBLE_EQ(pollen.scene.bodies.at(0).texture.amplitude, 0.6);
 }
 
+TEST(Scenario, ReliefGeneratorTakesKindAndCapHeight) {
+  const Scenario s = ParseScenario(
+      Minimal(R"([{"generator": "relief", "options": {"kind": "sphere", "size_um": 60, "spacing_um": 1,
+                   "sphere_radius_um": 10, "sphere_cap_height_um": 4}}])"),
+      "test.json", ".");
+  double top = -1;
+  for (const Eigen::Vector3d& v : s.scene.bodies.at(0).mesh->vertices) top = std::max(top, v.z());
+  EXPECT_NEAR(top, 4e-6, 1e-12);  // the cap's apex on the grid vertex at the origin
+  EXPECT_NE(ErrorOf<InvalidArgument>(Minimal(R"([{"generator": "relief", "options": {"kind": "cone"}}])"))
+                .find("bodies[0].options.kind: expected flat, steps, sphere or groove"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf<InvalidArgument>(Minimal(R"([{"generator": "relief", "options": {"depth_um": 1}}])"))
+                .find("bodies[0].options.depth_um: unknown option"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf<InvalidArgument>(Minimal(
+                R"([{"generator": "relief", "options": {"kind": "groove", "groove_width_um": 60}}])"))
+                .find("invalid relief options"),
+            std::string::npos);
+  // The shipped relief series are 7 frames of 1024 x 1024 with a texture on the specimen.
+  for (const char* name : {"relief_steps_1024.json", "relief_sphere_1024.json", "relief_groove_1024.json",
+                           "relief_pollen_1024.json"}) {
+    const Scenario r = ReadScenario(kScenarios / name);
+    EXPECT_EQ(r.frames, 7) << name;
+    EXPECT_GT(r.scene.bodies.at(0).texture.amplitude, 0) << name;
+  }
+}
+
 TEST(Scenario, FaultsAreParsedWithFileUnitsAndChecked) {
   // The black level follows the microscope's brightness, with or without a faults object.
   const std::string dim = R"({"microscope": {"magnification": 500, "width": 64, "height": 48, "brightness": 3000},)";
