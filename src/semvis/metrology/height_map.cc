@@ -5,13 +5,14 @@
 #include <cmath>
 #include <limits>
 #include <sstream>
+#include <tuple>
 
 #include "semvis/core/check.h"
 
 namespace semvis {
 namespace {
 
-constexpr double kMadToSigma = 1.4826;
+constexpr double kGaussQ25AbsToSigma = 0.31864;  // P(|z| < 0.31864) = 0.25
 constexpr double kTukeyC = 4.685;
 // LMedS scores each sample on at most this many points (a fixed stride through the cloud).
 constexpr std::size_t kMaxScoredPoints = 20000;
@@ -73,26 +74,30 @@ std::optional<Plane> WeightedPlane(const std::vector<Eigen::Vector3d>& points,
   return p;
 }
 
+// The residual scale from the lower quartile of |r| (0.3186 sigma for a Gaussian): with 30-45% of
+// the points on pads or a sphere, the median |r| falls among them, the MAD's sigma reaches the
+// pads' height and the Tukey weights let them tilt the plane.
 double RobustSigma(const std::vector<Eigen::Vector3d>& points, const Plane& plane) {
   std::vector<double> r(points.size());
   for (std::size_t k = 0; k < points.size(); ++k) r[k] = std::abs(plane.SignedDistance(points[k]));
-  return kMadToSigma * Median(r);
+  const std::size_t q = r.size() / 4;
+  std::nth_element(r.begin(), r.begin() + q, r.end());
+  return r[q] / kGaussQ25AbsToSigma;
 }
 
-// The scatter of the points the fit keeps: RMS of the residuals inside the Tukey support. The
-// MAD alone counts the outliers in: 30% of them inflate it by half.
-double InlierSigma(const std::vector<Eigen::Vector3d>& points, const Plane& plane, double sigma_floor) {
-  const double c = kTukeyC * std::max(RobustSigma(points, plane), sigma_floor);
+// The RMS of the residuals within 3 sigma_prev, over 0.9866 (the RMS of a Gaussian cut at
+// +-3 sigma): the scale of the points on the plane, whatever lies farther off.
+double TrimmedSigma(const std::vector<Eigen::Vector3d>& points, const Plane& plane, double sigma_prev) {
   double sum = 0;
   int n = 0;
   for (const Eigen::Vector3d& x : points) {
     const double r = plane.SignedDistance(x);
-    if (std::abs(r) < c) {
+    if (std::abs(r) <= 3 * sigma_prev) {
       sum += r * r;
       ++n;
     }
   }
-  return n > 0 ? std::sqrt(sum / n) : 0.0;
+  return n > 0 ? std::sqrt(sum / n) / 0.9866 : sigma_prev;
 }
 
 // Lateral extent: the larger side of the bounding box of the points in the plane frame.
@@ -135,11 +140,15 @@ Plane LeastMedianPlane(const std::vector<Eigen::Vector3d>& points, const PlaneFi
   return *all;
 }
 
-Plane TukeyRefine(const std::vector<Eigen::Vector3d>& points, Plane plane, int iterations,
-                  double sigma_floor) {
+// Tukey IRLS at 4.685 sigma; sigma starts from the lower quartile of |r| on the LMedS plane and
+// is then the trimmed RMS, so that a relief off the plane (pads, a sphere) never enters the
+// scale. Returns the plane and its sigma.
+std::pair<Plane, double> TukeyRefine(const std::vector<Eigen::Vector3d>& points, Plane plane,
+                                     int iterations, double sigma_floor) {
   std::vector<double> weight(points.size());
+  double sigma = std::max(RobustSigma(points, plane), sigma_floor);
   for (int it = 0; it < iterations; ++it) {
-    const double c = kTukeyC * std::max(RobustSigma(points, plane), sigma_floor);
+    const double c = kTukeyC * sigma;
     for (std::size_t k = 0; k < points.size(); ++k) {
       const double u = plane.SignedDistance(points[k]) / c;
       weight[k] = std::abs(u) < 1 ? (1 - u * u) * (1 - u * u) : 0.0;
@@ -147,8 +156,9 @@ Plane TukeyRefine(const std::vector<Eigen::Vector3d>& points, Plane plane, int i
     const std::optional<Plane> next = WeightedPlane(points, weight);
     if (!next) break;
     plane = *next;
+    sigma = std::max(TrimmedSigma(points, plane, sigma), sigma_floor);
   }
-  return plane;
+  return {plane, sigma};
 }
 
 }  // namespace
@@ -197,8 +207,7 @@ PlaneFit FitReferencePlane(const std::vector<Eigen::Vector3d>& points, const Pla
   PlaneFit fit;
   const Plane start = LeastMedianPlane(points, options);
   const double extent0 = LateralExtent(points, start);
-  fit.plane = TukeyRefine(points, start, options.irls_iterations, 1e-12 * extent0);
-  fit.sigma_m = InlierSigma(points, fit.plane, 1e-12 * extent0);
+  std::tie(fit.plane, fit.sigma_m) = TukeyRefine(points, start, options.irls_iterations, 1e-12 * extent0);
   fit.extent_m = LateralExtent(points, fit.plane);
   int inliers = 0;
   const double limit = std::max(3 * fit.sigma_m, 1e-12 * fit.extent_m);

@@ -29,7 +29,8 @@ struct Plane {
 };
 
 // Least median of squares over seeded 3-point samples, then iteratively reweighted least
-// squares (Tukey biweight at 4.685 robust sigmas, sigma = 1.4826 MAD).
+// squares (Tukey biweight at 4.685 sigma; sigma from the lower quartile of |r| at the start, then
+// the RMS of the residuals within 3 sigma, so that relief off the plane never sets the scale).
 struct PlaneFitOptions {
   int samples = 400;
   int irls_iterations = 10;
@@ -42,7 +43,7 @@ struct PlaneFitOptions {
 
 struct PlaneFit {
   Plane plane;
-  double sigma_m = 0;            // RMS residual of the points within 4.685 x 1.4826 MAD
+  double sigma_m = 0;            // residual scale of the plane's points (trimmed RMS)
   double inlier_fraction = 0;    // points within 3 sigma
   double extent_m = 0;           // lateral extent used by the planarity test
   bool planar = false;

@@ -48,6 +48,20 @@ TEST(FitReferencePlane, RecoversATiltedPlaneWithOutliers) {
   EXPECT_TRUE(fit.planar) << fit.warning;
 }
 
+TEST(FitReferencePlane, PadsOnNearlyHalfTheAreaDoNotTiltIt) {
+  // 0.5 um pads over 45% of the area, 50 nm noise: a MAD scale (about 2.5 sigma here) would let
+  // the pads into the Tukey support and tilt the plane towards them.
+  const std::vector<Eigen::Vector3d> points =
+      Sample(20000, 50e-9, 12, [](double x, double) { return x > 5e-6 ? 0.5e-6 : 0.0; });
+  const PlaneFit fit = FitReferencePlane(points);
+  const Eigen::Vector3d normal = WorldFromSpecimen().linear().col(2);
+  // Over the 100 um specimen, 0.002 deg is 3.5 nm of height.
+  EXPECT_GT(std::abs(fit.plane.normal.dot(normal)), std::cos(0.002 * M_PI / 180));
+  EXPECT_NEAR(fit.sigma_m, 50e-9, 3e-9);
+  EXPECT_NEAR(fit.inlier_fraction, 0.55, 0.02);
+  EXPECT_TRUE(fit.planar) << fit.warning;
+}
+
 TEST(FitReferencePlane, WarnsOnAHemisphere) {
   const std::vector<Eigen::Vector3d> points = Sample(4000, 0, 3, [](double x, double y) {
     return std::sqrt(std::max(0.0, 60e-6 * 60e-6 - x * x - y * y));
