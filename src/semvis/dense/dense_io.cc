@@ -1,8 +1,6 @@
 #include "semvis/dense/dense_io.h"
 
 #include <Eigen/LU>
-#include <bit>
-#include <cstring>
 #include <nlohmann/json.hpp>
 
 #include "semvis/core/check.h"
@@ -12,14 +10,6 @@
 namespace semvis {
 
 namespace {
-
-template <typename T>
-void Append(std::string& out, T value) {
-  static_assert(std::endian::native == std::endian::little, "PLY writer assumes little endian");
-  char bytes[sizeof(T)];
-  std::memcpy(bytes, &value, sizeof(T));
-  out.append(bytes, sizeof(T));
-}
 
 double Number(const nlohmann::json& j, const char* key, const std::string& where) {
   SEMVIS_CHECK(j.contains(key) && j.at(key).is_number(), where << ": \"" << key << "\" must be a number");
@@ -135,12 +125,12 @@ std::string DensePlyBytes(const DenseResult& result, const std::string& units) {
       "property float sigma\nproperty uchar views\nproperty uchar pairs\nend_header\n";
   out.reserve(out.size() + result.points.size() * 45);
   for (const DensePoint& p : result.points) {
-    for (int k = 0; k < 3; ++k) Append(out, p.position[k]);
-    for (int k = 0; k < 3; ++k) Append(out, p.normal[k]);
-    for (int k = 0; k < 3; ++k) Append(out, p.grey);
-    Append(out, p.sigma);
-    Append(out, p.views);
-    Append(out, p.pairs);
+    for (int k = 0; k < 3; ++k) AppendLittleEndian(out, p.position[k]);
+    for (int k = 0; k < 3; ++k) AppendLittleEndian(out, p.normal[k]);
+    for (int k = 0; k < 3; ++k) AppendLittleEndian(out, p.grey);
+    AppendLittleEndian(out, p.sigma);
+    AppendLittleEndian(out, p.views);
+    AppendLittleEndian(out, p.pairs);
   }
   return out;
 }

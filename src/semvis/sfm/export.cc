@@ -115,14 +115,6 @@ void WriteCamerasJson(const std::filesystem::path& path, const Reconstruction& r
 
 namespace {
 
-template <typename T>
-void AppendLittleEndian(std::string& out, T value) {
-  static_assert(std::endian::native == std::endian::little, "PLY writer assumes little endian");
-  char bytes[sizeof(T)];
-  std::memcpy(bytes, &value, sizeof(T));
-  out.append(bytes, sizeof(T));
-}
-
 std::string FileName(const std::vector<std::string>& image_names, int index) {
   if (index >= 0 && index < static_cast<int>(image_names.size())) {
     const std::string name = std::filesystem::path(image_names[index]).filename().string();

@@ -32,7 +32,9 @@
 // and points3D.txt the matching tracks; without observations both lists are empty.
 #pragma once
 
+#include <bit>
 #include <cstddef>
+#include <cstring>
 #include <filesystem>
 #include <string>
 #include <string_view>
@@ -52,6 +54,15 @@ std::string CamerasJsonText(const Reconstruction& reconstruction,
                             const std::vector<std::string>& image_names = {});
 void WriteCamerasJson(const std::filesystem::path& path, const Reconstruction& reconstruction,
                       const std::vector<std::string>& image_names = {});
+
+// Appends the bytes of an arithmetic value in little-endian order (binary PLY bodies).
+template <typename T>
+void AppendLittleEndian(std::string& out, T value) {
+  static_assert(std::endian::native == std::endian::little, "PLY writer assumes little endian");
+  char bytes[sizeof(T)];
+  std::memcpy(bytes, &value, sizeof(T));
+  out.append(bytes, sizeof(T));
+}
 
 enum class PlyFormat { kBinary, kAscii };
 std::string MeshPlyBytes(const TriangleMesh& mesh, PlyFormat format);
