@@ -40,6 +40,12 @@ if(SEMVIS_BUILD_TESTS)
   add_test(NAME apps/dense_cli COMMAND bash ${PROJECT_SOURCE_DIR}/tests/cli/dense_cli_test.sh $<TARGET_FILE:semvis>
            ${PROJECT_SOURCE_DIR})
   set_tests_properties(apps/dense_cli PROPERTIES TIMEOUT 600)
+  # `semvis reconstruct` outputs (issue 17): every file with the defaults on real brassica; no
+  # mesh.ply, the reason and the other files when the mesh budget is spent; byte-identical files
+  # from a second run and from --threads 1; bad budgets exit 2.
+  add_test(NAME apps/reconstruct_cli COMMAND bash ${PROJECT_SOURCE_DIR}/tests/cli/reconstruct_cli_test.sh
+           $<TARGET_FILE:semvis> ${PROJECT_SOURCE_DIR})
+  set_tests_properties(apps/reconstruct_cli PROPERTIES TIMEOUT 600)
   # `semvis calibrate`: bad input (exit 2, one line, no calib.json) and a simulated tilt series.
   add_test(NAME apps/calibrate_cli COMMAND bash ${PROJECT_SOURCE_DIR}/tests/cli/calibrate_cli_test.sh
            $<TARGET_FILE:semvis> ${PROJECT_SOURCE_DIR})

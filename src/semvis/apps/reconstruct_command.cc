@@ -1,6 +1,7 @@
 // `semvis reconstruct [--camera parallel|perspective|auto] [--pixel-size M] [--focal-length PX]
-// [--window W] [--threads N] [--no-mesh] [--mesh-points N] [--no-report] [--ascii-mesh] -o DIR
-// IMAGES...`: structure from motion of an SEM series (thesis secs. 5.1, 5.3; sfm/pipeline.h).
+// [--window W] [--threads N] [--no-mesh] [--mesh-points N] [--mesh-cpu-s S] [--mesh-memory-mb
+// MB] [--no-report] [--ascii-mesh] -o DIR IMAGES...`: structure from motion of an SEM series
+// (thesis secs. 5.1, 5.3; sfm/pipeline.h).
 // Writes, each file atomically and as soon as it is ready, in this order:
 //   DIR/points.ply, DIR/cameras.json         (sfm/export.h)
 //   DIR/colmap/{cameras,images,points3D}.txt  COLMAP text model (sfm/export.h)
@@ -205,6 +206,13 @@ int RunReconstruct(int argc, char** argv) {
   app.add_option("--mesh-points", mesh_options.max_points,
                  "thin the cloud to at most N points (grid) before the Poisson surface; 0: all")
       ->capture_default_str();
+  app.add_option("--mesh-cpu-s", mesh_options.budget_seconds,
+                 "CPU seconds the Poisson stage may take; past them there is no mesh.ply and the "
+                 "summary says why (0 with --mesh-memory-mb 0: no budget)")
+      ->capture_default_str();
+  app.add_option("--mesh-memory-mb", mesh_options.budget_memory_mb,
+                 "megabytes of memory the Poisson stage may add (as --mesh-cpu-s)")
+      ->capture_default_str();
   app.add_flag("--no-report", no_report, "do not write DIR/report/");
   app.add_flag("--ascii-mesh", ascii_mesh, "write mesh.ply as ASCII (default: binary)");
   std::string calibration_file;
@@ -217,9 +225,12 @@ int RunReconstruct(int argc, char** argv) {
 
   SEMVIS_CHECK(window >= 1, "--window must be >= 1, got " << window);
   SEMVIS_CHECK(threads >= 0, "--threads must be >= 0, got " << threads);
-  SEMVIS_CHECK(mesh_options.Check(), "--mesh-points must be 0 or at least "
-                                         << mesh_options.min_points << ", got "
-                                         << mesh_options.max_points);
+  SEMVIS_CHECK(mesh_options.max_points == 0 || mesh_options.max_points >= mesh_options.min_points,
+               "--mesh-points must be 0 or at least " << mesh_options.min_points << ", got "
+                                                      << mesh_options.max_points);
+  SEMVIS_CHECK(mesh_options.budget_seconds >= 0 && mesh_options.budget_memory_mb >= 0,
+               "--mesh-cpu-s and --mesh-memory-mb must be >= 0, got "
+                   << mesh_options.budget_seconds << ", " << mesh_options.budget_memory_mb);
   SEMVIS_CHECK(pixel_size_m >= 0 && std::isfinite(pixel_size_m),
                "--pixel-size must be a positive number of metres, got " << pixel_size_m);
   SEMVIS_CHECK(paths.size() >= 3, "need at least 3 images, got " << paths.size());

@@ -498,10 +498,26 @@ long AddressSpaceBytes() {
   return pages * sysconf(_SC_PAGESIZE);
 }
 
-// Runs `work` in a child process with at most `memory_mb` of address space more than this
-// process holds (RLIMIT_AS, so an allocation past it fails inside the child) and `seconds`
-// of CPU time (RLIMIT_CPU: SIGXCPU ends it): a stage that runs away stops with a reason, and
-// this process keeps its memory. CPU time, not wall time, so that a loaded machine does not
+// Memory that process `pid` holds for itself: Private_Clean + Private_Dirty of
+// /proc/PID/smaps_rollup, in bytes (0 when unreadable). A forked child starts with every page
+// shared with its parent and reuses the parent's free heap without new address space, so
+// this, not its address space or RSS, is what it adds.
+double PrivateBytes(pid_t pid) {
+  std::ifstream rollup("/proc/" + std::to_string(pid) + "/smaps_rollup");
+  std::string key;
+  std::getline(rollup, key);  // the address range line
+  double kb = 0, total = 0;
+  while (rollup >> key >> kb) {
+    if (key == "Private_Clean:" || key == "Private_Dirty:") total += kb;
+    rollup.ignore(1 << 20, '\n');
+  }
+  return total * 1024.0;
+}
+
+// Runs `work` in a child process with at most `memory_mb` of its own memory (PrivateBytes,
+// polled every 0.1 s; and RLIMIT_AS at this process's address space + memory_mb, so that a
+// fast runaway fails inside the child) and `seconds` of CPU time (RLIMIT_CPU: SIGXCPU ends
+// it): a stage that runs away stops with a reason, and this process keeps its memory. CPU time, not wall time, so that a loaded machine does not
 // change the outcome; a wall limit of 4 x seconds + 10 s only catches a child that waits.
 // Returns the child's bytes, or an empty optional and `why`.
 std::optional<std::string> RunBounded(const std::function<std::string()>& work, double seconds,
@@ -559,7 +575,7 @@ std::optional<std::string> RunBounded(const std::function<std::string()>& work, 
   std::string bytes;
   const auto deadline = std::chrono::steady_clock::now() +
                         std::chrono::duration<double>(seconds > 0 ? 4 * seconds + 10 : 1e9);
-  bool timed_out = false;
+  bool timed_out = false, over_memory = false;
   char buffer[1 << 16];
   for (;;) {
     const double left_s =
@@ -568,8 +584,12 @@ std::optional<std::string> RunBounded(const std::function<std::string()>& work, 
       timed_out = true;
       break;
     }
+    if (memory_mb > 0 && PrivateBytes(pid) > memory_mb * 1048576.0) {
+      over_memory = true;
+      break;
+    }
     pollfd pfd{fds[0], POLLIN, 0};
-    const int ready = poll(&pfd, 1, static_cast<int>(std::min(left_s * 1000.0 + 1, 1e6)));
+    const int ready = poll(&pfd, 1, static_cast<int>(std::min(left_s * 1000.0 + 1, 100.0)));
     if (ready < 0 && errno == EINTR) continue;
     if (ready <= 0) continue;
     const ssize_t n = read(fds[0], buffer, sizeof buffer);
@@ -578,7 +598,7 @@ std::optional<std::string> RunBounded(const std::function<std::string()>& work, 
     bytes.append(buffer, static_cast<std::size_t>(n));
   }
   close(fds[0]);
-  if (timed_out) kill(pid, SIGKILL);
+  if (timed_out || over_memory) kill(pid, SIGKILL);
   int status = 0;
   while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {
   }
@@ -586,6 +606,8 @@ std::optional<std::string> RunBounded(const std::function<std::string()>& work, 
   if (timed_out) {
     reason << "the meshing process did not finish within " << 4 * seconds + 10
            << " s of wall time (stopped)";
+  } else if (over_memory || (!bytes.empty() && bytes[0] == 'm')) {
+    reason << "stopped at the mesh memory budget of " << memory_mb << " MB";
   } else if (WIFSIGNALED(status) && (WTERMSIG(status) == SIGXCPU || WTERMSIG(status) == SIGKILL)) {
     reason << "stopped at the mesh CPU-time budget of " << seconds << " s";
   } else if (WIFSIGNALED(status)) {
@@ -593,8 +615,6 @@ std::optional<std::string> RunBounded(const std::function<std::string()>& work, 
            << strsignal(WTERMSIG(status)) << ")";
   } else if (bytes.empty()) {
     reason << "the meshing process ended without a result";
-  } else if (bytes[0] == 'm') {
-    reason << "stopped at the mesh memory budget of " << memory_mb << " MB";
   } else if (bytes[0] == 'e') {
     reason << "the meshing process failed: " << bytes.substr(1);
   } else {

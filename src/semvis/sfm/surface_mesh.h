@@ -59,8 +59,9 @@ struct SurfaceMeshOptions {
   double min_component_fraction = 0.01;
   // Budget of the Poisson stage (Delaunay refinement, solve, level set), run in a child
   // process: CPU seconds (not wall time: the outcome must not depend on the machine's load)
-  // and megabytes of address space beyond the caller's. Both 0: run in this process without
-  // a budget. Poisson on 30,000 points (the max_points default) takes about 5 CPU s.
+  // and megabytes of the child's own memory (the pages it allocates or copies from the
+  // caller). Both 0: run in this process without a budget. Poisson on 30,000 points (the
+  // max_points default) takes about 3 CPU s.
   double budget_seconds = 30.0;
   double budget_memory_mb = 2048.0;
   bool Check() const;
