@@ -12,6 +12,7 @@ work=$(mktemp -d "${TMPDIR:-/tmp}/semvis_dense_cli.XXXXXX")
 trap 'rm -rf "$work"' EXIT
 failures=0
 fail() { echo "FAIL $*"; failures=$((failures + 1)); }
+[[ -d "$real/brassica" && -d "$real/pollen-a" ]] || { echo "FAIL no real series under $real"; exit 1; }
 
 expect_usage() {  # NAME DIR ARGS...: exit 2, one stderr line, no dense.ply in DIR
   local name=$1 dir=$2
