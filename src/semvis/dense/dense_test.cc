@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <random>
 
 #include "semvis/dense/dense_test_util.h"
 
@@ -78,6 +79,64 @@ TEST(Dense, TexturedPlaneEndToEnd) {
     EXPECT_GT(p.refined, 0.7 * kWidth * kHeight);
     EXPECT_LT(p.median_sigma_px, 0.1);
   }
+}
+
+// The same plane seen by perspective cameras (f 4000 px, 3000 units away, tilts -5, 0, 5 deg
+// about x: a vertical baseline, so stereoRectify's canvas is transposed).
+TEST(Dense, PerspectivePlaneEndToEnd) {
+  const testing::Texture texture(5);
+  Reconstruction rec;
+  rec.camera_model = "perspective";
+  rec.focal_length_px = 4000;
+  std::vector<ImageU8> images;
+  const Eigen::Vector2d c(0.5 * (kWidth - 1), 0.5 * (kHeight - 1));
+  for (int f = 0; f < 3; ++f) {
+    ReconstructedFrame frame;
+    frame.image_index = f;
+    frame.camera_from_world =
+        Eigen::AngleAxisd((f - 1) * 5.0 * 3.14159265358979323846 / 180, Eigen::Vector3d::UnitX())
+            .toRotationMatrix();
+    frame.translation = Eigen::Vector3d(0, 0, 3000);  // the world origin 3000 in front
+    frame.scale = rec.focal_length_px / 3000;
+    rec.frames.push_back(frame);
+    // Each pixel's ray from the centre -R^T T meets the plane n . X = 0.
+    const Eigen::Vector3d centre = -frame.camera_from_world.transpose() * frame.translation;
+    std::mt19937 rng(30 + f);
+    std::normal_distribution<double> gauss(0.0, 2.0);
+    ImageU8 image(kWidth, kHeight);
+    for (int y = 0; y < kHeight; ++y) {
+      for (int x = 0; x < kWidth; ++x) {
+        const Eigen::Vector3d ray = frame.camera_from_world.transpose() *
+                                    Eigen::Vector3d((x - c.x()) / 4000, (y - c.y()) / 4000, 1);
+        const Eigen::Vector3d p = centre - kNormal.dot(centre) / kNormal.dot(ray) * ray;
+        image(x, y) = testing::ToGrey(texture(p.x() * frame.scale, p.y() * frame.scale) + gauss(rng));
+      }
+    }
+    images.push_back(image);
+  }
+  for (int i = 0; i < 200; ++i) {
+    ReconstructedPoint p;
+    const double x = (-100 + (i % 20) * 10) / 1.3, y = (-80 + (i / 20) * 16) / 1.3;
+    p.position = Eigen::Vector3d(x, y, -(kNormal.x() * x + kNormal.y() * y) / kNormal.z());
+    rec.points.push_back(p);
+  }
+  DenseOptions options;
+  const DenseResult r = RunDense(rec, images, options);
+  ASSERT_TRUE(r.ok()) << r.reason;
+  EXPECT_EQ(r.pairs.size(), 3u);
+  EXPECT_GT(r.points.size(), 0.6 * kWidth * kHeight);
+  double sum2 = 0, signed_sum = 0;
+  for (const DensePoint& p : r.points) {
+    const double e = kNormal.dot(p.position) * 4000 / 3000;  // in pixels at the plane
+    sum2 += e * e;
+    signed_sum += e;
+  }
+  const double rms_px = std::sqrt(sum2 / r.points.size());
+  std::printf("perspective plane: mean %.4f rms %.4f px, consistency %.4f px\n",
+              signed_sum / r.points.size(), rms_px, r.mean_consistency_px);
+  EXPECT_LT(std::abs(signed_sum / r.points.size()), 0.1);
+  EXPECT_LT(rms_px, 0.6);
+  EXPECT_LT(r.mean_consistency_px, 0.1);
 }
 
 TEST(Dense, TooFewFramesAndNoBaselineAreResults) {
