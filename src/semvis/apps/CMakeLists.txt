@@ -1,7 +1,7 @@
 # The `semvis` command line: one table from subcommand to RunX (main.cc).
 add_executable(semvis main.cc cli.cc camera_command.cc scan_time_command.cc info_command.cc
   model_command.cc mesh_info_command.cc simulate_command.cc
-  track_command.cc live_command.cc plot_command.cc plot_util.cc python_plots.cc force_command.cc factorize_command.cc reconstruct_command.cc
+  track_command.cc live_command.cc serve_command.cc plot_command.cc plot_util.cc python_plots.cc force_command.cc factorize_command.cc reconstruct_command.cc
   dense_command.cc
   drift_command.cc optics_fit_command.cc calibrate_command.cc profile_command.cc)
 target_compile_options(semvis PRIVATE ${SEMVIS_WARNINGS})

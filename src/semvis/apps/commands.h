@@ -12,6 +12,7 @@ int RunMeshInfo(int argc, char** argv);
 int RunSimulate(int argc, char** argv);
 int RunTrack(int argc, char** argv);
 int RunLive(int argc, char** argv);
+int RunServe(int argc, char** argv);
 int RunPlot(int argc, char** argv);
 int RunForce(int argc, char** argv);
 int RunFactorize(int argc, char** argv);

@@ -24,6 +24,7 @@ constexpr Command kCommands[] = {
     {"model", semvis::apps::RunModel, "write a CAD model (gripper, probe, pollen, from-mask, ...) as STL"},
     {"track", semvis::apps::RunTrack, "track rigid bodies through SEM images (model-based edges)"},
     {"live", semvis::apps::RunLive, "live closed-loop tracking on the simulated SEM, full frame or regions of interest"},
+    {"serve", semvis::apps::RunServe, "the live viewer in the browser: a tracking session, its controls and a reconstruction"},
     {"plot", semvis::apps::RunPlot, "plot tracked poses against frame number (PNG)"},
     {"force", semvis::apps::RunForce, "force sensing: spring stiffness from tracked probe and cantilever poses (sec. 4.9.1)"},
     {"mesh-info", semvis::apps::RunMeshInfo, "triangles, edge classes, bounding box of an STL model, as JSON"},

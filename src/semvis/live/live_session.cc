@@ -114,6 +114,25 @@ LiveSession::LiveSession(ScanController& controller, const ScanRequest& full_fra
 
 LiveSession::~LiveSession() = default;
 
+void LiveSession::ResetPose(int body, const SE3& camera_from_model) {
+  SEMVIS_CHECK(body >= 0 && body < static_cast<int>(lost_.size()),
+               "reset: body " << body << " does not exist (" << lost_.size() << " bodies)");
+  SEMVIS_CHECK(camera_from_model.matrix().allFinite(), "reset: the pose of body " << body << " is not finite");
+  tracker_.ResetPose(body, camera_from_model);
+  last_ok_pose_[body] = camera_from_model;
+  last_all_ok_poses_[body] = camera_from_model;
+  good_s_[body] = std::numeric_limits<double>::quiet_NaN();  // velocity unknown
+  // A hand-placed pose is rough: tracked from it, a body 20 px off locked onto other edges and
+  // was reported ok (the fine search is +-12 px). Searched for as after a loss instead, the body
+  // alone from this pose (the others are where they were), it is found, refined, then tracked.
+  std::fill(lost_.begin(), lost_.end(), std::uint8_t{0});
+  lost_[body] = 1;
+  mode_ = Mode::kSearching;
+  retries_ = 0;
+  force_full_ = true;
+  have_plan_ = false;
+}
+
 ScanRequest LiveSession::NextRequest(LiveScanKind* kind) const {
   if (mode_ == Mode::kSearching) {
     *kind = LiveScanKind::kCoarse;

@@ -132,6 +132,13 @@ class LiveSession {
 
   // One scan, its tracking (or re-acquisition) and the plan of the next scan.
   LiveStep Step();
+  // Sets a body's pose from outside the loop (an operator's drag on the viewer) as the start of
+  // a search: the next scans are coarse fields until Reacquire finds the body (alone; the others
+  // are excluded from the search mask) near this pose, then it is refined and tracked
+  // (Tracker::ResetPose: no velocity; the edge-profile calibration is kept). A later loss
+  // searches from this pose too. Throws InvalidArgument for a body out of range or a
+  // non-finite pose.
+  void ResetPose(int body, const SE3& camera_from_model);
   const Tracker& tracker() const { return tracker_; }
   const LiveOptions& options() const { return options_; }
   bool target_reachable() const { return target_reachable_; }

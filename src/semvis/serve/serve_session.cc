@@ -105,6 +105,8 @@ class Engine {
   // loop cannot start (a body outside the field, bad options).
   virtual void Restart(const LiveOptions& options, const std::vector<EdgeModel>& models,
                        const std::vector<SE3>& poses) = 0;
+  // A body's pose set from outside (reset_pose); throws InvalidArgument for a bad one.
+  virtual void ResetPose(int body, const SE3& camera_from_model) = 0;
   virtual std::vector<SE3> Truth(double t_s) const = 0;
   virtual bool has_truth() const = 0;
   virtual bool supports_roi() const = 0;
@@ -155,6 +157,7 @@ class SimulatedEngine : public Engine {
     session_ = std::move(session);
     coarse_step_ = options.coarse_step;
   }
+  void ResetPose(int body, const SE3& camera_from_model) override { session_->ResetPose(body, camera_from_model); }
   std::vector<SE3> Truth(double t_s) const override {
     std::vector<SE3> out;
     for (const BodyPose& p : sem_->GroundTruth(t_s)) out.push_back(p.camera_from_model);
@@ -232,6 +235,7 @@ class ReplayEngine : public Engine {
   void Restart(const LiveOptions&, const std::vector<EdgeModel>& models, const std::vector<SE3>& poses) override {
     tracker_ = std::make_unique<Tracker>(camera_, models, poses, options_);
   }
+  void ResetPose(int body, const SE3& camera_from_model) override { tracker_->ResetPose(body, camera_from_model); }
   std::vector<SE3> Truth(double) const override { return {}; }
   bool has_truth() const override { return false; }
   bool supports_roi() const override { return false; }
@@ -631,7 +635,31 @@ std::string ServeSession::Impl::ResetPose(const nlohmann::json& j) {
     const Eigen::Vector3d lateral(shift.x() * pixel_m, shift.y() * pixel_m, 0.0);
     poses[body] = SE3(spin, centre + lateral - spin * centre) * poses[body];
   }
-  return RestartLocked(options.live, models, poses, action);
+  // The body must stay in view: some vertex of its model inside the image.
+  const Camera& camera = engine->camera();
+  const bool in_view = std::any_of(models[body].mesh.vertices.begin(), models[body].mesh.vertices.end(),
+                                   [&](const Eigen::Vector3d& v) {
+                                     const Eigen::Vector2d p = Project(camera, poses[body] * v);
+                                     return p.allFinite() && p.x() >= 0 && p.y() >= 0 && p.x() <= Width(camera) - 1 &&
+                                            p.y() <= Height(camera) - 1;
+                                   });
+  if (!in_view) {
+    return action + ": body " + std::to_string(body) + " would be outside the " + std::to_string(Width(camera)) + "x" +
+           std::to_string(Height(camera)) + " image";
+  }
+  try {
+    engine->ResetPose(body, poses[body]);
+  } catch (const InvalidArgument& e) {
+    return action + ": " + WithoutLocation(e.what());
+  }
+  last_poses[body].result = BodyTrackResult{};
+  last_poses[body].result.camera_from_model = poses[body];
+  // Until the loop has found it near this pose (LiveSession::ResetPose), the body is not measured.
+  last_poses[body].result.status = engine->supports_roi() ? TrackStatus::kLost : TrackStatus::kOk;
+  if (engine->supports_roi()) last_poses[body].result.reason = "searching near the pose set by hand";
+  last_poses[body].has_truth = false;
+  Publish(nullptr);
+  return {};
 }
 
 std::string ServeSession::Impl::Save(const nlohmann::json& j) {

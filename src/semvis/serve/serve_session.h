@@ -11,8 +11,8 @@
 //
 // Control (Control, the JSON of POST /api/control) changes the session between steps. ROI on/off
 // and load_model restart the loop (a new LiveSession on the same microscope and clock) from
-// the current poses; reset_pose does the same with the body's new pose (a pose reset is a new
-// start for the loop: velocities, plan and loss state refer to the old pose). A bad value
+// the current poses; reset_pose sets the body's pose in the running loop (LiveSession::ResetPose:
+// a new start for that body, the next scan a full frame). A bad value
 // changes nothing and returns the reason.
 //
 // Memory stays flat over long sessions: the poses and frames lines are spooled to files in a

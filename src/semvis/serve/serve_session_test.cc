@@ -112,7 +112,7 @@ TEST(ServeSession, StateBeforeAndAfterSteps) {
   EXPECT_FALSE(s["running"]);
   EXPECT_TRUE(s["truth"]);
   EXPECT_EQ(s["image"]["width"], 500);
-  ASSERT_EQ(s["bodies"].size(), 1u);
+  ASSERT_EQ(s["bodies"].size(), 2u);  // the gripper's two arms
   EXPECT_TRUE(s["bodies"][0]["error_px"].is_null());
   EXPECT_TRUE(session->Latest()->overlay_png.empty());
   EXPECT_TRUE(session->RawPng().empty());
@@ -127,15 +127,17 @@ TEST(ServeSession, StateBeforeAndAfterSteps) {
   EXPECT_LT(body["sigma_px"].get<double>(), 0.5);
   EXPECT_GT(body["rms_px"].get<double>(), 0.0);
   EXPECT_EQ(body["pose"]["rotation"].size(), 3u);
-  // The outline: polylines inside the image, at least a few hundred pixels of edge.
+  // The outline: polylines of the visible edges, a few hundred pixels of them inside the image
+  // (the arms reach beyond its bottom edge).
   double length = 0;
+  auto inside = [](const json& p) {
+    return p[0].get<double>() >= 0 && p[0].get<double>() <= 499 && p[1].get<double>() >= 0 && p[1].get<double>() <= 499;
+  };
   for (const json& line : body["outline"]) {
     for (std::size_t k = 1; k < line.size(); ++k) {
-      const double du = line[k][0].get<double>() - line[k - 1][0].get<double>();
-      const double dv = line[k][1].get<double>() - line[k - 1][1].get<double>();
-      length += std::hypot(du, dv);
-      EXPECT_GE(line[k][0].get<double>(), -1.0);
-      EXPECT_LE(line[k][0].get<double>(), 501.0);
+      if (!inside(line[k]) || !inside(line[k - 1])) continue;
+      length += std::hypot(line[k][0].get<double>() - line[k - 1][0].get<double>(),
+                           line[k][1].get<double>() - line[k - 1][1].get<double>());
     }
   }
   EXPECT_GT(length, 300.0);
@@ -208,18 +210,23 @@ TEST(ServeSession, ResetPoseByDragReconverges) {
   s = Control(*session, {{"action", "reset_pose"}, {"body", 0}, {"shift_px", {20, 0}}, {"rotate_deg", 0}});
   EXPECT_NEAR(s["bodies"][0]["outline"][0][0][0].get<double>() - u_before, 20.0, 0.05);
   EXPECT_NEAR(s["bodies"][0]["outline"][0][0][1].get<double>() - v_before, 0.0, 0.05);
+  EXPECT_EQ(s["bodies"][0]["status"], "lost");  // searched for from the new pose, not yet measured
   double error = NAN;
   for (int i = 0; i < 8; ++i) {
     s = Control(*session, {{"action", "step"}});
+
+
     if (!s["bodies"][0]["error_px"].is_null() && s["bodies"][0]["status"] == "ok") {
       error = s["bodies"][0]["error_px"].get<double>();
     }
   }
   EXPECT_LT(error, 0.5);
   // A rotation about the centre's projection keeps the centre where it was.
-  s = Control(*session, {{"action", "reset_pose"}, {"body", 0}, {"rotate_deg", 90}});
-  s = Control(*session, {{"action", "reset_pose"}, {"body", 0}, {"rotate_deg", -90}});
+  s = Control(*session, {{"action", "reset_pose"}, {"body", 0}, {"rotate_deg", 10}});
+  s = Control(*session, {{"action", "reset_pose"}, {"body", 0}, {"rotate_deg", -10}});
+  for (int i = 0; i < 4; ++i) s = Control(*session, {{"action", "step"}});
   EXPECT_EQ(s["bodies"][0]["status"], "ok");
+  EXPECT_LT(s["bodies"][0]["error_px"].get<double>(), 0.5);
 }
 
 TEST(ServeSession, RoiRaisesTheRate) {

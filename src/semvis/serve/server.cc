@@ -228,6 +228,9 @@ int ViewerServer::Start() {
   SEMVIS_CHECK_RUNTIME(bound, s.options.bind << ":" << s.options.port
                                              << ": cannot listen (the port is in use, or the address is not this host's)");
   s.listener = std::thread([&s] { s.http.listen_after_bind(); });
+  // httplib's stop() does nothing before the listening thread has marked the server running, so
+  // a Stop() right after Start() would leave it listening and the join hanging: wait for it.
+  while (!s.http.is_running()) std::this_thread::sleep_for(std::chrono::milliseconds(1));
   return s.port;
 }
 
