@@ -21,7 +21,7 @@ endfunction()
 
 # Core without image_io (OpenCV), lie and the mesh layer without model_from_mask (OpenCV).
 semvis_fuzz_library(NAME semvis_fuzz_mesh
-  SRCS core/check.cc core/log.cc core/file.cc lie/so3.cc lie/se3.cc lie/se2.cc
+  SRCS core/check.cc core/log.cc core/file.cc core/paths.cc lie/so3.cc lie/se3.cc lie/se2.cc
        mesh/mesh.cc mesh/stl.cc mesh/generators.cc)
 semvis_fuzz_library(NAME semvis_fuzz_camera
   SRCS camera/camera.cc camera/sem_optics.cc camera/camera_io.cc DEPS semvis_fuzz_mesh)

@@ -13,6 +13,8 @@
 #include "semvis/calib/tilt_calibration.h"
 #include "semvis/camera/sem_optics.h"
 #include "semvis/core/check.h"
+#include "semvis/core/file.h"
+#include "semvis/core/paths.h"
 #include "semvis/core/log.h"
 #include "semvis/features/features.h"
 #include "semvis/microscope/sem_tiff.h"
@@ -110,6 +112,7 @@ int RunCalibrate(int argc, char** argv) {
                  "standard deviation of the stage tilt prior (default 0.1)");
   app.add_option("--threads", options.threads, "Ceres threads");
   if (const auto code = Parse(app, argc, argv)) return *code;
+  CheckOutputFile(output);
 
   SEMVIS_CHECK(paths.size() >= 3,
                "a tilt series needs at least 3 images, got " << paths.size());

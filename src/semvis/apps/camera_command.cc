@@ -70,6 +70,10 @@ int RunCamera(int argc, char** argv) {
   const bool parallel = model == "parallel" || (model == "auto" && regime.parallel_ok);
   const Camera camera = parallel ? Camera(optics.Parallel(magnification, wd_m, width, height))
                                  : Camera(optics.Perspective(magnification, wd_m, width, height));
+  SEMVIS_CHECK(CheckCamera(camera) && std::isfinite(optics.PixelSizeM(magnification, width)),
+               "--magnification " << magnification << " at --working-distance " << wd_m
+                                  << " m gives no finite camera (pixel size "
+                                  << optics.PixelSizeM(magnification, width) << " m)");
 
   nlohmann::json out;
   out["camera"] = CameraToJsonValue(camera);

@@ -17,6 +17,7 @@
 #include "semvis/calib/drift.h"
 #include "semvis/core/check.h"
 #include "semvis/core/file.h"
+#include "semvis/core/paths.h"
 #include "semvis/microscope/sem_tiff.h"
 
 namespace semvis::apps {
@@ -88,6 +89,8 @@ int RunDrift(int argc, char** argv) {
   app.add_option("--tiles", tiles, "uniformity grid: N x N tiles")->check(CLI::Range(2, 64))->capture_default_str();
   app.add_option("--corrected", corrected_dir, "also write the corrected frames (TIFF) to this folder");
   if (const auto exit_code = Parse(app, argc, argv)) return *exit_code;
+  CheckOutputFile(output);
+  if (!corrected_dir.empty()) CheckOutputFolder(corrected_dir);
   SEMVIS_CHECK(files.size() >= 3, "drift needs at least 3 images of one field, got " << files.size());
 
   std::vector<SemImage> images;

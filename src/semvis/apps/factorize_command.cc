@@ -13,6 +13,7 @@
 #include "semvis/apps/commands.h"
 #include "semvis/core/check.h"
 #include "semvis/core/file.h"
+#include "semvis/core/paths.h"
 #include "semvis/sfm/factorization.h"
 #include "semvis/sfm/measurement_matrix.h"
 
@@ -48,21 +49,36 @@ int RunFactorize(int argc, char** argv) {
   app.add_option("--rank", options.rank, "R, the number of columns of A and B")->required();
   app.add_flag("--affine", options.affine,
                "fix the last column of B to ones (A's last column is the translation)");
-  app.add_option("--restarts", options.restarts, "extra starts (perturbed and random)")
+  app.add_option("--restarts", options.restarts, "extra starts (perturbed and random), 0 .. 1000")
+      ->check(CLI::Range(0, 1000))
       ->capture_default_str();
-  app.add_option("--seed", options.seed, "seed for the restarts")->capture_default_str();
+  app.add_option("--seed", options.seed, "seed for the restarts")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   app.add_option("--max-iterations", options.max_iterations, "LM iterations per start")
       ->capture_default_str();
   app.add_option("--tolerance", options.tolerance, "relative cost decrease at which to stop")
       ->capture_default_str();
   app.add_option("-o,--output", out_path, "OUT.json with A, B and the residuals")->required();
   if (const auto exit_code = Parse(app, argc, argv)) return *exit_code;
+  CheckOutputFile(out_path);
 
   SEMVIS_CHECK(options.Check(), "invalid options: need --rank >= " << (options.affine ? 2 : 1)
                                     << ", --restarts >= 0, --max-iterations >= 0, --tolerance >= 0"
                                     << " (got rank " << options.rank << ")");
   const MeasurementMatrix data =
       ReadMeasurementMatrix(m_path, w_path, /*require_frame_pairs=*/false);
+  // The factors are determined only where every row and column has rank observed entries.
+  for (Eigen::Index i = 0; i < data.w.rows(); ++i) {
+    SEMVIS_CHECK(data.w.row(i).sum() >= options.rank,
+                 w_path << ": row " << i + 1 << " observes " << data.w.row(i).sum()
+                        << " entries, fewer than --rank " << options.rank);
+  }
+  for (Eigen::Index j = 0; j < data.w.cols(); ++j) {
+    SEMVIS_CHECK(data.w.col(j).sum() >= options.rank,
+                 w_path << ": column " << j + 1 << " observes " << data.w.col(j).sum()
+                        << " entries, fewer than --rank " << options.rank);
+  }
   SEMVIS_CHECK(options.rank <= data.Rows() && options.rank <= data.Cols(),
                "--rank " << options.rank << " exceeds the " << data.Rows() << " x " << data.Cols()
                          << " matrix in " << m_path);

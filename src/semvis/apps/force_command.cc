@@ -28,6 +28,7 @@
 #include "semvis/apps/python_plots.h"
 #include "semvis/core/check.h"
 #include "semvis/core/file.h"
+#include "semvis/core/paths.h"
 #include "semvis/track/force_sensing.h"
 
 namespace semvis::apps {
@@ -224,6 +225,7 @@ int RunForce(int argc, char** argv) {
   app.add_option("--rest-frames", options.rest_frames, "the first N used frames are at rest (unloaded)")
       ->capture_default_str();
   if (auto code = Parse(app, argc, argv)) return *code;
+  CheckOutputFolder(output);
 
   options.axis = axis == "x" ? PullAxis::kX : axis == "y" ? PullAxis::kY : PullAxis::kAuto;
   if (!probe_point_um.empty()) {

@@ -22,6 +22,7 @@
 #include "semvis/camera/camera_json.h"
 #include "semvis/core/check.h"
 #include "semvis/core/file.h"
+#include "semvis/core/paths.h"
 #include "semvis/core/log.h"
 #include "semvis/live/live_io.h"
 #include "semvis/live/live_session.h"
@@ -31,40 +32,6 @@
 #include "semvis/track/tracker_io.h"
 
 namespace semvis::apps {
-namespace {
-
-// A JSON-lines file written to PATH.partial, flushed per line, renamed to PATH by Commit().
-class LineFile {
- public:
-  explicit LineFile(std::filesystem::path path) : path_(std::move(path)), partial_(path_.string() + ".partial") {
-    out_.open(partial_, std::ios::trunc);
-    SEMVIS_CHECK_IO(out_.good(), partial_.string() << ": cannot write");
-  }
-  void Write(const std::string& line) {
-    out_ << line << '\n';
-    out_.flush();
-    SEMVIS_CHECK_IO(out_.good(), partial_.string() << ": write failed (disk full?)");
-  }
-  void Commit() {
-    out_.close();
-    std::filesystem::rename(partial_, path_);
-    committed_ = true;
-  }
-  // A session that fails leaves no partial file behind.
-  ~LineFile() {
-    if (committed_) return;
-    out_.close();
-    std::error_code ignored;
-    std::filesystem::remove(partial_, ignored);
-  }
-
- private:
-  std::filesystem::path path_, partial_;
-  std::ofstream out_;
-  bool committed_ = false;
-};
-
-}  // namespace
 
 int RunLive(int argc, char** argv) {
   CLI::App app("Live closed-loop tracking on the simulated SEM: scan, track, plan the next "
@@ -83,7 +50,7 @@ int RunLive(int argc, char** argv) {
   app.add_option("--duration", duration_s, "session length on the microscope's clock (s)")->capture_default_str();
   app.add_option("--full-frame-period", full_frame_period_s, "ROI: a full frame at least this often (s; 0: never)")
       ->capture_default_str();
-  app.add_option("--seed", seed, "noise seed (overrides the scenario)");
+  app.add_option("--seed", seed, "noise seed (overrides the scenario)")->check(CLI::NonNegativeNumber);
   std::string calibration_file;
   app.add_option("--calibration", calibration_file,
                  "optics.json (semvis optics-fit: lambda, d_o) or calib.json (semvis calibrate: the camera, "
@@ -147,7 +114,7 @@ int RunLive(int argc, char** argv) {
   // Output paths first: nothing is simulated for a folder we cannot write.
   const std::filesystem::path dir(out_dir);
   CreateDirectories(dir);
-  LineFile poses_file(dir / "poses.jsonl"), frames_file(dir / "frames.jsonl");
+  PartialFile poses_file(dir / "poses.jsonl"), frames_file(dir / "frames.jsonl");
 
   SimulatedSem sem(scenario.scene, scenario.sem);
   // Faults go between the loop and the microscope, as a real controller's would.
@@ -186,9 +153,9 @@ int RunLive(int argc, char** argv) {
       frame_line.pop_back();
       frame_line += ",\"injected\":" + kinds.dump() + "}";
     }
-    frames_file.Write(frame_line);
+    frames_file.WriteLine(frame_line);
     const std::vector<SE3> true_poses = step.poses.empty() ? std::vector<SE3>{} : truth(step.frame.t_s);
-    for (const LivePose& pose : step.poses) poses_file.Write(LivePoseLineJson(step, pose, true_poses));
+    for (const LivePose& pose : step.poses) poses_file.WriteLine(LivePoseLineJson(step, pose, true_poses));
     if (!warned && !session.target_reachable()) {
       std::ostringstream message;
       message.precision(3);

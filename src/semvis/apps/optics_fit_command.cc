@@ -12,6 +12,8 @@
 #include "semvis/calib/calibration.h"
 #include "semvis/calib/optics_fit.h"
 #include "semvis/core/check.h"
+#include "semvis/core/file.h"
+#include "semvis/core/paths.h"
 #include "semvis/core/log.h"
 
 namespace semvis::apps {
@@ -33,6 +35,7 @@ int RunOpticsFit(int argc, char** argv) {
                  "flag calibrations this many robust sigmas off the fit")
       ->capture_default_str();
   if (const auto exit_code = Parse(app, argc, argv)) return *exit_code;
+  CheckOutputFile(output);
 
   std::vector<OpticsSample> samples;
   nlohmann::json skipped = nlohmann::json::array();

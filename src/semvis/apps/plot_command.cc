@@ -14,6 +14,7 @@
 #include <fstream>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -23,6 +24,8 @@
 #include "semvis/apps/python_plots.h"
 #include "semvis/camera/camera_json.h"
 #include "semvis/core/check.h"
+#include "semvis/core/file.h"
+#include "semvis/core/paths.h"
 
 namespace semvis::apps {
 namespace {
@@ -66,8 +69,8 @@ void DrawPanel(cv::Mat& canvas, cv::Rect box, const std::string& title,
 // Every JSON line of a file, with "file:line" for messages.
 template <typename Fn>
 void ForEachJsonLine(const std::string& path, Fn&& fn) {
-  std::ifstream in(path);
-  SEMVIS_CHECK_IO(in.good(), path << ": cannot open");
+  // ReadFile refuses folders, devices and FIFOs (/dev/zero would never end a line).
+  std::istringstream in(ReadFile(path, std::size_t{1} << 30));
   std::string line;
   int line_number = 0;
   while (std::getline(in, line)) {
@@ -230,6 +233,7 @@ int RunPlot(int argc, char** argv) {
   app.add_option("--ground-truth", ground_truth,
                  "poses: ground_truth.jsonl of semvis simulate, drawn with the estimate and as the error");
   if (auto code = Parse(app, argc, argv)) return *code;
+  CheckOutputFile(output);
   SEMVIS_CHECK(kind == "trajectory" || inputs.size() == 1, "--kind " << kind << " takes one input file, got " << inputs.size());
   SEMVIS_CHECK(ground_truth.empty() || kind == "poses", "--ground-truth is for --kind poses, not " << kind);
   // The raster figure is drawn first: it checks the input (one line, exit 2) and is the fallback.

@@ -31,6 +31,7 @@
 #include "semvis/calib/calibration_source.h"
 #include "semvis/core/check.h"
 #include "semvis/core/file.h"
+#include "semvis/core/paths.h"
 #include "semvis/core/log.h"
 #include "semvis/microscope/sem_tiff.h"
 #include "semvis/features/features.h"
@@ -144,6 +145,21 @@ nlohmann::ordered_json Summary(const std::filesystem::path& dir, const Reconstru
 
 }  // namespace
 
+// The entries the outputs will take must not be in the way: a folder where a file goes, or a
+// file where a folder goes, is found before any work.
+static void CheckNoClash(const std::filesystem::path& dir) {
+  std::error_code ec;
+  for (const char* file : {"points.ply", "cameras.json", "mesh.ply"}) {
+    SEMVIS_CHECK_IO(!std::filesystem::is_directory(dir / file, ec),
+                    (dir / file).string() << ": is a folder, where the reconstruction writes a file");
+  }
+  for (const char* folder : {"colmap", "report"}) {
+    const std::filesystem::path path = dir / folder;
+    SEMVIS_CHECK_IO(!std::filesystem::exists(path, ec) || std::filesystem::is_directory(path, ec),
+                    path.string() << ": is a file, where the reconstruction writes a folder");
+  }
+}
+
 int RunReconstruct(int argc, char** argv) {
   CLI::App app(
       "3D reconstruction from an SEM tilt or rotation series (affine cameras): SIFT + AKAZE "
@@ -222,6 +238,8 @@ int RunReconstruct(int argc, char** argv) {
   app.add_option("-o,--output", out_dir, "output folder")->required();
   app.add_option("images", paths, "image files of the series, in order")->required();
   if (const auto exit_code = Parse(app, argc, argv)) return *exit_code;
+  CheckOutputFolder(out_dir);  // before any work
+  CheckNoClash(out_dir);
 
   SEMVIS_CHECK(window >= 1, "--window must be >= 1, got " << window);
   SEMVIS_CHECK(threads >= 0, "--threads must be >= 0, got " << threads);
@@ -239,6 +257,10 @@ int RunReconstruct(int argc, char** argv) {
 
   const Series series = ReadSeries(paths);
   const std::vector<ImageU8>& images = series.images;
+  constexpr int kMinSidePx = 32;  // below this no detector finds a keypoint
+  SEMVIS_CHECK(images[0].width() >= kMinSidePx && images[0].height() >= kMinSidePx,
+               paths[0] << ": an image of " << images[0].width() << "x" << images[0].height()
+                        << " px is too small to reconstruct (at least " << kMinSidePx << " px a side)");
   const SemMetadata& first_metadata = series.first_metadata;
 
   ReconstructionOptions options;

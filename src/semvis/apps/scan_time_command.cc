@@ -42,7 +42,10 @@ int RunScanTime(int argc, char** argv) {
 
   SEMVIS_CHECK(width > 0 && height > 0, "--width and --height must be positive, got "
                                             << width << " and " << height);
-  SEMVIS_CHECK(regions >= 1, "--regions must be at least 1, got " << regions);
+  SEMVIS_CHECK(regions >= 1 && regions <= caps.max_regions,
+               "--regions must be 1 .. " << caps.max_regions
+                                         << " (the scan controller's regions per request), got "
+                                         << regions);
   SEMVIS_CHECK(std::isfinite(flyback_us) && flyback_us >= 0 && std::isfinite(settle_us) &&
                    settle_us >= 0 && std::isfinite(overhead_us) && overhead_us >= 0,
                "--flyback-us, --settle-us and --overhead-us must be non-negative");

@@ -22,6 +22,7 @@
 #include "semvis/camera/camera_json.h"
 #include "semvis/core/check.h"
 #include "semvis/core/file.h"
+#include "semvis/core/paths.h"
 #include "semvis/core/image_io.h"
 #include "semvis/core/log.h"
 #include "semvis/microscope/scenario.h"
@@ -62,7 +63,7 @@ int RunSimulate(int argc, char** argv) {
   app.add_option("scenario", scenario_path, "scenario JSON file (see scenarios/)")->required();
   app.add_option("-o,--output", out_dir, "output folder (created)")->required();
   app.add_option("--frames", frames, "number of frames (overrides the scenario)")->check(CLI::PositiveNumber);
-  app.add_option("--seed", seed, "noise seed (overrides the scenario)");
+  app.add_option("--seed", seed, "noise seed (overrides the scenario)")->check(CLI::NonNegativeNumber);
   std::string calibration_file;
   app.add_option("--calibration", calibration_file,
                  "optics.json (semvis optics-fit: lambda, d_o) or calib.json (semvis calibrate: the camera, "
@@ -79,6 +80,8 @@ int RunSimulate(int argc, char** argv) {
       ->check(CLI::Range(2, 64))
       ->capture_default_str();
   if (const auto exit_code = Parse(app, argc, argv)) return *exit_code;
+  CheckOutputFolder(out_dir);
+  if (!sheet_path.empty()) CheckOutputFile(sheet_path);
 
   ScenarioOverrides overrides;
   overrides.frames = frames;
@@ -88,8 +91,9 @@ int RunSimulate(int argc, char** argv) {
   Scenario scenario = ReadScenario(scenario_path, overrides);
   if (!calibration_file.empty()) ApplyCalibration(ReadCalibrationSource(calibration_file), &scenario);
 
-  const std::filesystem::path dir(out_dir);
-  CreateDirectories(dir);
+  // Every file goes to a hidden sibling folder first, and into OUT only when all are written.
+  PartialFolder out_folder(out_dir);
+  const std::filesystem::path& dir = out_folder.dir();
   WriteCameraFile(dir / "camera.json", scenario.scene.camera);
 
   SimulatedSem sem(scenario.scene, scenario.sem);
@@ -137,10 +141,11 @@ int RunSimulate(int argc, char** argv) {
     LogProgress("simulate", k + 1, scenario.frames);
   }
   EndProgress();
+  out_folder.Commit();
   if (!sheet_path.empty()) WriteImage(sheet_path, ContactSheet(sheet, sheet_columns));
 
   nlohmann::json summary = {{"scenario", scenario_path},
-                            {"output", dir.string()},
+                            {"output", out_dir},
                             {"frames", scenario.frames},
                             {"bodies", scenario.scene.bodies.size()},
                             {"width", Width(scenario.scene.camera)},

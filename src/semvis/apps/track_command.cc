@@ -20,6 +20,7 @@
 #include "semvis/camera/sem_optics.h"
 #include "semvis/core/check.h"
 #include "semvis/core/file.h"
+#include "semvis/core/paths.h"
 #include "semvis/core/image_io.h"
 #include "semvis/core/log.h"
 #include "semvis/mesh/cao.h"
@@ -251,6 +252,9 @@ int RunTrack(int argc, char** argv) {
   app.add_option("-o,--output", output, "POSES.jsonl to write")->required();
   app.add_option("images", images, "image files in order (TIFF/PNG/PGM, 8 or 16 bit)")->required();
   if (auto code = Parse(app, argc, argv)) return *code;
+  CheckOutputFile(output);
+  if (!summary_file.empty()) CheckOutputFile(summary_file);
+  if (!overlay_dir.empty()) CheckOutputFolder(overlay_dir);
 
   GroundTruth truth;
   if (!ground_truth_file.empty()) truth = ReadGroundTruth(ground_truth_file);
@@ -328,10 +332,12 @@ int RunTrack(int argc, char** argv) {
       throw;
     }
   }();
-  if (!overlay_dir.empty()) CreateDirectories(overlay_dir);
+  // Overlays go to a hidden sibling folder and into --overlay when every image is tracked.
+  std::optional<PartialFolder> overlays;
+  if (!overlay_dir.empty()) overlays.emplace(overlay_dir);
 
-  std::ofstream out(output, std::ios::trunc);
-  SEMVIS_CHECK_IO(out.good(), output << ": cannot open for writing");
+  // Poses stream to OUTPUT.partial and take their name only when every image is tracked.
+  PartialFile out(output);
   int lost_frames = 0;
   int timed_frames = 0;
   std::vector<ErrorStats> errors(models.size());
@@ -350,7 +356,7 @@ int RunTrack(int argc, char** argv) {
                                      : tracker.Track(image.pixels.view());
     track_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     for (std::size_t b = 0; b < result.bodies.size(); ++b) {
-      out << TrackLineJson(static_cast<int>(f), static_cast<int>(b), result.bodies[b]) << '\n';
+      out.WriteLine(TrackLineJson(static_cast<int>(f), static_cast<int>(b), result.bodies[b]));
       auto gt = truth.poses.find({static_cast<int>(f), static_cast<int>(b)});
       if (gt != truth.poses.end()) {
         errors[b].Add(result.bodies[b].camera_from_model, gt->second);
@@ -362,13 +368,11 @@ int RunTrack(int argc, char** argv) {
                    result.bodies[b].reason);
       }
     }
-    out.flush();  // a crash loses nothing already tracked
-    SEMVIS_CHECK_IO(out.good(), output << ": write failed");
     if (!result.AllOk()) ++lost_frames;
     if (!overlay_dir.empty()) {
       char name[64];
       std::snprintf(name, sizeof(name), "overlay_%05zu.png", f);
-      WriteImage(std::filesystem::path(overlay_dir) / name, DrawTrackerOverlay(image.pixels.view(), tracker));
+      WriteImage(overlays->dir() / name, DrawTrackerOverlay(image.pixels.view(), tracker));
     }
     LogProgress("track", static_cast<long>(f + 1), static_cast<long>(images.size()));
   }
@@ -400,6 +404,8 @@ int RunTrack(int argc, char** argv) {
                                                  (options.scan_compensation ? "" : ", not asked for (--compensate-scan-motion)")) +
                         ".\n");
   }
+  if (overlays) overlays->Commit();
+  out.Commit();
   std::printf("%s\n", summary.dump().c_str());
   return kExitOk;
 }

@@ -7,6 +7,7 @@
 #include <system_error>
 
 #include "semvis/core/check.h"
+#include "semvis/core/paths.h"
 
 namespace semvis {
 namespace {
@@ -51,9 +52,8 @@ void WriteFileAtomic(const std::filesystem::path& path, std::string_view content
 }
 
 std::string ReadFile(const std::filesystem::path& path, std::size_t max_bytes) {
+  CheckInputFile(path);
   std::error_code ec;
-  SEMVIS_CHECK_IO(std::filesystem::is_regular_file(path, ec),
-                  path.string() << ": no such file");
   const auto size = std::filesystem::file_size(path, ec);
   SEMVIS_CHECK_IO(!ec, path.string() << ": cannot read size: " << ec.message());
   SEMVIS_CHECK_IO(size <= max_bytes,

@@ -197,7 +197,24 @@ ImageHeader PeekImageHeader(std::string_view b, std::string_view source) {
   return {};
 }
 
+// Every chunk's claimed length against the bytes that follow it: libpng allocates a chunk's
+// length before it reads the data, and Debian's build sets no limit on that.
+static void CheckPngChunks(std::string_view b, std::string_view source) {
+  std::size_t pos = 8;
+  while (pos + 8 <= b.size()) {
+    const std::uint32_t length = Be32(b, pos);
+    const std::string_view type = b.substr(pos + 4, 4);
+    SEMVIS_CHECK_IO(length <= b.size() - pos - 8 && b.size() - pos - 8 - length >= 4,
+                    source << ": corrupt PNG (chunk '" << type << "' claims " << length
+                           << " bytes, past the end of the file)");
+    if (type == "IEND") return;
+    pos += 12 + std::size_t(length);
+  }
+  SEMVIS_CHECK_IO(false, source << ": corrupt PNG (file ends early (truncated))");
+}
+
 DecodedImage DecodePng(std::string_view bytes, std::string_view source) {
+  CheckPngChunks(bytes, source);
   PngInput input{bytes, 0, {}};
   png_structp png = png_create_read_struct(PNG_LIBPNG_VER_STRING, &input, PngOnError, PngOnWarning);
   SEMVIS_CHECK_IO(png, source << ": libpng cannot start");
@@ -213,6 +230,8 @@ DecodedImage DecodePng(std::string_view bytes, std::string_view source) {
     SEMVIS_CHECK_IO(false, source << ": corrupt PNG (" << input.error << ")");
   }
   png_set_read_fn(png, &input, PngRead);
+  // Decompressed text and ICC profiles need no more than 8 MB.
+  png_set_chunk_malloc_max(png, 8u << 20);
   png_read_info(png, info);
   const int color_type = png_get_color_type(png, info);
   const int bit_depth = png_get_bit_depth(png, info);
