@@ -171,7 +171,7 @@ bool PlaneFitOptions::Check() const {
 bool HeightMapOptions::Check() const {
   return plane.Check() && toward_viewer.allFinite() && toward_viewer.norm() > 0 &&
          std::isfinite(pixel_size_m) && pixel_size_m >= 0 && std::isfinite(points_per_pixel) &&
-         points_per_pixel > 0 && max_hole_pixels >= 0 && max_side_pixels >= 1;
+         points_per_pixel > 0 && max_hole_pixels >= 0 && max_side_pixels >= 1 && plane_cell_points >= 0;
 }
 
 int HeightMap::ValidCount() const {
@@ -245,6 +245,54 @@ double ChoosePixelSize(const std::vector<Eigen::Vector2d>& xy, const Eigen::Vect
   return std::sqrt(cells * coarse * coarse * points_per_pixel / n);
 }
 
+
+// One point per coarse cell of about `cell_points` points in the frame of `plane`: the cell's
+// mean x, y and median height; cells with fewer than half that many points are left out.
+std::vector<Eigen::Vector3d> CellMedians(const std::vector<Eigen::Vector3d>& points, const Plane& plane,
+                                         int cell_points) {
+  const Eigen::Isometry3d t = PlaneFromWorld(plane);
+  std::vector<Eigen::Vector3d> q(points.size());
+  Eigen::Vector2d lo = Eigen::Vector2d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+  for (std::size_t k = 0; k < points.size(); ++k) {
+    q[k] = t * points[k];
+    lo = lo.cwiseMin(q[k].head<2>());
+    hi = hi.cwiseMax(q[k].head<2>());
+  }
+  std::vector<Eigen::Vector2d> xy(q.size());
+  for (std::size_t k = 0; k < q.size(); ++k) xy[k] = q[k].head<2>();
+  const double cell = ChoosePixelSize(xy, lo, hi, cell_points);
+  const int w = static_cast<int>((hi.x() - lo.x()) / cell) + 1, h = static_cast<int>((hi.y() - lo.y()) / cell) + 1;
+  std::vector<std::vector<int>> members(static_cast<std::size_t>(w) * h);
+  for (std::size_t k = 0; k < q.size(); ++k) {
+    const int u = std::min(w - 1, static_cast<int>((q[k].x() - lo.x()) / cell));
+    const int v = std::min(h - 1, static_cast<int>((q[k].y() - lo.y()) / cell));
+    members[static_cast<std::size_t>(v) * w + u].push_back(static_cast<int>(k));
+  }
+  std::vector<Eigen::Vector3d> out;
+  std::vector<double> z;
+  for (const std::vector<int>& m : members) {
+    if (static_cast<int>(m.size()) * 2 < cell_points) continue;
+    Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+    z.clear();
+    for (int k : m) {
+      mean += q[k].head<2>();
+      z.push_back(q[k].z());
+    }
+    out.emplace_back(mean.x() / m.size(), mean.y() / m.size(), Median(z));
+  }
+  return out;
+}
+
+// The plane fitted in the frame of `outer` (plane_from_world t), back in world coordinates:
+// n_p . (R x + p) = d_p  <=>  (R^T n_p) . x = d_p - n_p . p.
+Plane ToWorld(const Plane& in_plane_frame, const Plane& outer) {
+  const Eigen::Isometry3d t = PlaneFromWorld(outer);
+  Plane p;
+  p.normal = t.linear().transpose() * in_plane_frame.normal;
+  p.offset_m = in_plane_frame.offset_m - in_plane_frame.normal.dot(t.translation());
+  return p;
+}
+
 }  // namespace
 
 HeightMapResult BuildHeightMap(const std::vector<Eigen::Vector3d>& points,
@@ -254,6 +302,14 @@ HeightMapResult BuildHeightMap(const std::vector<Eigen::Vector3d>& points,
                                     << ", max_hole_pixels " << options.max_hole_pixels << ")");
   HeightMapResult out;
   out.plane = FitReferencePlane(points, options.plane);
+  if (options.plane_cell_points > 0 && points.size() >= 100u * options.plane_cell_points) {
+    const std::vector<Eigen::Vector3d> cells = CellMedians(points, out.plane.plane, options.plane_cell_points);
+    if (cells.size() >= 100) {
+      const Plane outer = out.plane.plane;
+      out.plane = FitReferencePlane(cells, options.plane);
+      out.plane.plane = ToWorld(out.plane.plane, outer);
+    }
+  }
   if (out.plane.plane.normal.dot(options.toward_viewer) < 0) {
     out.plane.plane.normal = -out.plane.plane.normal;
     out.plane.plane.offset_m = -out.plane.plane.offset_m;

@@ -67,6 +67,10 @@ struct HeightMapOptions {
   // (each pass fills the cells with data next to them by the mean of those neighbours);
   // larger or open ones stay NaN.
   int max_hole_pixels = 64;
+  // The reference plane is refitted to the medians of cells of about this many points (0: fitted
+  // to the points themselves): a dense cloud's per-point noise (0.2 um at a 3 deg baseline) would
+  // otherwise be as large as the relief, which then tilts the plane.
+  int plane_cell_points = 64;
   int max_side_pixels = 8192;  // a larger grid is an error (a pixel size far too small)
   bool Check() const;
 };

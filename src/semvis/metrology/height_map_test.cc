@@ -109,6 +109,21 @@ TEST(BuildHeightMap, StepOnATiltedPlane) {
   EXPECT_GT(r.filled_pixels, 0);
 }
 
+TEST(BuildHeightMap, PlaneFromCellMediansWhenTheNoiseIsAsLargeAsTheRelief) {
+  // 0.5 um pads on 45% of the area, 200 nm noise a point (a dense cloud at a 3 deg baseline):
+  // fitted to the points the plane tilts towards the pads; to the medians of 64-point cells
+  // (noise about 30 nm) it stays on the substrate.
+  const auto pads = [](double x, double) { return x > 5e-6 ? 0.5e-6 : 0.0; };
+  const std::vector<Eigen::Vector3d> points = Sample(400000, 200e-9, 13, pads);
+  const Eigen::Vector3d normal = WorldFromSpecimen().linear().col(2);
+  HeightMapOptions options;
+  const HeightMapResult cells = BuildHeightMap(points, options);
+  EXPECT_GT(std::abs(cells.plane.plane.normal.dot(normal)), std::cos(0.005 * M_PI / 180));
+  options.plane_cell_points = 0;
+  const HeightMapResult raw = BuildHeightMap(points, options);
+  EXPECT_LT(std::abs(raw.plane.plane.normal.dot(normal)), std::cos(0.05 * M_PI / 180));
+}
+
 TEST(BuildHeightMap, UpFollowsTheViewer) {
   // A 1 um pad over 30% of the area: the substrate is the reference plane either way.
   const std::vector<Eigen::Vector3d> points =
