@@ -99,6 +99,11 @@ if(SEMVIS_BUILD_TESTS)
   add_test(NAME package/consumer
     COMMAND bash ${PROJECT_SOURCE_DIR}/tests/package/package_test.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
   set_tests_properties(package/consumer PROPERTIES TIMEOUT 300)
+  # Every subcommand against bad input (tests/cli/bad_input_matrix.sh).
+  add_test(NAME apps/bad_input_matrix
+    COMMAND bash ${PROJECT_SOURCE_DIR}/tests/cli/bad_input_matrix.sh $<TARGET_FILE:semvis>
+            ${PROJECT_SOURCE_DIR})
+  set_tests_properties(apps/bad_input_matrix PROPERTIES TIMEOUT 900)
   # docs/architecture.md matches the code: every header listed, no layer using a lower one.
   find_program(SEMVIS_ARCH_PYTHON python3 HINTS /usr/bin)
   add_test(NAME architecture/layers

@@ -179,6 +179,21 @@ run_case drift-interval-nan 2 "--interval-s" out.drift -- drift -o out.drift ok.
 # optics-fit
 run_case optics-fit-garbage 2 "garbage" out.optics -- optics-fit -o out.optics garbage
 run_case optics-fit-dir 2 "adir" out.optics -- optics-fit -o out.optics adir
+# serve (each case ends before the server would start; a port in use is a run-time failure)
+python3 -c "
+import socket, time
+s = socket.socket(); s.bind(('127.0.0.1', 0)); s.listen(1)
+open('busy_port', 'w').write(str(s.getsockname()[1])); time.sleep(600)" &
+busy_pid=$!
+for _ in $(seq 50); do [[ -s busy_port ]] && break; sleep 0.1; done
+run_case serve-scenario-missing 2 "nothere.json" - -- serve --scenario nothere.json --port 0
+run_case serve-scenario-garbage 2 "garbage" - -- serve --scenario garbage --port 0
+run_case serve-replay-empty 2 "adir" - -- serve --replay adir --camera sim/camera.json --model probe.stl \
+  --init pose.json --port 0
+run_case serve-open-file 2 "garbage" - -- serve --scenario "$scenario" --open garbage --port 0
+run_case serve-port-range 2 "port 70000" - -- serve --scenario "$scenario" --port 70000
+run_case serve-port-busy 1 "$(cat busy_port)" - -- serve --scenario "$scenario" --port "$(cat busy_port)"
+kill "$busy_pid" 2> /dev/null
 # dense
 run_case dense-missing 2 "nothere" - -- dense nothere
 run_case dense-file 2 "garbage" - -- dense garbage
