@@ -306,8 +306,10 @@ void DrawRectangle(ImageRgb8* image, const ScanRegion& r, Rgb8 colour) {
 
 std::string EncodePng(const cv::Mat& mat) {
   std::vector<std::uint8_t> bytes;
-  // Level 1: a 512 x 512 overlay in a few ms; the page's latency budget is 50 ms.
-  SEMVIS_CHECK_RUNTIME(cv::imencode(".png", mat, bytes, {cv::IMWRITE_PNG_COMPRESSION, 1}), "PNG encoding failed");
+  // Stored, not deflated: the 500 x 500 overlay took 27-35 ms at level 1 on the loaded 2-core
+  // machine and 5-14 ms stored (bench_viewer_latency), against a 50 ms budget from scan end to
+  // the page; 750 KB a frame is nothing on loopback.
+  SEMVIS_CHECK_RUNTIME(cv::imencode(".png", mat, bytes, {cv::IMWRITE_PNG_COMPRESSION, 0}), "PNG encoding failed");
   return std::string(bytes.begin(), bytes.end());
 }
 
@@ -437,6 +439,7 @@ struct ServeSession::Impl {
   // One step of the engine and its publication; a failure pauses the session and says why.
   void StepLocked() {
     LiveStep step;
+
     try {
       step = engine->Step();
     } catch (const std::exception& e) {
