@@ -9,3 +9,4 @@ target_include_directories(semvis_metrology SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS
 semvis_add_test(MODULE metrology NAME metrology
   SRCS height_map_test.cc surface_metrics_test.cc height_map_io_test.cc
   DEPS semvis::metrology TIFF::TIFF)
+semvis_add_benchmark(NAME metrology SRCS height_map_bench.cc DEPS semvis::metrology)
