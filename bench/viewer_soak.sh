@@ -32,6 +32,7 @@ cleanup() {
 }
 trap cleanup EXIT
 
+: > "$work/server.log"
 "$semvis" serve --port 0 --scenario "$scenario" --roi --target-hz "$roi_hz" --start --data-dir "$work" \
   > "$work/server.log" 2>&1 &
 server_pid=$!
