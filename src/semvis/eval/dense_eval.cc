@@ -498,10 +498,5 @@ int Main(int argc, char** argv) {
 }  // namespace semvis
 
 int main(int argc, char** argv) {
-  try {
-    return semvis::Main(argc, argv);
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "semvis_dense_eval: %s\n", semvis::WithoutLocation(e.what()));
-    return 1;
-  }
+  return semvis::eval::RunMain("semvis_dense_eval", semvis::Main, argc, argv);
 }

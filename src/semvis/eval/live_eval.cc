@@ -752,13 +752,5 @@ int Main(int argc, char** argv) {
 }  // namespace semvis
 
 int main(int argc, char** argv) {
-  try {
-    return semvis::Main(argc, argv);
-  } catch (const std::invalid_argument& e) {
-    std::cerr << "semvis_live_eval: " << e.what() << "\n";
-    return 2;
-  } catch (const std::exception& e) {
-    std::cerr << "semvis_live_eval: " << e.what() << "\n";
-    return 1;
-  }
+  return semvis::eval::RunMain("semvis_live_eval", semvis::Main, argc, argv);
 }

@@ -639,10 +639,5 @@ int Main(int argc, char** argv) {
 }  // namespace semvis
 
 int main(int argc, char** argv) {
-  try {
-    return semvis::Main(argc, argv);
-  } catch (const std::exception& e) {
-    std::cerr << "semvis_sfm_eval: " << e.what() << "\n";
-    return 1;
-  }
+  return semvis::eval::RunMain("semvis_sfm_eval", semvis::Main, argc, argv);
 }
