@@ -15,6 +15,9 @@ install(TARGETS semvis RUNTIME DESTINATION bin)
 if(SEMVIS_BUILD_TESTS)
   add_test(NAME apps/live_cli COMMAND bash ${PROJECT_SOURCE_DIR}/tests/cli/live_cli_test.sh $<TARGET_FILE:semvis>
            ${PROJECT_SOURCE_DIR})
+  # `semvis serve`: bad input (exit 2, one line), a port in use (exit 1), SIGTERM (exit 0).
+  add_test(NAME apps/serve_cli COMMAND bash ${PROJECT_SOURCE_DIR}/tests/cli/serve_cli_test.sh $<TARGET_FILE:semvis>
+           ${PROJECT_SOURCE_DIR})
   # `semvis drift`, `semvis optics-fit`, --calibration: bad input exit 2 with one line, a simulated
   # 10 nm/min drift and 12 synthetic calibrations with one outlier.
   add_test(NAME apps/calib_cli COMMAND bash ${PROJECT_SOURCE_DIR}/tests/cli/calib_cli_test.sh $<TARGET_FILE:semvis>

@@ -107,11 +107,11 @@ int RunServe(int argc, char** argv) {
     SEMVIS_CHECK(!scenario.scene.bodies.empty(), scenario_path << ": no bodies to track");
     session = ServeSession::Simulated(scenario, scenario_path, session_options);
   } else if (!replay.empty()) {
+    ReplayInput input;
+    input.images = ReplayFiles(replay);  // first: a folder without images is the error to report
     SEMVIS_CHECK(!camera_path.empty(), "--replay needs --camera");
     SEMVIS_CHECK(!models.empty() && models.size() == inits.size(),
                  "--replay needs one --model and one --init per body (" << models.size() << " and " << inits.size() << ")");
-    ReplayInput input;
-    input.images = ReplayFiles(replay);
     input.camera = ReadCameraFile(camera_path);
     for (const std::string& m : models) input.models.emplace_back(m);
     for (const std::string& i : inits) input.initial_camera_from_model.push_back(ReadPoseFile(i));
