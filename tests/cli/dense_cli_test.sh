@@ -29,7 +29,9 @@ expect_usage() {  # NAME DIR ARGS...: exit 2, one stderr line, no dense.ply in D
 }
 
 for series in brassica pollen-a; do
-  "$semvis" reconstruct --no-mesh --no-report -o "$work/$series" "$real/$series"/*.jpg \
+  # pollen-a with a pixel size (metric: a height map too), brassica without (pixels: none).
+  scale=(); [[ $series == pollen-a ]] && scale=(--pixel-size 1e-7)
+  "$semvis" reconstruct --no-mesh --no-report "${scale[@]}" -o "$work/$series" "$real/$series"/*.jpg \
     > /dev/null 2> "$work/rec.err" || { fail "reconstruct $series: $(tail -1 "$work/rec.err")"; continue; }
   "$semvis" dense "$work/$series" > "$work/out" 2> "$work/err"
   rc=$?
@@ -38,9 +40,20 @@ for series in brassica pollen-a; do
     fail "dense $series: exit $rc: $(tail -2 "$work/err")"
     continue
   fi
-  if ! /usr/bin/python3 - "$work/out" "$work/$series/dense.ply" <<'PY'
-import json, sys
+  if ! /usr/bin/python3 - "$work/out" "$work/$series/dense.ply" "$series" <<'PY'
+import json, os, sys
 j = json.load(open(sys.argv[1]))
+folder = os.path.dirname(sys.argv[2])
+assert j["mesh"]["written"] and j["mesh"]["triangles"] > 1000, j["mesh"]
+assert os.path.getsize(os.path.join(folder, "dense_mesh.ply")) > 0
+if sys.argv[3] == "pollen-a":
+    assert j["height_map"]["written"], j["height_map"]
+    assert j["height_map"]["width"] > 100 and abs(j["height_map"]["pixel_size_m"] - 1.5e-7) < 1e-7
+    assert os.path.getsize(os.path.join(folder, "height.tif")) > 0
+    assert os.path.getsize(os.path.join(folder, "height.png")) > 0
+else:
+    assert not j["height_map"]["written"] and "pixels" in j["height_map"]["reason"], j["height_map"]
+    assert not os.path.exists(os.path.join(folder, "height.tif"))
 header = open(sys.argv[2], "rb").read(1000).split(b"end_header")[0].decode()
 vertices = int(header.split("element vertex ")[1].split()[0])
 assert j["dense_points"] >= 300000, j["dense_points"]

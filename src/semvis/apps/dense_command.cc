@@ -2,6 +2,9 @@
 // `semvis reconstruct` output folder DIR: its cameras.json (cameras, the image files) and
 // points.ply (the disparity search ranges). Writes, atomically:
 //   DIR/dense.ply                                  (dense/dense_io.h), or --output
+//   DIR/height.tif, DIR/height.png                 the height map (metrology/), unless
+//                                                  --no-height-map; metric reconstructions only
+//   DIR/dense_mesh.ply                             the dense surface, unless --no-mesh
 //   DIR/report/dense_view_*.png, DIR/report/dense.md  unless --no-report
 // and one JSON summary line with "dense_points" to stdout; progress goes to stderr.
 // Bad input (no such folder, a missing image, fewer than 2 frames, no pair with a baseline in the
@@ -21,7 +24,11 @@
 #include "semvis/dense/dense_io.h"
 #include "semvis/dense/dense_report.h"
 #include "semvis/features/features.h"
+#include "semvis/metrology/height_map.h"
+#include "semvis/metrology/height_map_io.h"
 #include "semvis/microscope/sem_tiff.h"
+#include "semvis/sfm/export.h"
+#include "semvis/sfm/surface_mesh.h"
 
 namespace semvis::apps {
 
@@ -83,6 +90,55 @@ nlohmann::ordered_json Summary(const DenseResult& r, const std::filesystem::path
           {"output", output.string()}};
 }
 
+// The height map on the specimen plane (metrology/), seen from the middle frame's side:
+// DIR/height.tif (32-bit float metres, the pixel size in its metadata) and DIR/height.png.
+// Only for a metric reconstruction: in pixels a height map has no scale.
+nlohmann::ordered_json WriteHeightMap(const std::filesystem::path& dir, const Reconstruction& rec,
+                                      const DenseResult& result) {
+  if (rec.units != "m") {
+    LogWarning("no height map: the reconstruction is in pixels (give reconstruct --pixel-size)");
+    return {{"written", false}, {"reason", "the reconstruction is in pixels"}};
+  }
+  std::vector<Eigen::Vector3d> points;
+  points.reserve(result.points.size());
+  for (const DensePoint& p : result.points) points.push_back(p.position);
+  HeightMapOptions options;
+  options.toward_viewer = -rec.frames[rec.frames.size() / 2].camera_from_world.row(2).transpose();
+  const HeightMapResult map = BuildHeightMap(points, options);
+  if (!map.plane.warning.empty()) LogWarning("height map: " + map.plane.warning);
+  WriteHeightTiff(dir / "height.tif", map.map);
+  WriteHeightPng(dir / "height.png", map.map);
+  return {{"written", true},
+          {"file", (dir / "height.tif").string()},
+          {"width", map.map.height_m.width()},
+          {"height", map.map.height_m.height()},
+          {"pixel_size_m", map.map.pixel_size_m},
+          {"filled_pixels", map.filled_pixels},
+          {"empty_pixels", map.empty_pixels},
+          {"plane_warning", map.plane.warning}};
+}
+
+// The surface of the dense cloud (sfm/surface_mesh.h: bounded Poisson), the points' normals as
+// their view directions: DIR/dense_mesh.ply. reconstruct's mesh.ply (of the sparse points) is
+// left as it is. A surface that cannot be made is a note in the summary, not an error.
+nlohmann::ordered_json WriteDenseMesh(const std::filesystem::path& dir, const DenseResult& result) {
+  std::vector<Eigen::Vector3d> points, toward_viewer;
+  for (const DensePoint& p : result.points) {
+    points.push_back(p.position);
+    toward_viewer.push_back(p.normal.cast<double>());
+  }
+  const SurfaceMeshResult mesh = ReconstructSurfaceMesh(points, toward_viewer, SurfaceMeshOptions{});
+  if (!mesh.ok) {
+    LogWarning("dense mesh: " + mesh.message);
+    return {{"written", false}, {"reason", mesh.message}};
+  }
+  WriteMeshPly(dir / "dense_mesh.ply", mesh.mesh, PlyFormat::kBinary);
+  return {{"written", true},
+          {"file", (dir / "dense_mesh.ply").string()},
+          {"triangles", mesh.triangles},
+          {"watertight", mesh.watertight}};
+}
+
 }  // namespace
 
 int RunDense(int argc, char** argv) {
@@ -90,7 +146,8 @@ int RunDense(int argc, char** argv) {
       "Dense reconstruction from a `semvis reconstruct` result: stereo pairs from the sparse "
       "cameras, affine (or stereoRectify) rectification, pre-filter + OpenCV SGBM, left-right "
       "check, sub-pixel refinement, triangulation with sigmas, multi-view fusion (>= 2 pairs "
-      "agree). Writes DIR/dense.ply and DIR/report/dense_*; prints one JSON summary line.",
+      "agree). Writes DIR/dense.ply, the height map DIR/height.tif (+ .png), the surface "
+      "DIR/dense_mesh.ply and DIR/report/dense_*; prints one JSON summary line.",
       "semvis dense");
   std::string dir_arg, output;
   std::vector<std::string> image_paths;
@@ -113,6 +170,9 @@ int RunDense(int argc, char** argv) {
   app.add_option("--min-pairs", o.min_agreeing_pairs, "pairs that must agree on a point")->capture_default_str();
   app.add_option("--threads", o.threads, "worker threads (0: all cores)")->capture_default_str();
   app.add_flag("--no-report", no_report, "do not write DIR/report/dense_*");
+  bool no_height_map = false, no_mesh = false;
+  app.add_flag("--no-height-map", no_height_map, "do not write DIR/height.tif and DIR/height.png");
+  app.add_flag("--no-mesh", no_mesh, "do not write DIR/dense_mesh.ply");
   if (const auto exit_code = Parse(app, argc, argv)) return *exit_code;
 
   o.prefilter = prefilter == "rank"   ? DensePrefilter::kRank
@@ -134,6 +194,12 @@ int RunDense(int argc, char** argv) {
                dir_arg << ": " << result.reason);
   SEMVIS_CHECK_RUNTIME(result.ok(), dir_arg << ": dense reconstruction failed: " << result.reason);
   WriteDensePly(out_path, result, in.reconstruction.units);
+  const nlohmann::ordered_json height =
+      no_height_map ? nlohmann::ordered_json{{"written", false}, {"reason", "--no-height-map"}}
+                    : WriteHeightMap(dir, in.reconstruction, result);
+  const nlohmann::ordered_json mesh = no_mesh
+                                          ? nlohmann::ordered_json{{"written", false}, {"reason", "--no-mesh"}}
+                                          : WriteDenseMesh(dir, result);
   if (!no_report) WriteDenseReport(dir / "report", in.reconstruction, result);
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -142,7 +208,10 @@ int RunDense(int argc, char** argv) {
           std::to_string(first.width()) + "x" + std::to_string(first.height()) + ", prefilter " +
           prefilter + ": wrote " + std::to_string(result.points.size()) + " points to " +
           out_path.string());
-  std::printf("%s\n", Summary(result, out_path, seconds).dump().c_str());
+  nlohmann::ordered_json summary = Summary(result, out_path, seconds);
+  summary["height_map"] = height;
+  summary["mesh"] = mesh;
+  std::printf("%s\n", summary.dump().c_str());
   return kExitOk;
 }
 
