@@ -137,7 +137,11 @@ nlohmann::ordered_json Summary(const std::filesystem::path& dir, const Reconstru
                        {"closed", mesh.watertight},
                        {"area", mesh.area},
                        {"message", mesh.message}};
-    if (depth_order.tested > 0) summary["mesh"]["front_fraction"] = depth_order.Fraction();
+    if (depth_order.tested > 0) {
+      summary["mesh"]["front_fraction"] = depth_order.Fraction();
+      summary["mesh"]["mirror_front_fraction"] = depth_order.mirror_fraction;
+      summary["mesh"]["depth_order_decided"] = depth_order.Decided();
+    }
   }
   summary["report"] = outputs.report;
   return summary;

@@ -15,7 +15,12 @@ namespace semvis {
 struct DepthOrder {
   long tested = 0;
   long in_front = 0;
+  // The same fraction for the mirrored solution (ResolveDepthReversal tests both); -1: not tested.
+  double mirror_fraction = -1.0;
   double Fraction() const { return tested > 0 ? static_cast<double>(in_front) / tested : 0.0; }
+  // Occlusion tells the two depth orders apart only when they differ: a nearly flat specimen
+  // hides nothing, so both put every point in front and the relief may come out inverted.
+  bool Decided() const { return tested > 0 && mirror_fraction >= 0 && Fraction() - mirror_fraction >= 0.2; }
 };
 
 // With observations (rows 2f, 2f+1 for reconstruction.frames[f], column k for

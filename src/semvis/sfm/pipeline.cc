@@ -963,18 +963,33 @@ DepthOrder ResolveDepthReversal(Reconstruction& reconstruction, TriangleMesh& me
   if (reconstruction.camera_model == "perspective") return {};
   DepthOrder order = CheckDepthOrder(mesh, reconstruction, &reconstruction.observations,
                                      image_width, image_height);
-  if (order.tested == 0 || order.Fraction() >= 0.5) return order;
-  const double before = order.Fraction();
+  if (order.tested == 0) return order;
+  // Both orders are tested (mirroring is a sign change, exact both ways), so that an undecided
+  // case is reported rather than kept silently; the mirror is kept when fewer than half the
+  // points lie in front of the first.
   MirrorDepth(reconstruction);
   MirrorMeshDepth(mesh);
-  order = CheckDepthOrder(mesh, reconstruction, &reconstruction.observations, image_width,
-                          image_height);
-  LogInfo("depth reversal (affine Necker ambiguity) resolved by occlusion: " + Percent(before) +
-          " -> " + Percent(order.Fraction()) +
-          " of the observed points on the surface nearest their camera");
+  DepthOrder mirrored = CheckDepthOrder(mesh, reconstruction, &reconstruction.observations,
+                                        image_width, image_height);
+  if (order.Fraction() < 0.5) {
+    LogInfo("depth reversal (affine Necker ambiguity) resolved by occlusion: " +
+            Percent(order.Fraction()) + " -> " + Percent(mirrored.Fraction()) +
+            " of the observed points on the surface nearest their camera");
+    mirrored.mirror_fraction = order.Fraction();
+    order = mirrored;
+  } else {
+    MirrorDepth(reconstruction);
+    MirrorMeshDepth(mesh);
+    order.mirror_fraction = mirrored.Fraction();
+  }
   if (order.Fraction() < 0.5) {
     LogWarning("neither depth order puts most observed points in front: the depth order is "
                "uncertain");
+  } else if (!order.Decided()) {
+    LogWarning("the depth order is not determined by occlusion (" + Percent(order.Fraction()) +
+               " and " + Percent(order.mirror_fraction) +
+               " of the observed points in front for the two orders): on a nearly flat specimen "
+               "the relief may come out inverted; check the sign of a known feature");
   }
   return order;
 }

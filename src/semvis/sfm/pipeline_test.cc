@@ -190,6 +190,8 @@ TEST(ResolveDepthReversal, MirrorsADepthReversedReconstructionBack) {
   EXPECT_GT(kept_order.Fraction(), 0.9);
   EXPECT_EQ(kept.points[7].position, truth.points[7].position);
   EXPECT_EQ(kept_mesh.triangles[0], sphere_mesh.triangles[0]);
+  EXPECT_LT(kept_order.mirror_fraction, 0.5);  // the mirror was tested too, and undone exactly
+  EXPECT_TRUE(kept_order.Decided());
 
   // The depth-reversed twin (same reprojections) is mirrored back, mesh included.
   Reconstruction reversed = truth;
@@ -198,6 +200,7 @@ TEST(ResolveDepthReversal, MirrorsADepthReversedReconstructionBack) {
   const DepthOrder order = ResolveDepthReversal(reversed, mesh, 100, 100);
   EXPECT_GT(order.tested, 3 * 250);
   EXPECT_GT(order.Fraction(), 0.9);
+  EXPECT_TRUE(order.Decided());
   for (std::size_t p = 0; p < truth.points.size(); ++p) {
     ASSERT_EQ(reversed.points[p].position, truth.points[p].position) << p;
   }
@@ -209,6 +212,25 @@ TEST(ResolveDepthReversal, MirrorsADepthReversedReconstructionBack) {
   EXPECT_EQ(mesh.vertices[5].z(), -sphere_mesh.vertices[5].z());
   EXPECT_EQ(mesh.triangles[0][1], sphere_mesh.triangles[0][2]);
   EXPECT_EQ(mesh.triangles[0][2], sphere_mesh.triangles[0][1]);
+}
+
+// A flat specimen occludes nothing: both depth orders put every point in front, so occlusion
+// cannot decide, and the result says so (issue 17: pads that came out as pits).
+TEST(ResolveDepthReversal, ReportsAFlatSpecimenAsUndecided) {
+  Reconstruction flat = SphereFacingCameras();
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> uniform(-25.0, 25.0);
+  for (ReconstructedPoint& point : flat.points) point.position = Eigen::Vector3d(uniform(rng), uniform(rng), 0.0);
+  TriangleMesh plate;
+  plate.vertices = {{-40, -40, 0}, {40, -40, 0}, {40, 40, 0}, {-40, 40, 0}};
+  plate.triangles = {{0, 2, 1}, {0, 3, 2}};
+  const Reconstruction before = flat;
+  const DepthOrder order = ResolveDepthReversal(flat, plate, 100, 100);
+  EXPECT_GT(order.tested, 3 * 250);
+  EXPECT_GT(order.Fraction(), 0.95);
+  EXPECT_GT(order.mirror_fraction, 0.95);
+  EXPECT_FALSE(order.Decided());
+  EXPECT_EQ(flat.points[3].position, before.points[3].position);  // kept as it was
 }
 
 TEST(ResolveDepthReversal, LeavesPerspectiveReconstructionsAlone) {
